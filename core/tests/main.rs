@@ -1,0 +1,5 @@
+//! The one integration-test binary of `hgr-core`.
+mod heads;
+mod networks;
+mod rng;
+mod sparse;

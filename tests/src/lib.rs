@@ -1,0 +1,1 @@
+//! `hgr-tests`: golden rollouts and cross-target checks.

@@ -1,0 +1,1 @@
+//! `hgr-trainer`: everything that needs `std` to train the core's networks.

@@ -1,0 +1,202 @@
+//! `cargo xtask`: hgr's one task runner.
+//!
+//! - `setup`: everything a fresh machine needs (rustup targets, system packages).
+//! - `ci`: `setup`, then formatting, clippy, every test, and the no_std builds for the
+//!   embedded targets: exactly what `.ci/run` runs.
+//! - `bench`: the benchmarks, summarised into `target/bench/summary.json`.
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+/// The targets `hgr-core` and `hgr-runtime` must build for with no default features.
+const EMBEDDED_TARGETS: [&str; 2] = ["thumbv7em-none-eabihf", "wasm32-unknown-unknown"];
+/// The no_std crates.
+const NO_STD_PACKAGES: [&str; 2] = ["hgr-core", "hgr-runtime"];
+
+const USAGE: &str = "\
+usage: cargo xtask <command>
+
+commands:
+  setup   install what a fresh machine needs (rustup targets, system packages)
+  ci      setup, then fmt check, clippy -D warnings, all tests, embedded builds
+  bench   run the benchmarks and write target/bench/summary.json";
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("setup") => setup(),
+        Some("ci") => ci(),
+        Some("bench") => bench(&args[1..]),
+        Some("-h" | "--help" | "help") | None => {
+            println!("{USAGE}");
+            Ok(())
+        }
+        Some(other) => bail!("unknown command `{other}`\n\n{USAGE}"),
+    }
+}
+
+/// The workspace root (the parent of this crate's folder).
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one level below the workspace root")
+        .to_path_buf()
+}
+
+/// Runs a command in the workspace root, echoing it, and fails with its exit status.
+fn run(program: &str, args: &[&str]) -> Result<()> {
+    eprintln!("$ {program} {}", args.join(" "));
+    let status = Command::new(program)
+        .args(args)
+        .current_dir(root())
+        .status()
+        .with_context(|| format!("could not start `{program}`"))?;
+    if !status.success() {
+        bail!("`{program} {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
+}
+
+/// Runs a command and returns its standard output.
+fn output(program: &str, args: &[&str]) -> Result<String> {
+    let out = Command::new(program)
+        .args(args)
+        .current_dir(root())
+        .output()
+        .with_context(|| format!("could not start `{program}`"))?;
+    if !out.status.success() {
+        bail!(
+            "`{program} {}` failed with {}: {}",
+            args.join(" "),
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+fn setup() -> Result<()> {
+    let installed = output("rustup", &["target", "list", "--installed"])?;
+    for target in EMBEDDED_TARGETS {
+        if installed.lines().any(|l| l.trim() == target) {
+            eprintln!("rustup target {target}: installed");
+        } else {
+            run("rustup", &["target", "add", target])?;
+        }
+    }
+    Ok(())
+}
+
+fn ci() -> Result<()> {
+    setup()?;
+    run("cargo", &["fmt", "--all", "--", "--check"])?;
+    run(
+        "cargo",
+        &[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ],
+    )?;
+    for target in EMBEDDED_TARGETS {
+        for package in NO_STD_PACKAGES {
+            run(
+                "cargo",
+                &[
+                    "build",
+                    "--release",
+                    "--package",
+                    package,
+                    "--no-default-features",
+                    "--target",
+                    target,
+                ],
+            )?;
+        }
+    }
+    // Tests last, so that the closing lines of the log are the test runner's.
+    run("cargo", &["test", "--workspace"])?;
+    Ok(())
+}
+
+/// Runs the benchmarks (all, or those of the packages named with `-p`) and summarises the
+/// criterion results of this run into `target/bench/summary.json`.
+fn bench(args: &[String]) -> Result<()> {
+    let criterion_dir = root().join("target/criterion");
+    // Only this run's results go into the summary.
+    if criterion_dir.exists() {
+        std::fs::remove_dir_all(&criterion_dir)
+            .with_context(|| format!("could not clear {}", criterion_dir.display()))?;
+    }
+    let mut cargo_args = vec!["bench"];
+    if args.is_empty() {
+        cargo_args.push("--workspace");
+    } else {
+        cargo_args.extend(args.iter().map(String::as_str));
+    }
+    run("cargo", &cargo_args)?;
+
+    let mut summary = BTreeMap::new();
+    collect_criterion(&criterion_dir, &mut summary)?;
+    if summary.is_empty() {
+        bail!(
+            "no benchmark results found under {}",
+            criterion_dir.display()
+        );
+    }
+    let out_dir = root().join("target/bench");
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("could not create {}", out_dir.display()))?;
+    let path = out_dir.join("summary.json");
+    let json = serde_json::to_string_pretty(&summary)?;
+    std::fs::write(&path, format!("{json}\n"))
+        .with_context(|| format!("could not write {}", path.display()))?;
+    println!("{json}");
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+/// Walks criterion's output for `new/benchmark.json` files. The benchmark id `group/name`
+/// becomes the key `group.name`; the value is the median time per iteration in nanoseconds,
+/// or, for a benchmark with an element throughput, the median elements per second.
+fn collect_criterion(dir: &Path, summary: &mut BTreeMap<String, f64>) -> Result<()> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(_) => return Ok(()),
+    };
+    for entry in entries {
+        let path = entry?.path();
+        if !path.is_dir() {
+            continue;
+        }
+        let meta = path.join("new/benchmark.json");
+        if meta.is_file() {
+            let read = |p: &Path| -> Result<serde_json::Value> {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("could not read {}", p.display()))?;
+                serde_json::from_str(&text).with_context(|| format!("bad JSON in {}", p.display()))
+            };
+            let info = read(&meta)?;
+            let estimates = read(&path.join("new/estimates.json"))?;
+            let id = info["full_id"]
+                .as_str()
+                .with_context(|| format!("no full_id in {}", meta.display()))?;
+            let median_ns = estimates["median"]["point_estimate"]
+                .as_f64()
+                .with_context(|| format!("no median in {}", path.display()))?;
+            let value = match info["throughput"]["Elements"].as_f64() {
+                Some(elements) => elements / (median_ns * 1e-9),
+                None => median_ns,
+            };
+            summary.insert(id.replace('/', "."), value);
+        } else {
+            collect_criterion(&path, summary)?;
+        }
+    }
+    Ok(())
+}
