@@ -45,6 +45,14 @@ fn root() -> PathBuf {
         .to_path_buf()
 }
 
+/// Cargo's target folder: `CARGO_TARGET_DIR` if set, else `target/` in the workspace root.
+fn target_dir() -> PathBuf {
+    match std::env::var_os("CARGO_TARGET_DIR") {
+        Some(dir) => root().join(dir),
+        None => root().join("target"),
+    }
+}
+
 /// Runs a command in the workspace root, echoing it, and fails with its exit status.
 fn run(program: &str, args: &[&str]) -> Result<()> {
     eprintln!("$ {program} {}", args.join(" "));
@@ -127,7 +135,7 @@ fn ci() -> Result<()> {
 /// Runs the benchmarks (all, or those of the packages named with `-p`) and summarises the
 /// criterion results of this run into `target/bench/summary.json`.
 fn bench(args: &[String]) -> Result<()> {
-    let criterion_dir = root().join("target/criterion");
+    let criterion_dir = target_dir().join("criterion");
     // Only this run's results go into the summary.
     if criterion_dir.exists() {
         std::fs::remove_dir_all(&criterion_dir)
@@ -149,7 +157,7 @@ fn bench(args: &[String]) -> Result<()> {
             criterion_dir.display()
         );
     }
-    let out_dir = root().join("target/bench");
+    let out_dir = target_dir().join("bench");
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("could not create {}", out_dir.display()))?;
     let path = out_dir.join("summary.json");
