@@ -1,0 +1,407 @@
+//! The PPO engine every HGR stage shares: GAE, and the clipped-surrogate update over shuffled
+//! minibatches with RMSProp.
+//!
+//! Determinism: a minibatch is cut into chunks of [`CHUNK`] samples whatever the thread
+//! count; each chunk's gradient is accumulated sample by sample into its own buffer (in
+//! parallel), and the buffers are then added in chunk order. Every sum therefore has one
+//! fixed order, and the same seed gives the same weights, bit for bit, on one thread or many.
+//!
+//! Implementation details (what deviates from the paper, which does not spell PPO out):
+//! the value loss is unclipped; advantages are normalised per minibatch over the samples that
+//! carry PPO weight; the gradient's global norm is clipped to `max_grad_norm`; the learning
+//! rate is constant.
+use std::fmt;
+
+use hgr_core::rng::Pcg32;
+use rayon::prelude::*;
+
+use crate::grad::Tensors;
+use crate::loss::{LossCoefs, LossStats, Target};
+use crate::optim::RmsProp;
+
+/// Samples per gradient chunk: the unit of parallel work, fixed so that results do not
+/// depend on the number of threads.
+pub const CHUNK: usize = 128;
+
+/// PPO and optimiser settings. Defaults are the paper's where it gives them (RMSProp lr
+/// 0.001, α 0.98, ε 1e-8; clipping 0.2) and common PPO practice elsewhere.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PpoConfig {
+    /// Discount factor γ.
+    pub gamma: f32,
+    /// GAE parameter λ.
+    pub gae_lambda: f32,
+    /// Surrogate clipping range ε (paper: 0.2).
+    pub clip: f32,
+    /// Value-loss coefficient.
+    pub vf_coef: f32,
+    /// Entropy-bonus coefficient (the paper's β = 0.01 for the monitor).
+    pub ent_coef: f32,
+    /// Global gradient-norm limit.
+    pub max_grad_norm: f32,
+    /// Passes over each batch.
+    pub epochs: usize,
+    /// Minibatches per pass.
+    pub minibatches: usize,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// RMSProp learning rate (paper: 0.001).
+    pub lr: f32,
+    /// RMSProp smoothing α (paper: 0.98).
+    pub rms_alpha: f32,
+    /// RMSProp ε (paper: 1e-8).
+    pub rms_eps: f32,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            vf_coef: 0.5,
+            ent_coef: 0.01,
+            max_grad_norm: 0.5,
+            epochs: 4,
+            minibatches: 4,
+            norm_adv: true,
+            lr: 0.001,
+            rms_alpha: 0.98,
+            rms_eps: 1e-8,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// The loss coefficients.
+    pub fn coefs(&self) -> LossCoefs {
+        LossCoefs {
+            clip: self.clip,
+            vf: self.vf_coef,
+            ent: self.ent_coef,
+        }
+    }
+
+    /// A fresh RMSProp for `params` with these settings.
+    pub fn optimizer<T: Tensors + ?Sized>(&self, params: &T) -> RmsProp {
+        RmsProp::new(params, self.lr, self.rms_alpha, self.rms_eps)
+    }
+
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        let unit = |name: &str, v: f32| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name} must be in [0, 1], got {v}"))
+            }
+        };
+        let positive = |name: &str, v: f32| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be positive and finite, got {v}"))
+            }
+        };
+        let non_negative = |name: &str, v: f32| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be non-negative and finite, got {v}"))
+            }
+        };
+        unit("gamma", self.gamma)?;
+        unit("gae_lambda", self.gae_lambda)?;
+        positive("clip", self.clip)?;
+        non_negative("vf_coef", self.vf_coef)?;
+        non_negative("ent_coef", self.ent_coef)?;
+        positive("max_grad_norm", self.max_grad_norm)?;
+        positive("lr", self.lr)?;
+        unit("rms_alpha", self.rms_alpha)?;
+        positive("rms_eps", self.rms_eps)?;
+        if self.epochs == 0 {
+            return Err("epochs must be at least 1".into());
+        }
+        if self.minibatches == 0 {
+            return Err("minibatches must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// A trainable actor-critic: a parameter set that can accumulate the loss gradient of one
+/// sample.
+pub trait PpoModel: Tensors + Send + Sync + Sized {
+    /// Everything the model needs to recompute one sample's forward pass (observation,
+    /// code, action taken).
+    type Input: Sync;
+
+    /// A value of the same shape with every parameter zero (a gradient buffer).
+    fn zeroed(&self) -> Box<Self>;
+
+    /// Adds `scale · ∇L_i` of sample `i` to `grad` and its loss terms to `stats`.
+    #[allow(clippy::too_many_arguments)]
+    fn sample_grad(
+        &self,
+        input: &Self::Input,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error>;
+}
+
+/// A failure that stops training. Nothing is applied to the weights once one is found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainError {
+    /// A loss or gradient became NaN or infinite.
+    NonFinite {
+        /// Index of the PPO update (batch) in the run.
+        update: u64,
+        /// Which quantity (`losses/policy`, `gradient`, ...).
+        quantity: &'static str,
+    },
+    /// A forward pass rejected its input.
+    Core(hgr_core::Error),
+}
+
+impl fmt::Display for TrainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TrainError::NonFinite { update, quantity } => write!(
+                f,
+                "{quantity} became NaN or infinite in PPO update {update}; training stopped \
+                 before applying it"
+            ),
+            TrainError::Core(e) => write!(f, "forward pass failed: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+impl From<hgr_core::Error> for TrainError {
+    fn from(e: hgr_core::Error) -> Self {
+        TrainError::Core(e)
+    }
+}
+
+/// Means over one update (all epochs and minibatches) under the fixed metric names.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct UpdateStats {
+    /// `losses/policy`.
+    pub policy: f64,
+    /// `losses/value`.
+    pub value: f64,
+    /// `losses/entropy`.
+    pub entropy: f64,
+    /// `losses/approx_kl`.
+    pub approx_kl: f64,
+    /// `losses/clipfrac`.
+    pub clipfrac: f64,
+    /// `losses/imitation` (mean −log π over imitation samples; 0 without any).
+    pub imitation: f64,
+    /// Mean gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// Generalised advantage estimation over one environment's `T` steps.
+///
+/// `done[t]` says the episode ended with step `t` (nothing is bootstrapped across it);
+/// `bootstrap` is the value of the state after the last step. Writes advantages and returns
+/// (`advantage + value`).
+#[allow(clippy::too_many_arguments)]
+pub fn gae(
+    rewards: &[f32],
+    values: &[f32],
+    done: &[bool],
+    bootstrap: f32,
+    gamma: f32,
+    lambda: f32,
+    advantages: &mut [f32],
+    returns: &mut [f32],
+) {
+    let n = rewards.len();
+    let mut last = 0.0f32;
+    for t in (0..n).rev() {
+        let next_value = if t + 1 < n { values[t + 1] } else { bootstrap };
+        let not_done = if done[t] { 0.0 } else { 1.0 };
+        let delta = rewards[t] + gamma * next_value * not_done - values[t];
+        last = delta + gamma * lambda * not_done * last;
+        advantages[t] = last;
+        returns[t] = last + values[t];
+    }
+}
+
+/// Fisher–Yates shuffle of `0..n` with the run's PRNG.
+pub fn permutation(n: usize, rng: &mut Pcg32) -> Vec<u32> {
+    let mut idx: Vec<u32> = (0..n as u32).collect();
+    for i in (1..n).rev() {
+        let j = rng.below(i as u32 + 1) as usize;
+        idx.swap(i, j);
+    }
+    idx
+}
+
+/// One PPO update: `cfg.epochs` passes over the batch in `cfg.minibatches` shuffled
+/// minibatches, one RMSProp step each. `update` numbers the update for error messages.
+#[allow(clippy::too_many_arguments)]
+pub fn update<M: PpoModel>(
+    model: &mut M,
+    opt: &mut RmsProp,
+    inputs: &[M::Input],
+    targets: &[Target],
+    cfg: &PpoConfig,
+    rng: &mut Pcg32,
+    update: u64,
+) -> Result<UpdateStats, TrainError> {
+    assert_eq!(inputs.len(), targets.len(), "one target per input");
+    let n = inputs.len();
+    let mut out = UpdateStats::default();
+    if n == 0 {
+        return Ok(out);
+    }
+    let coefs = cfg.coefs();
+    let mb_size = n.div_ceil(cfg.minibatches);
+    let n_chunks = mb_size.div_ceil(CHUNK);
+    let mut buffers: Vec<Box<M>> = (0..n_chunks).map(|_| model.zeroed()).collect();
+    let mut mb_targets: Vec<Target> = Vec::with_capacity(mb_size);
+    let mut total = LossStats::default();
+    let mut steps = 0u32;
+    for _epoch in 0..cfg.epochs {
+        let perm = permutation(n, rng);
+        for mb in perm.chunks(mb_size) {
+            mb_targets.clear();
+            mb_targets.extend(mb.iter().map(|&i| targets[i as usize]));
+            if cfg.norm_adv {
+                normalise_advantages(&mut mb_targets);
+            }
+            let scale = 1.0 / mb.len() as f32;
+            let model_ref = &*model;
+            let results: Vec<Result<LossStats, hgr_core::Error>> = buffers
+                .par_iter_mut()
+                .zip(mb.par_chunks(CHUNK).zip(mb_targets.par_chunks(CHUNK)))
+                .map(|(grad, (idx, tg))| {
+                    grad.zero();
+                    let mut stats = LossStats::default();
+                    for (&i, t) in idx.iter().zip(tg) {
+                        model_ref.sample_grad(
+                            &inputs[i as usize],
+                            t,
+                            &coefs,
+                            scale,
+                            grad,
+                            &mut stats,
+                        )?;
+                    }
+                    Ok(stats)
+                })
+                .collect();
+            let used = mb.len().div_ceil(CHUNK);
+            let mut stats = LossStats::default();
+            for r in results.into_iter().take(used) {
+                stats.add(&r?);
+            }
+            let (first, rest) = buffers.split_at_mut(1);
+            let grad = &mut *first[0];
+            for b in rest.iter().take(used - 1) {
+                grad.add_assign(b);
+            }
+            if !stats.is_finite() {
+                return Err(TrainError::NonFinite {
+                    update,
+                    quantity: non_finite_quantity(&stats),
+                });
+            }
+            let norm = global_norm(grad);
+            if !norm.is_finite() {
+                return Err(TrainError::NonFinite {
+                    update,
+                    quantity: "gradient",
+                });
+            }
+            if norm > f64::from(cfg.max_grad_norm) {
+                let s = (f64::from(cfg.max_grad_norm) / (norm + 1e-6)) as f32;
+                for t in grad.tensors_mut() {
+                    for v in t {
+                        *v *= s;
+                    }
+                }
+            }
+            opt.step(model, grad);
+            total.add(&stats);
+            out.grad_norm += norm;
+            steps += 1;
+        }
+    }
+    let w = total.weight.max(1e-12);
+    out.policy = total.policy / w;
+    out.value = total.value / w;
+    out.entropy = total.entropy / w;
+    out.approx_kl = total.approx_kl / w;
+    out.clipfrac = total.clipfrac / w;
+    out.imitation = if total.bc_samples > 0.0 {
+        total.imitation / total.bc_samples
+    } else {
+        0.0
+    };
+    out.grad_norm /= f64::from(steps.max(1));
+    if !model.all_finite() {
+        return Err(TrainError::NonFinite {
+            update,
+            quantity: "weights",
+        });
+    }
+    Ok(out)
+}
+
+fn non_finite_quantity(s: &LossStats) -> &'static str {
+    if !s.policy.is_finite() {
+        "losses/policy"
+    } else if !s.value.is_finite() {
+        "losses/value"
+    } else if !s.entropy.is_finite() {
+        "losses/entropy"
+    } else if !s.approx_kl.is_finite() {
+        "losses/approx_kl"
+    } else if !s.imitation.is_finite() {
+        "losses/imitation"
+    } else {
+        "losses/clipfrac"
+    }
+}
+
+/// Normalises the advantages of the samples with PPO weight to mean 0, std 1.
+fn normalise_advantages(targets: &mut [Target]) {
+    let (mut sum, mut count) = (0.0f64, 0.0f64);
+    for t in targets.iter().filter(|t| t.w_ppo != 0.0) {
+        sum += f64::from(t.advantage);
+        count += 1.0;
+    }
+    if count < 2.0 {
+        return;
+    }
+    let mean = sum / count;
+    let mut sq = 0.0f64;
+    for t in targets.iter().filter(|t| t.w_ppo != 0.0) {
+        let d = f64::from(t.advantage) - mean;
+        sq += d * d;
+    }
+    // Unbiased std, as torch.std.
+    let std = (sq / (count - 1.0)).sqrt();
+    for t in targets.iter_mut().filter(|t| t.w_ppo != 0.0) {
+        t.advantage = ((f64::from(t.advantage) - mean) / (std + 1e-8)) as f32;
+    }
+}
+
+/// The global L2 norm of a gradient, summed in f64 in tensor order.
+pub fn global_norm<T: Tensors>(grad: &T) -> f64 {
+    let mut sq = 0.0f64;
+    for t in grad.tensors() {
+        for &v in t {
+            sq += f64::from(v) * f64::from(v);
+        }
+    }
+    sq.sqrt()
+}

@@ -1,0 +1,268 @@
+//! Every backward pass against central finite differences.
+//!
+//! The network checks use a linear functional of the outputs, `L = Σ c·logits + c_v·value`
+//! with random `c`, so `dL/doutputs = c` and every parameter's gradient is compared. The loss
+//! checks compare `dL/dlogits` (and mean, log-std, value) of the PPO/imitation loss with
+//! finite differences of the loss itself, with the clipped and unclipped branches active.
+use hgr_core::heads::HeadLayout;
+use hgr_core::policy::{
+    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+};
+use hgr_core::rng::Pcg32;
+use hgr_trainer::grad::{self, Tensors};
+use hgr_trainer::loss::{self, LossCoefs, LossStats, Target};
+
+use crate::util::{check_all, randomise};
+
+fn coefs<const N: usize>(rng: &mut Pcg32) -> [f32; N] {
+    core::array::from_fn(|_| rng.next_f32() * 2.0 - 1.0)
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(*x) * f64::from(*y))
+        .sum()
+}
+
+#[test]
+fn monitor_backward_matches_finite_differences() {
+    let mut rng = Pcg32::new(1, 1);
+    let mut net: Monitor<7, 5, 4> = Monitor::ZERO;
+    randomise(&mut net, &mut rng, 0.6);
+    let c: [f32; 4] = coefs(&mut rng);
+    let cv = 0.7f32;
+    let dense = [1.0f32, 0.0, 1.0, 0.0, 0.0, 1.0];
+    let sparse = [0u16, 2, 5];
+    let time = 0.4f32;
+    for obs in [Obs::Dense(&dense[..]), Obs::Sparse(&sparse[..])] {
+        let mut acts = MonitorActs::ZERO;
+        net.forward(obs, time, &mut acts).unwrap();
+        let mut g = net.clone();
+        g.zero();
+        grad::monitor_backward(&net, obs, time, &acts, &c, cv, &mut g);
+        check_all(&net, &g, |n| {
+            let mut a = MonitorActs::ZERO;
+            n.forward(obs, time, &mut a).unwrap();
+            dot(&a.logits, &c) + f64::from(cv) * f64::from(a.value)
+        });
+    }
+}
+
+#[test]
+fn student_and_phi_backward_match_finite_differences() {
+    // The student conditioned on g = φ(target): gradients flow into φ through g.
+    #[derive(Clone)]
+    struct Joint {
+        phi: Phi<6, 5, 3>,
+        student: Student<6, 5, 3, 4>,
+    }
+    impl Tensors for Joint {
+        fn tensors(&self) -> Vec<&[f32]> {
+            let mut v = self.phi.tensors();
+            v.extend(self.student.tensors());
+            v
+        }
+        fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+            let mut v = self.phi.tensors_mut();
+            v.extend(self.student.tensors_mut());
+            v
+        }
+    }
+    let mut rng = Pcg32::new(2, 2);
+    let mut net = Joint {
+        phi: Phi::ZERO,
+        student: Student::ZERO,
+    };
+    randomise(&mut net, &mut rng, 0.6);
+    let c: [f32; 4] = coefs(&mut rng);
+    let cv = -0.4f32;
+    let state = [0u16, 3];
+    let target_dense = [0.0f32, 1.0, 0.0, 0.0, 1.0, 1.0];
+    let eval = |n: &Joint, acts: &mut StudentActs<5, 4>, pa: &mut PhiActs<5, 3>| {
+        n.phi.forward(Obs::Dense(&target_dense), pa).unwrap();
+        n.student
+            .forward(Obs::Sparse(&state), &pa.code, acts)
+            .unwrap();
+    };
+    let mut acts = StudentActs::ZERO;
+    let mut pa = PhiActs::ZERO;
+    eval(&net, &mut acts, &mut pa);
+    let mut g = net.clone();
+    g.zero();
+    let dg = grad::student_backward(
+        &net.student,
+        Obs::Sparse(&state),
+        &pa.code,
+        &acts,
+        &c,
+        cv,
+        &mut g.student,
+    );
+    grad::phi_backward(&net.phi, Obs::Dense(&target_dense), &pa, &dg, &mut g.phi);
+    check_all(&net, &g, |n| {
+        let mut a = StudentActs::ZERO;
+        let mut p = PhiActs::ZERO;
+        eval(n, &mut a, &mut p);
+        dot(&a.logits, &c) + f64::from(cv) * f64::from(a.value)
+    });
+}
+
+#[test]
+fn teacher_backward_matches_finite_differences() {
+    let mut rng = Pcg32::new(3, 3);
+    let mut net: Teacher<6, 7, 3> = Teacher::ZERO;
+    randomise(&mut net, &mut rng, 0.8);
+    let cm: [f32; 3] = coefs(&mut rng);
+    let cls: [f32; 3] = coefs(&mut rng);
+    let cv = 0.3f32;
+    let obs = [0.5f32, -1.0, 0.25, 2.0, 0.0, -0.75];
+    let mut acts = TeacherActs::ZERO;
+    net.forward(Obs::Dense(&obs), &mut acts).unwrap();
+    let mut g = net.clone();
+    g.zero();
+    grad::teacher_backward(&net, Obs::Dense(&obs), &acts, &cm, &cls, cv, &mut g);
+    check_all(&net, &g, |n| {
+        let mut a = TeacherActs::ZERO;
+        n.forward(Obs::Dense(&obs), &mut a).unwrap();
+        dot(&a.mean, &cm) + dot(&n.log_std, &cls) + f64::from(cv) * f64::from(a.value)
+    });
+}
+
+/// The categorical loss as a function of (logits, value), for finite differences.
+fn categorical_loss(
+    logits: &[f32],
+    layout: HeadLayout,
+    actions: &[u8],
+    value: f32,
+    t: &Target,
+    c: &LossCoefs,
+) -> f64 {
+    let mut d = vec![0.0; logits.len()];
+    let mut stats = LossStats::default();
+    loss::categorical(
+        logits, layout, actions, value, t, c, 1.0, &mut d, &mut stats,
+    );
+    stats.policy + f64::from(c.vf) * stats.value - f64::from(c.ent) * stats.entropy
+        + stats.imitation
+}
+
+#[test]
+fn categorical_loss_gradient_matches_finite_differences() {
+    let layout = HeadLayout::new(2, 3).unwrap();
+    let c = LossCoefs {
+        clip: 0.2,
+        vf: 0.5,
+        ent: 0.05,
+    };
+    let logits = [0.3f32, -0.7, 1.1, 0.0, 0.4, -0.2];
+    let actions = [2u8, 0];
+    let logp = loss::categorical_log_prob(&logits, layout, &actions);
+    let cases = [
+        // Inside the clip range, positive and negative advantage.
+        (logp - 0.05, 1.3, 1.0, 0.0),
+        (logp + 0.05, -0.8, 1.0, 0.0),
+        // Ratio far above 1 + ε with a positive advantage: clipped, no policy gradient.
+        (logp - 1.0, 0.9, 1.0, 0.0),
+        // Ratio far below 1 − ε with a negative advantage: clipped.
+        (logp + 1.0, -0.9, 1.0, 0.0),
+        // An imitation sample and a mixed one.
+        (logp, 0.0, 0.0, 0.03),
+        (logp - 0.1, 0.5, 1.0, 0.5),
+    ];
+    for (case, &(logp_old, advantage, w_ppo, w_bc)) in cases.iter().enumerate() {
+        let t = Target {
+            logp_old,
+            advantage,
+            ret: 0.25,
+            w_ppo,
+            w_bc,
+        };
+        let value = -0.6f32;
+        let mut d = [0.0f32; 6];
+        let mut stats = LossStats::default();
+        let dv = loss::categorical(
+            &logits, layout, &actions, value, &t, &c, 1.0, &mut d, &mut stats,
+        );
+        let eps = 1e-3f32;
+        for k in 0..6 {
+            let mut up = logits;
+            up[k] += eps;
+            let mut down = logits;
+            down[k] -= eps;
+            let fd = (categorical_loss(&up, layout, &actions, value, &t, &c)
+                - categorical_loss(&down, layout, &actions, value, &t, &c))
+                / (2.0 * f64::from(eps));
+            assert!(
+                (f64::from(d[k]) - fd).abs() < 2e-3,
+                "case {case} logit {k}: {} vs {fd}",
+                d[k]
+            );
+        }
+        let fd_v = (categorical_loss(&logits, layout, &actions, value + eps, &t, &c)
+            - categorical_loss(&logits, layout, &actions, value - eps, &t, &c))
+            / (2.0 * f64::from(eps));
+        assert!((f64::from(dv) - fd_v).abs() < 2e-3, "case {case} value");
+        if case == 2 || case == 3 {
+            assert_eq!(stats.clipfrac, 1.0, "case {case} should be clipped");
+        }
+    }
+}
+
+#[test]
+fn gaussian_loss_gradient_matches_finite_differences() {
+    let c = LossCoefs {
+        clip: 0.2,
+        vf: 0.5,
+        ent: 0.01,
+    };
+    let mean = [0.2f32, -0.5, 1.0];
+    let log_std = [0.0f32, -0.3, 0.4];
+    let action = [0.5f32, -0.2, 0.1];
+    let logp = loss::gaussian_log_prob(&mean, &log_std, &action);
+    let total = |m: &[f32], ls: &[f32], v: f32, t: &Target| -> f64 {
+        let mut dm = [0.0; 3];
+        let mut dl = [0.0; 3];
+        let mut s = LossStats::default();
+        loss::gaussian(m, ls, &action, v, t, &c, 1.0, &mut dm, &mut dl, &mut s);
+        s.policy + f64::from(c.vf) * s.value - f64::from(c.ent) * s.entropy + s.imitation
+    };
+    for &(logp_old, advantage) in &[(logp - 0.05, 1.0f32), (logp + 0.1, -0.5), (logp - 2.0, 1.0)] {
+        let t = Target {
+            logp_old,
+            advantage,
+            ret: 1.0,
+            w_ppo: 1.0,
+            w_bc: 0.0,
+        };
+        let mut dm = [0.0; 3];
+        let mut dl = [0.0; 3];
+        let mut s = LossStats::default();
+        loss::gaussian(
+            &mean, &log_std, &action, 0.3, &t, &c, 1.0, &mut dm, &mut dl, &mut s,
+        );
+        let eps = 1e-3f32;
+        for k in 0..3 {
+            let (mut up, mut down) = (mean, mean);
+            up[k] += eps;
+            down[k] -= eps;
+            let fd = (total(&up, &log_std, 0.3, &t) - total(&down, &log_std, 0.3, &t))
+                / (2.0 * f64::from(eps));
+            assert!(
+                (f64::from(dm[k]) - fd).abs() < 2e-3,
+                "mean {k}: {} vs {fd}",
+                dm[k]
+            );
+            let (mut up, mut down) = (log_std, log_std);
+            up[k] += eps;
+            down[k] -= eps;
+            let fd = (total(&mean, &up, 0.3, &t) - total(&mean, &down, 0.3, &t))
+                / (2.0 * f64::from(eps));
+            assert!(
+                (f64::from(dl[k]) - fd).abs() < 2e-3,
+                "log_std {k}: {} vs {fd}",
+                dl[k]
+            );
+        }
+    }
+}
