@@ -152,7 +152,10 @@ pub trait PpoModel: Tensors + Send + Sync + Sized {
     ) -> Result<(), hgr_core::Error>;
 }
 
-/// A failure that stops training. Nothing is applied to the weights once one is found.
+/// A failure that stops training. A batch with a non-finite target is refused before any
+/// step; a loss or gradient that turns non-finite stops the update before that minibatch's
+/// step, so a non-finite value never reaches the weights through the optimiser (a caller
+/// must not checkpoint after an error).
 #[derive(Debug, Clone, PartialEq)]
 pub enum TrainError {
     /// A loss or gradient became NaN or infinite.
@@ -261,6 +264,22 @@ pub fn update<M: PpoModel>(
     let mut out = UpdateStats::default();
     if n == 0 {
         return Ok(out);
+    }
+    // A bad batch is refused whole, before any minibatch is applied.
+    for (quantity, bad) in [
+        (
+            "advantages",
+            targets.iter().any(|t| !t.advantage.is_finite()),
+        ),
+        ("returns", targets.iter().any(|t| !t.ret.is_finite())),
+        (
+            "log-probabilities",
+            targets.iter().any(|t| !t.logp_old.is_finite()),
+        ),
+    ] {
+        if bad {
+            return Err(TrainError::NonFinite { update, quantity });
+        }
     }
     let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
