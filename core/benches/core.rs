@@ -3,7 +3,8 @@
 //! nanoseconds per iteration, one with a throughput as the median elements per second.
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use hgr_core::maze::{Action, ActiveIndices, Config, State};
 use hgr_core::policy::{Obs, Student, StudentActs};
 use hgr_core::rng::Pcg32;
 
@@ -67,5 +68,41 @@ fn student_forward(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, student_forward);
+/// Steps per iteration of the maze benchmark: enough for many episodes (≤ 40 steps each), so
+/// resets are measured at their real rate.
+const MAZE_STEPS: u64 = 10_000;
+
+/// The workload: random actions on 9×9 Task 3, each step followed by the
+/// active-index observation, a new seed's layout whenever an episode ends; one core.
+fn maze_steps(c: &mut Criterion) {
+    let config = Config::new(9, 9, 3).unwrap();
+    let mut rng = Pcg32::new(3, 5);
+    let mut seed = 0u64;
+    let mut state = State::generate(config, seed);
+    let mut obs = ActiveIndices::new();
+
+    let mut group = c.benchmark_group("core");
+    group.throughput(Throughput::Elements(MAZE_STEPS));
+    group.bench_function("maze_steps_per_sec", |b| {
+        b.iter(|| {
+            let mut active = 0usize;
+            for _ in 0..MAZE_STEPS {
+                // Multiply-shift instead of `below(6)`: the benchmark measures the maze, not
+                // the division of unbiased bounded sampling; the bias (< 2^-29) is irrelevant.
+                let a = ((u64::from(rng.next_u32()) * 6) >> 32) as u8;
+                let t = state.step(Action::try_from(a).unwrap()).unwrap();
+                state.observe_active(&mut obs);
+                active += obs.len();
+                if t.done {
+                    seed += 1;
+                    state = State::generate(config, seed);
+                }
+            }
+            black_box(active)
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, student_forward, maze_steps);
 criterion_main!(benches);

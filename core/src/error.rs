@@ -34,6 +34,48 @@ pub enum Error {
         /// Logits the network produces.
         logits: usize,
     },
+    /// A maze width or height outside `5..=12`.
+    MazeSize {
+        /// The requested width.
+        width: usize,
+        /// The requested height.
+        height: usize,
+    },
+    /// A MazeBase task number other than 1, 2 or 3.
+    MazeTask {
+        /// The requested task number.
+        task: u8,
+    },
+    /// A step limit shorter than the shortest possible solution of the task.
+    MazeStepLimit {
+        /// The requested limit.
+        limit: u16,
+        /// The smallest limit the task allows.
+        minimum: u16,
+    },
+    /// A maze action index outside `0..6`.
+    MazeAction {
+        /// The offending index.
+        index: usize,
+    },
+    /// A step on a maze episode that has already ended.
+    MazeEpisodeOver,
+    /// A dense maze observation buffer of the wrong length.
+    MazeObsLength {
+        /// `width × height × 7` of the maze.
+        expected: usize,
+        /// The buffer's length.
+        found: usize,
+    },
+    /// An ASCII maze map that does not parse.
+    MazeParse {
+        /// 1-based line of the map (0 when the problem is the whole map).
+        line: usize,
+        /// 1-based byte column within the line (0 when the problem is the whole map).
+        column: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
 }
 
 impl fmt::Display for Error {
@@ -58,6 +100,33 @@ impl fmt::Display for Error {
                 f,
                 "head layout of {heads} heads x {bins} bins does not fit {logits} logits"
             ),
+            Error::MazeSize { width, height } => write!(
+                f,
+                "maze size {width}x{height} is not allowed: width and height must be in 5..=12"
+            ),
+            Error::MazeTask { task } => {
+                write!(f, "maze task {task} does not exist: tasks are 1, 2 and 3")
+            }
+            Error::MazeStepLimit { limit, minimum } => write!(
+                f,
+                "maze step limit {limit} is below {minimum}, the shortest possible solution of the task"
+            ),
+            Error::MazeAction { index } => write!(
+                f,
+                "maze action index {index} is out of range: there are 6 actions (0..6)"
+            ),
+            Error::MazeEpisodeOver => {
+                write!(f, "the maze episode has ended; reset before stepping again")
+            }
+            Error::MazeObsLength { expected, found } => write!(
+                f,
+                "maze observation buffer has {found} values, the maze needs {expected}"
+            ),
+            Error::MazeParse {
+                line,
+                column,
+                reason,
+            } => write!(f, "maze map line {line}, column {column}: {reason}"),
         }
     }
 }

@@ -9,6 +9,7 @@
 //!   (dense and sparse-binary first layer) and the activations.
 //! - [`policy`]: φ, the target encoder, the student (eq. 13), the monitor and the teacher.
 //! - [`heads`]: categorical action heads, greedy and sampled action choice.
+//! - [`maze`]: the MazeBase Key-Door model (Tasks 1–3), its observations and ASCII maps.
 //! - [`rng`]: the portable PRNG (PCG32) every seed in hgr goes through.
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
@@ -16,6 +17,7 @@
 
 pub mod error;
 pub mod heads;
+pub mod maze;
 pub mod nn;
 pub mod policy;
 pub mod rng;
