@@ -120,6 +120,8 @@ pub enum Error {
         /// The observation size.
         observation: usize,
     },
+    /// A MazeBase rollout needs a task, and neither the blob nor the caller gave one.
+    NoTask,
     /// An output slice (actions, continuous values, trace storage) is shorter than needed.
     OutputTooShort {
         /// What the output holds.
@@ -224,6 +226,7 @@ impl fmt::Display for Error {
                 f,
                 "{what} output holds {available} entries, {needed} are needed"
             ),
+            Error::NoTask => write!(f, "the blob records no MazeBase task; name one"),
             Error::Core(e) => write!(f, "inference failed: {e}"),
             Error::Write => write!(f, "writing the trace failed"),
         }

@@ -8,7 +8,7 @@
 //! - [`agent`]: [`Agent`], the capacity-sized φ + student + teacher, and its aliases.
 //! - [`load`]: checking and loading blobs; [`encode`]: writing them (the trainer's export).
 //! - [`init`]: seeded random agents for fixtures.
-//! - [`control`]: observation → action for a host simulator.
+//! - [`control`]: observation → action for a host simulator; [`maze`]: MazeBase rollouts.
 //! - [`rollout`]: the golden rollouts; [`trace`]: their text format and a checker.
 //! - [`crc32`]: the blob checksum.
 //! - [`error`]: the one [`Error`] enum.
@@ -27,6 +27,7 @@ pub mod error;
 pub mod format;
 pub mod init;
 pub mod load;
+pub mod maze;
 pub mod rollout;
 pub mod spec;
 pub mod trace;

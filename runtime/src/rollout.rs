@@ -1,7 +1,8 @@
 //! Deterministic rollouts whose traces are the golden files: what `hgr-run replay`
 //! prints, what `hgr-tests` compares and what the wasm32 and thumbv7em harnesses check.
 //!
-//! For a continuous environment (AntGather) the golden rollout is the controller fed
+//! For MazeBase the golden rollout is the seed's episode ([`crate::maze`]). For a
+//! continuous environment (AntGather) the golden rollout is the controller fed
 //! [`OBS_STEPS`] synthetic observations drawn from the seed ([`obs_trace`]), since the
 //! MuJoCo simulator is host-only; it pins the dense path, the difference encoder and the
 //! bin mapping.
@@ -23,8 +24,8 @@ pub const OBS_STREAM: u64 = 0x6f62_7374;
 /// Most heads a trace line prints.
 const MAX_HEADS: usize = 64;
 
-/// Writes the golden trace of `agent` for `seed`: [`obs_trace`] of [`OBS_STEPS`] steps for
-/// a continuous environment.
+/// Writes the golden trace of `agent` for `seed`: [`crate::maze::maze_trace`] for MazeBase
+/// (the blob's task), [`obs_trace`] of [`OBS_STEPS`] steps for a continuous environment.
 pub fn replay<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &Agent<OBS, H, K, A>,
     seed: u64,
@@ -41,12 +42,8 @@ pub fn replay_with<const OBS: usize, const H: usize, const K: usize, const A: us
     frames: bool,
     out: &mut dyn Write,
 ) -> Result<(), Error> {
-    let _ = frames;
     match agent.spec()?.env() {
-        // The MazeBase rollout is built on `hgr_core::maze` once that lands.
-        Env::MazeBase { .. } => Err(Error::WrongEnvironment {
-            expected: "AntGather",
-        }),
+        Env::MazeBase { .. } => crate::maze::maze_trace(agent, seed, None, frames, out),
         Env::AntGather { .. } => obs_trace(agent, seed, OBS_STEPS, out),
     }
 }

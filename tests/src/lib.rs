@@ -33,14 +33,32 @@ pub struct Case {
 }
 
 /// Every fixture case.
-pub const CASES: &[Case] = &[Case {
-    name: "antgather-random",
-    recipe: Some(Recipe {
-        spec: Spec::ant_gather,
-        init_seed: 145,
-    }),
-    seeds: &[1, 2, 3],
-}];
+pub const CASES: &[Case] = &[
+    Case {
+        name: "maze7-task3-random",
+        recipe: Some(Recipe {
+            spec: || Spec::maze_base(7, 7, Some(3)),
+            init_seed: 7,
+        }),
+        seeds: &[1, 2, 3, 4],
+    },
+    Case {
+        name: "maze9-task1-random",
+        recipe: Some(Recipe {
+            spec: || Spec::maze_base(9, 9, Some(1)),
+            init_seed: 9,
+        }),
+        seeds: &[1, 2, 3],
+    },
+    Case {
+        name: "antgather-random",
+        recipe: Some(Recipe {
+            spec: Spec::ant_gather,
+            init_seed: 145,
+        }),
+        seeds: &[1, 2, 3],
+    },
+];
 
 /// The workspace's `fixtures/` folder.
 #[must_use]

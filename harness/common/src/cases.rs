@@ -4,6 +4,25 @@
 /// Every fixture case.
 pub const CASES: &[Case] = &[
     Case {
+        name: "maze7-task3-random",
+        blob: include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/agent.hgrb")),
+        traces: &[
+            (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-1.trace"))),
+            (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-2.trace"))),
+            (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-3.trace"))),
+            (4, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-4.trace"))),
+        ],
+    },
+    Case {
+        name: "maze9-task1-random",
+        blob: include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/agent.hgrb")),
+        traces: &[
+            (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-1.trace"))),
+            (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-2.trace"))),
+            (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-3.trace"))),
+        ],
+    },
+    Case {
         name: "antgather-random",
         blob: include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/antgather-random/agent.hgrb")),
         traces: &[

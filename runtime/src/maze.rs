@@ -1,0 +1,245 @@
+//! The hierarchical agent acting greedily in the core's MazeBase Key-Door model.
+//!
+//! An episode is `hgr_core::maze::State::generate(config, seed)` for the blob's size and
+//! task (or a task the caller names) with the default step limit; every step the agent sees
+//! the ascending active indices of the observation, the teacher proposes a code every T_Tea
+//! steps and the student's greedy action is applied, until the episode is done.
+use core::fmt::Write;
+
+use hgr_core::maze::{Action, ActiveIndices, Config, State};
+use hgr_core::policy::Obs;
+
+use crate::agent::Agent;
+use crate::control::Controller;
+use crate::error::Error;
+use crate::spec::Env;
+use crate::trace::write_bits;
+
+/// The key as a trace records it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyState {
+    /// The task has no key (Task 1).
+    None,
+    /// Lying on the map at `(x, y)`.
+    OnMap(u8, u8),
+    /// Held by the agent.
+    Held,
+}
+
+/// The door as a trace records it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DoorState {
+    /// The task has no door (Task 1).
+    None,
+    /// Closed.
+    Closed,
+    /// Opened (for good).
+    Open,
+}
+
+/// One step of a MazeBase rollout, after the action was applied.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MazeStep {
+    /// Step number, from 0.
+    pub step: u32,
+    /// The student's action.
+    pub action: Action,
+    /// The agent's cell `(x, y)` after the step.
+    pub agent: (u8, u8),
+    /// The key after the step.
+    pub key: KeyState,
+    /// The door after the step.
+    pub door: DoorState,
+    /// The step's reward.
+    pub reward: f32,
+    /// The episode ended on this step.
+    pub done: bool,
+}
+
+/// What a rollout reports, in order.
+#[derive(Debug, Clone, Copy)]
+pub enum MazeEvent<'a> {
+    /// The episode's start state.
+    Start(&'a State),
+    /// The teacher proposed code `code` at step `step` (before that step's action).
+    Teacher {
+        /// The step.
+        step: u32,
+        /// The code `z` (K values).
+        code: &'a [f32],
+    },
+    /// A step was taken; `state` is the state after it.
+    Step {
+        /// The step's record.
+        record: MazeStep,
+        /// The state after the step.
+        state: &'a State,
+    },
+}
+
+fn small(v: usize) -> u8 {
+    u8::try_from(v).unwrap_or(u8::MAX)
+}
+
+fn record(state: &State, step: u32, action: Action, reward: f32, done: bool) -> MazeStep {
+    let (x, y) = state.agent();
+    let has_door = state.task().number() >= 2;
+    MazeStep {
+        step,
+        action,
+        agent: (small(x), small(y)),
+        key: match (state.holding_key(), state.key()) {
+            (true, _) => KeyState::Held,
+            (false, Some((kx, ky))) => KeyState::OnMap(small(kx), small(ky)),
+            (false, None) => KeyState::None,
+        },
+        door: match (has_door, state.closed_door()) {
+            (false, _) => DoorState::None,
+            (true, Some(_)) => DoorState::Closed,
+            (true, None) => DoorState::Open,
+        },
+        reward,
+        done,
+    }
+}
+
+/// Runs one greedy episode for `seed` and reports every event to `sink`. `task` overrides
+/// the blob's task (needed when the blob records none). Returns the episode's return.
+pub fn maze_rollout<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    seed: u64,
+    task: Option<u8>,
+    sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
+) -> Result<f32, Error> {
+    let spec = *agent.spec()?;
+    let Env::MazeBase {
+        width,
+        height,
+        task: trained,
+    } = spec.env()
+    else {
+        return Err(Error::WrongEnvironment {
+            expected: "MazeBase",
+        });
+    };
+    let task = task.or(trained).ok_or(Error::NoTask)?;
+    let config = Config::new(usize::from(width), usize::from(height), task)?;
+    let mut state = State::generate(config, seed);
+    let mut controller = Controller::new(agent)?;
+    let mut active = ActiveIndices::new();
+    let mut actions = [0u8; 1];
+    let mut total = 0.0f32;
+    sink(MazeEvent::Start(&state))?;
+    while !state.is_done() {
+        state.observe_active(&mut active);
+        let decision = controller.act(Obs::Sparse(active.as_slice()), &mut actions)?;
+        if decision.teacher_acted {
+            sink(MazeEvent::Teacher {
+                step: decision.step,
+                code: controller.code(),
+            })?;
+        }
+        let action = Action::try_from(actions[0])?;
+        let t = state.step(action)?;
+        total += t.reward;
+        let record = record(&state, decision.step, action, t.reward, t.done);
+        sink(MazeEvent::Step {
+            record,
+            state: &state,
+        })?;
+    }
+    Ok(total)
+}
+
+/// Runs one episode into caller-provided storage; returns the number of steps written.
+/// Storage shorter than the episode is [`Error::OutputTooShort`].
+pub fn maze_rollout_into<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    seed: u64,
+    task: Option<u8>,
+    steps: &mut [MazeStep],
+) -> Result<usize, Error> {
+    let mut n = 0;
+    let available = steps.len();
+    maze_rollout(agent, seed, task, &mut |event| {
+        if let MazeEvent::Step { record, .. } = event {
+            let slot = steps.get_mut(n).ok_or(Error::OutputTooShort {
+                what: "maze steps",
+                needed: n + 1,
+                available,
+            })?;
+            *slot = record;
+            n += 1;
+        }
+        Ok(())
+    })?;
+    Ok(n)
+}
+
+/// The golden trace of a MazeBase episode: a header line, a `teacher` line with the code
+/// bits at every teacher decision, one `step` line per step; with `frames`, the maze after
+/// the start and after every step.
+pub fn maze_trace<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    seed: u64,
+    task: Option<u8>,
+    frames: bool,
+    out: &mut dyn Write,
+) -> Result<(), Error> {
+    let spec = *agent.spec()?;
+    let total = maze_rollout(agent, seed, task, &mut |event| {
+        match event {
+            MazeEvent::Start(state) => {
+                writeln!(
+                    out,
+                    "# hgr maze-trace v1 size={}x{} task={} seed={seed} t_teacher={} step_limit={}",
+                    state.width(),
+                    state.height(),
+                    state.task().number(),
+                    spec.t_teacher(),
+                    state.step_limit()
+                )?;
+                if frames {
+                    state.render(out)?;
+                }
+            }
+            MazeEvent::Teacher { step, code } => {
+                write!(out, "teacher step={step} z=")?;
+                write_bits(out, code)?;
+                out.write_char('\n')?;
+            }
+            MazeEvent::Step { record: r, state } => {
+                write!(
+                    out,
+                    "step={} action={} pos={},{} key=",
+                    r.step,
+                    r.action.name(),
+                    r.agent.0,
+                    r.agent.1
+                )?;
+                match r.key {
+                    KeyState::None => out.write_str("none")?,
+                    KeyState::Held => out.write_str("held")?,
+                    KeyState::OnMap(x, y) => write!(out, "{x},{y}")?,
+                }
+                let door = match r.door {
+                    DoorState::None => "none",
+                    DoorState::Closed => "closed",
+                    DoorState::Open => "open",
+                };
+                writeln!(
+                    out,
+                    " door={door} reward={:08x} done={}",
+                    r.reward.to_bits(),
+                    u8::from(r.done)
+                )?;
+                if frames {
+                    state.render(out)?;
+                }
+            }
+        }
+        Ok(())
+    })?;
+    writeln!(out, "return={:08x}", total.to_bits())?;
+    Ok(())
+}
