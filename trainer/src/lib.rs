@@ -4,7 +4,15 @@
 //! - [`loss`]: per-sample PPO/imitation losses and their gradients.
 //! - [`optim`]: the RMSProp optimiser.
 //! - [`ppo`]: GAE and the deterministic, parallel PPO update.
+//! - [`maze_nets`]: the networks as trained on MazeBase (sparse inputs).
+//! - [`flat`]: flat PPO on MazeBase, the no-hierarchy reference.
+//! - [`init`]: seeded weight initialisation.
+//! - [`metrics`]: fixed metric names and the CSV log.
+pub mod flat;
 pub mod grad;
+pub mod init;
 pub mod loss;
+pub mod maze_nets;
+pub mod metrics;
 pub mod optim;
 pub mod ppo;

@@ -1,4 +1,6 @@
 //! The one integration-test binary of `hgr-trainer`.
+mod flat;
 mod gae;
 mod gradcheck;
+mod ppo;
 mod util;

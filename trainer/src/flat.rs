@@ -1,0 +1,362 @@
+//! Flat (non-hierarchical) PPO on MazeBase: the first user of the PPO engine and the
+//! "no hierarchy" reference of the experiments.
+//!
+//! The agent is the monitor-shaped network ([`MazeMonitor`]): two tanh layers over the sparse
+//! observation and the fraction of the episode's step limit used, six actions and a value.
+//! Environments run in parallel with one PRNG stream each (layouts and action sampling), so a
+//! rollout does not depend on which thread ran which environment.
+use std::time::Instant;
+
+use hgr_core::heads;
+use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::policy::{MonitorActs, Obs};
+use hgr_core::rng::Pcg32;
+use rayon::prelude::*;
+
+use crate::loss::{self, Target};
+use crate::maze_nets::{self, MazeMonitor, MonitorInput, SparseObs};
+use crate::metrics;
+use crate::optim::RmsProp;
+use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
+
+/// Environments stepped one after the other by one parallel task. Fixed, so the summation
+/// order of the episode statistics does not depend on the thread count.
+const ENV_GROUP: usize = 8;
+
+/// Settings of a flat PPO run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlatConfig {
+    /// The MazeBase map and task.
+    pub maze: maze::Config,
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Steps per environment per rollout (the batch is `num_envs × n_steps`).
+    pub n_steps: usize,
+    /// Run seed: every layout, action draw and shuffle derives from it.
+    pub seed: u64,
+    /// PPO and optimiser settings.
+    pub ppo: PpoConfig,
+}
+
+impl FlatConfig {
+    /// Defaults for a map and task: 64 environments × 64 steps, PPO defaults.
+    pub fn new(maze: maze::Config, seed: u64) -> Self {
+        FlatConfig {
+            maze,
+            num_envs: 64,
+            n_steps: 64,
+            seed,
+            ppo: PpoConfig::default(),
+        }
+    }
+
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.num_envs == 0 {
+            return Err("num_envs must be at least 1".into());
+        }
+        if self.n_steps == 0 {
+            return Err("n_steps must be at least 1".into());
+        }
+        self.ppo.validate()
+    }
+}
+
+/// One environment with its own PRNG stream.
+#[derive(Debug, Clone)]
+struct Env {
+    state: State,
+    obs: ActiveIndices,
+    rng: Pcg32,
+    /// Reward collected in the current episode.
+    episode_reward: f32,
+}
+
+impl Env {
+    fn new(config: maze::Config, rng: Pcg32) -> Self {
+        let mut env = Env {
+            state: State::generate(config, 0),
+            obs: ActiveIndices::new(),
+            rng,
+            episode_reward: 0.0,
+        };
+        env.reset();
+        env
+    }
+
+    /// A fresh layout from this environment's stream.
+    fn reset(&mut self) {
+        let seed = (u64::from(self.rng.next_u32()) << 32) | u64::from(self.rng.next_u32());
+        self.state = State::generate(self.state.config(), seed);
+        self.episode_reward = 0.0;
+    }
+
+    fn time(&self) -> f32 {
+        f32::from(self.state.steps()) / f32::from(self.state.step_limit().max(1))
+    }
+}
+
+/// What one rollout step recorded.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    input: MonitorInput,
+    logp: f32,
+    value: f32,
+    reward: f32,
+    done: bool,
+}
+
+/// Episode counts of one rollout.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EpisodeStats {
+    /// Episodes that ended.
+    pub episodes: u64,
+    /// Of those, episodes that completed the task.
+    pub successes: u64,
+    /// Sum of their rewards.
+    pub reward: f64,
+    /// Sum of their lengths.
+    pub length: u64,
+}
+
+impl EpisodeStats {
+    fn add(&mut self, o: &EpisodeStats) {
+        self.episodes += o.episodes;
+        self.successes += o.successes;
+        self.reward += o.reward;
+        self.length += o.length;
+    }
+
+    /// `charts/success_rate`: completed / ended (0 when none ended).
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes == 0 {
+            0.0
+        } else {
+            self.successes as f64 / self.episodes as f64
+        }
+    }
+}
+
+/// Metrics of one PPO iteration (rollout + update), under the fixed names.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationStats {
+    /// Environment steps so far (`global_step`).
+    pub global_step: u64,
+    /// The update's losses.
+    pub losses: UpdateStats,
+    /// The rollout's episodes.
+    pub episodes: EpisodeStats,
+    /// `charts/SPS`: environment steps per second of this iteration, update included.
+    pub sps: f64,
+}
+
+impl IterationStats {
+    /// The metrics row of this iteration under the fixed names.
+    pub fn row(&self) -> metrics::Row {
+        let mut row = vec![("global_step", self.global_step as f64)];
+        row.extend(metrics::loss_columns(&self.losses));
+        row.extend([
+            ("charts/SPS", self.sps),
+            ("charts/success_rate", self.episodes.success_rate()),
+            ("charts/episodes", self.episodes.episodes as f64),
+            (
+                "charts/episode_reward",
+                if self.episodes.episodes == 0 {
+                    0.0
+                } else {
+                    self.episodes.reward / self.episodes.episodes as f64
+                },
+            ),
+        ]);
+        row
+    }
+}
+
+/// A flat PPO run in progress.
+#[derive(Debug)]
+pub struct FlatTrainer {
+    cfg: FlatConfig,
+    net: Box<MazeMonitor>,
+    opt: RmsProp,
+    envs: Vec<Env>,
+    /// The update's shuffles.
+    rng: Pcg32,
+    steps: Vec<Step>,
+    iteration: u64,
+    global_step: u64,
+}
+
+impl FlatTrainer {
+    /// A new run: networks initialised and environments reset from `cfg.seed`.
+    pub fn new(cfg: FlatConfig) -> Result<Self, String> {
+        cfg.validate()?;
+        let mut init_rng = Pcg32::for_stream(cfg.seed, 0);
+        let net = maze_nets::new_monitor(&mut init_rng);
+        let opt = cfg.ppo.optimizer(&*net);
+        let envs = (0..cfg.num_envs)
+            .map(|i| Env::new(cfg.maze, Pcg32::for_stream(cfg.seed, 2 + i as u64)))
+            .collect();
+        Ok(FlatTrainer {
+            net,
+            opt,
+            envs,
+            rng: Pcg32::for_stream(cfg.seed, 1),
+            steps: Vec::new(),
+            iteration: 0,
+            global_step: 0,
+            cfg,
+        })
+    }
+
+    /// The current network.
+    pub fn net(&self) -> &MazeMonitor {
+        &self.net
+    }
+
+    /// Environment steps taken so far.
+    pub fn global_step(&self) -> u64 {
+        self.global_step
+    }
+
+    /// Steps per iteration (`num_envs × n_steps`).
+    pub fn batch_size(&self) -> usize {
+        self.cfg.num_envs * self.cfg.n_steps
+    }
+
+    /// One iteration: a rollout in every environment, GAE, one PPO update.
+    pub fn iterate(&mut self) -> Result<IterationStats, TrainError> {
+        let start = Instant::now();
+        let n_steps = self.cfg.n_steps;
+        let placeholder = Step {
+            input: MonitorInput {
+                obs: SparseObs::new(&[]).unwrap_or_else(|| unreachable!()),
+                time: 0.0,
+                action: 0,
+            },
+            logp: 0.0,
+            value: 0.0,
+            reward: 0.0,
+            done: false,
+        };
+        self.steps.resize(self.batch_size(), placeholder);
+        let net = &*self.net;
+        let results: Vec<Result<(EpisodeStats, Vec<f32>), TrainError>> = self
+            .envs
+            .par_chunks_mut(ENV_GROUP)
+            .zip(self.steps.par_chunks_mut(ENV_GROUP * n_steps))
+            .map(|(envs, steps)| {
+                let mut stats = EpisodeStats::default();
+                let mut bootstrap = Vec::with_capacity(envs.len());
+                for (env, steps) in envs.iter_mut().zip(steps.chunks_mut(n_steps)) {
+                    bootstrap.push(rollout_env(net, env, steps, &mut stats)?);
+                }
+                Ok((stats, bootstrap))
+            })
+            .collect();
+        let mut episodes = EpisodeStats::default();
+        let mut bootstrap = Vec::with_capacity(self.envs.len());
+        for r in results {
+            let (s, b) = r?;
+            episodes.add(&s);
+            bootstrap.extend(b);
+        }
+
+        // GAE per environment, then the flat batch in environment-major order.
+        let mut inputs = Vec::with_capacity(self.steps.len());
+        let mut targets = Vec::with_capacity(self.steps.len());
+        let (mut rewards, mut values, mut dones) = (vec![], vec![], vec![]);
+        let mut adv = vec![0.0; n_steps];
+        let mut ret = vec![0.0; n_steps];
+        for (steps, &boot) in self.steps.chunks(n_steps).zip(&bootstrap) {
+            rewards.clear();
+            values.clear();
+            dones.clear();
+            rewards.extend(steps.iter().map(|s| s.reward));
+            values.extend(steps.iter().map(|s| s.value));
+            dones.extend(steps.iter().map(|s| s.done));
+            ppo::gae(
+                &rewards,
+                &values,
+                &dones,
+                boot,
+                self.cfg.ppo.gamma,
+                self.cfg.ppo.gae_lambda,
+                &mut adv,
+                &mut ret,
+            );
+            for (k, s) in steps.iter().enumerate() {
+                inputs.push(s.input);
+                targets.push(Target {
+                    logp_old: s.logp,
+                    advantage: adv[k],
+                    ret: ret[k],
+                    w_ppo: 1.0,
+                    w_bc: 0.0,
+                });
+            }
+        }
+        let losses = ppo::update(
+            &mut *self.net,
+            &mut self.opt,
+            &inputs,
+            &targets,
+            &self.cfg.ppo,
+            &mut self.rng,
+            self.iteration,
+        )?;
+        self.iteration += 1;
+        self.global_step += self.steps.len() as u64;
+        let secs = start.elapsed().as_secs_f64();
+        Ok(IterationStats {
+            global_step: self.global_step,
+            losses,
+            episodes,
+            sps: self.steps.len() as f64 / secs.max(1e-9),
+        })
+    }
+}
+
+/// Runs one environment for `steps.len()` steps with the current policy (sampling), and
+/// returns the value of the state it ends in (the GAE bootstrap).
+fn rollout_env(
+    net: &MazeMonitor,
+    env: &mut Env,
+    steps: &mut [Step],
+    stats: &mut EpisodeStats,
+) -> Result<f32, TrainError> {
+    let layout = maze_nets::action_layout();
+    let mut acts = MonitorActs::ZERO;
+    for step in steps.iter_mut() {
+        env.state.observe_active(&mut env.obs);
+        let time = env.time();
+        net.forward(Obs::Sparse(env.obs.as_slice()), time, &mut acts)?;
+        let a = heads::sample(&acts.logits, &mut env.rng)?;
+        let action = a as u8;
+        let logp = loss::categorical_log_prob(&acts.logits, layout, &[action]);
+        let obs = SparseObs::from_buffer(&env.obs).map_err(|_| {
+            TrainError::Core(hgr_core::Error::InputLength {
+                expected: maze_nets::ACTIVE_CAP,
+                found: env.obs.len(),
+            })
+        })?;
+        let tr = env.state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
+        *step = Step {
+            input: MonitorInput { obs, time, action },
+            logp,
+            value: acts.value,
+            reward: tr.reward,
+            done: tr.done,
+        };
+        env.episode_reward += tr.reward;
+        if tr.done {
+            stats.episodes += 1;
+            stats.successes += u64::from(tr.completed);
+            stats.reward += f64::from(env.episode_reward);
+            stats.length += u64::from(env.state.steps());
+            env.reset();
+        }
+    }
+    env.state.observe_active(&mut env.obs);
+    net.forward(Obs::Sparse(env.obs.as_slice()), env.time(), &mut acts)?;
+    Ok(acts.value)
+}

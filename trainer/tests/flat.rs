@@ -1,0 +1,54 @@
+//! Flat PPO on MazeBase: learning, and bit-identical weights whatever the thread count.
+use hgr_core::maze;
+use hgr_trainer::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::maze_nets::same_bits;
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
+}
+
+#[test]
+fn flat_ppo_learns_task1_7x7() {
+    let cfg = FlatConfig::new(maze::Config::new(7, 7, 1).unwrap(), 1);
+    let mut trainer = FlatTrainer::new(cfg).unwrap();
+    let mut last = 0.0;
+    pool(2).install(|| {
+        while trainer.global_step() < 3_000_000 {
+            let s = trainer.iterate().unwrap();
+            last = s.episodes.success_rate();
+            eprintln!(
+                "step {} success {:.3} ent {:.3} kl {:.4} sps {:.0}",
+                s.global_step, last, s.losses.entropy, s.losses.approx_kl, s.sps
+            );
+            if last >= 0.95 {
+                break;
+            }
+        }
+    });
+    assert!(last >= 0.9, "success rate {last}");
+}
+
+#[test]
+fn one_and_two_threads_give_identical_weights() {
+    let run = |threads| {
+        let mut cfg = FlatConfig::new(maze::Config::new(9, 9, 3).unwrap(), 7);
+        cfg.num_envs = 24;
+        cfg.n_steps = 32;
+        let mut trainer = FlatTrainer::new(cfg).unwrap();
+        pool(threads).install(|| {
+            for _ in 0..4 {
+                trainer.iterate().unwrap();
+            }
+        });
+        trainer
+    };
+    let a = run(1);
+    let b = run(2);
+    assert!(same_bits(a.net(), b.net()));
+    // And the run did change the weights.
+    let fresh = FlatTrainer::new(FlatConfig::new(maze::Config::new(9, 9, 3).unwrap(), 7)).unwrap();
+    assert!(!same_bits(a.net(), fresh.net()));
+}
