@@ -603,6 +603,15 @@ fn malformed_maps_are_errors_not_panics() {
 }
 
 #[test]
+fn state_is_a_small_copy_value() {
+    // Snapshots are taken on every relay round and monitor reset: keep them a cache line.
+    assert!(std::mem::size_of::<State>() <= 64);
+    let s = State::generate(Config::new(12, 12, 3).unwrap(), 9);
+    let copy = s;
+    assert_eq!(copy, s);
+}
+
+#[test]
 fn restart_clears_the_clock_only() {
     let config = Config::new(7, 7, 1).unwrap().with_step_limit(2).unwrap();
     let mut s = State::generate(config, 5);

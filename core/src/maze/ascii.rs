@@ -31,8 +31,8 @@ use super::{Config, Error, NONE, State, Task};
 impl State {
     /// Writes the map in the ASCII format of this module, one `\n`-terminated line per row.
     pub fn render(&self, out: &mut dyn fmt::Write) -> fmt::Result {
-        for y in (0..self.height).rev() {
-            for x in 0..self.width {
+        for y in (0..self.board.height).rev() {
+            for x in 0..self.board.width {
                 let cell = self.cell(x, y);
                 let marker = match ((x, y) == (self.agent_x, self.agent_y), self.holding_key) {
                     (false, _) => ' ',
@@ -41,11 +41,11 @@ impl State {
                 };
                 let object = if self.is_block_cell(cell) {
                     '#'
-                } else if cell == self.door {
+                } else if cell == self.board.door {
                     'D'
-                } else if cell == self.key {
+                } else if cell == self.board.key {
                     'K'
-                } else if cell == self.goal {
+                } else if cell == self.board.goal {
                     'G'
                 } else {
                     '.'
@@ -112,9 +112,9 @@ impl State {
                 match object {
                     b'.' => {}
                     b'#' => state.set_block(cell),
-                    b'D' => place(&mut state.door, "more than one door")?,
-                    b'K' => place(&mut state.key, "more than one key")?,
-                    b'G' => place(&mut state.goal, "more than one goal")?,
+                    b'D' => place(&mut state.board.door, "more than one door")?,
+                    b'K' => place(&mut state.board.key, "more than one key")?,
+                    b'G' => place(&mut state.board.goal, "more than one goal")?,
                     _ => {
                         return Err(parse_err(
                             line_no,
@@ -153,7 +153,7 @@ impl State {
         if agents == 0 {
             return Err(parse_err(0, 0, "no agent (@ or &) on the map"));
         }
-        if state.holding_key && state.key != NONE {
+        if state.holding_key && state.board.key != NONE {
             return Err(parse_err(
                 0,
                 0,

@@ -1,10 +1,11 @@
 //! Seeded layout generation: the wall, the door and the start positions of Tasks 1–3.
 //!
-//! Integer arithmetic only, every draw through [`Pcg32::below`], so a seed gives the same
-//! layout on every target. Rooms are open rectangles, so the shortest solution of a drawn
+//! Integer arithmetic only, every draw an exactly uniform bounded integer from [`Pcg32`], so
+//! a seed gives the same layout on every target. Resets are frequent (random actions stop an
+//! episode after six steps on average), so the draws avoid integer division. Rooms are open rectangles, so the shortest solution of a drawn
 //! layout is a sum of Manhattan distances; a layout whose solution does not fit the step
 //! limit is drawn again.
-use super::{Config, NONE, State, Task};
+use super::{Config, MAX_CELLS, MAX_SIZE, MIN_SIZE, State, Task};
 use crate::rng::Pcg32;
 
 /// The PCG32 stream [`State::generate`] draws a seed's layout from (`"maze"` in ASCII).
@@ -19,27 +20,76 @@ const fn dist(a: u8, b: u8) -> u16 {
     a.abs_diff(b) as u16
 }
 
-/// Draws a cell of the rectangle `x0..x0 + cols` × `0..height` other than `skip` (a cell
-/// index of the same map, or [`NONE`]), uniformly. `skip`, if given, must lie in the
-/// rectangle; a rectangle of one cell with that cell skipped cannot happen here (rooms have
-/// at least 5 cells).
-fn draw_cell(rng: &mut Pcg32, x0: u8, cols: u8, height: u8, skip: u8) -> (u8, u8) {
-    let n = u32::from(cols) * u32::from(height);
-    // Room-local index: column-major like the map, so local order is map order.
-    let skip_local = if skip == NONE {
-        u32::MAX
-    } else {
-        u32::from(skip) - u32::from(x0) * u32::from(height)
-    };
-    let mut r = rng.below(if skip == NONE { n } else { n - 1 });
-    if r >= skip_local {
+/// A uniform integer in `0..bound` (`bound ≥ 1`): Lemire's nearly divisionless method
+/// ("Fast random integer generation in an interval", 2019). Same distribution as
+/// [`Pcg32::below`] (exactly uniform), but the division that finds the rejection threshold
+/// runs only in the rare case it is needed; a reset does about six draws, and a division is
+/// slower than the whole rest of a draw.
+#[inline]
+fn below(rng: &mut Pcg32, bound: u32) -> u32 {
+    let mut m = u64::from(rng.next_u32()) * u64::from(bound);
+    if (m as u32) < bound {
+        let threshold = bound.wrapping_neg() % bound;
+        while (m as u32) < threshold {
+            m = u64::from(rng.next_u32()) * u64::from(bound);
+        }
+    }
+    (m >> 32) as u32
+}
+
+/// `⌊2¹⁶ / h⌋ + 1` for every height: `(r · RECIP[h]) >> 16` is `r / h` for every cell
+/// number `r < 144` and `h ≤ 12`, since the error term `r / 2¹⁶` stays below `1 / h` (checked
+/// exhaustively at compile time below).
+const RECIP: [u32; 16] = {
+    let mut t = [0; 16];
+    let mut h = 1;
+    while h < 16 {
+        t[h] = (1 << 16) / h as u32 + 1;
+        h += 1;
+    }
+    t
+};
+
+/// `(r / h, r % h)` for a room-local cell number `r < 144`, without a division.
+#[inline]
+const fn split(r: u32, h: u8) -> (u8, u8) {
+    let x = (r * RECIP[(h & 15) as usize]) >> 16;
+    (x as u8, (r - x * h as u32) as u8)
+}
+
+// The compiler checks `split` against `/` and `%` for every cell of every allowed height.
+const _: () = {
+    let mut h = MIN_SIZE as u8;
+    while h <= MAX_SIZE as u8 {
+        let mut r = 0;
+        while r < MAX_CELLS as u32 {
+            let (x, y) = split(r, h);
+            assert!(x as u32 == r / h as u32 && y as u32 == r % h as u32);
+            r += 1;
+        }
+        h += 1;
+    }
+};
+
+/// A uniform cell of the rectangle `x0..x0 + cols` × `0..h`.
+#[inline]
+fn draw_cell(rng: &mut Pcg32, x0: u8, cols: u8, h: u8) -> (u8, u8) {
+    let x = x0 + below(rng, u32::from(cols)) as u8;
+    (x, below(rng, u32::from(h)) as u8)
+}
+
+/// A uniform cell of the rectangle `x0..x0 + cols` × `0..h` other than `(sx, sy)`, which lies
+/// in it: a draw among the other `cols·h − 1` cells, numbered column-major.
+#[inline]
+fn draw_other_cell(rng: &mut Pcg32, x0: u8, cols: u8, h: u8, (sx, sy): (u8, u8)) -> (u8, u8) {
+    let n = u32::from(cols) * u32::from(h);
+    let skip = u32::from(sx - x0) * u32::from(h) + u32::from(sy);
+    let mut r = below(rng, n - 1);
+    if r >= skip {
         r += 1;
     }
-    // r < cols·height ≤ 144, so both fit in u8.
-    (
-        x0 + (r / u32::from(height)) as u8,
-        (r % u32::from(height)) as u8,
-    )
+    let (x, y) = split(r, h);
+    (x0 + x, y)
 }
 
 impl State {
@@ -53,15 +103,14 @@ impl State {
     /// A random start state of `config`'s task, drawn from `rng`, solvable within the step
     /// limit.
     ///
-    /// Draw order of one attempt (a retry draws it all again):
-    /// - Task 1: the agent among all cells, then the goal among the others.
+    /// Every draw `below(n)` is a uniform integer in `0..n` by Lemire's method on
+    /// [`Pcg32::next_u32`]. Draw order of one attempt (a retry draws it all again):
+    /// - Task 1: the agent as `x = below(W)`, `y = below(H)`, then the goal as cell
+    ///   `below(W·H − 1)` of the others, numbered column-major (as the map is).
     /// - Tasks 2 and 3: the wall column `x_w = 1 + below(W − 2)`, the door row `below(H)`,
-    ///   the agent's side `below(2)` (0: left of the wall), the agent among the side's
-    ///   cells, the key among the side's other cells, then (Task 3) the goal among the
-    ///   other side's cells.
-    ///
-    /// Within a room, cells are numbered column-major (as the map is) and drawn with
-    /// [`Pcg32::below`].
+    ///   the agent's side `below(2)` (0: left of the wall), the agent as a column of the side
+    ///   then a row, the key as a cell of the side's others (numbered column-major), then
+    ///   (Task 3) the goal as a column of the other side then a row.
     #[must_use]
     pub fn generate_with(config: Config, rng: &mut Pcg32) -> State {
         let mut state = State::empty(config);
@@ -79,26 +128,28 @@ impl State {
     fn draw(&mut self, rng: &mut Pcg32) -> u16 {
         let config = self.config();
         *self = State::empty(config);
-        let (w, h) = (self.width, self.height);
+        let (w, h) = (self.board.width, self.board.height);
         if self.task == Task::OneRoom {
-            let (ax, ay) = draw_cell(rng, 0, w, h, NONE);
-            let agent = self.cell(ax, ay);
-            let (gx, gy) = draw_cell(rng, 0, w, h, agent);
+            let (ax, ay) = draw_cell(rng, 0, w, h);
+            let (gx, gy) = draw_other_cell(rng, 0, w, h, (ax, ay));
             self.agent_x = ax;
             self.agent_y = ay;
-            self.goal = self.cell(gx, gy);
+            self.board.goal = self.cell(gx, gy);
             return dist(ax, gx) + dist(ay, gy);
         }
         // w ≥ 5, so the wall has at least 3 possible columns and both rooms are non-empty.
-        let wall_x = 1 + rng.below(u32::from(w - 2)) as u8;
-        let door_y = rng.below(u32::from(h)) as u8;
-        let agent_left = rng.below(2) == 0;
-        for y in 0..h {
-            if y != door_y {
-                self.set_block(self.cell(wall_x, y));
-            }
-        }
-        self.door = self.cell(wall_x, door_y);
+        let wall_x = 1 + below(rng, u32::from(w - 2)) as u8;
+        let door_y = below(rng, u32::from(h)) as u8;
+        let agent_left = below(rng, 2) == 0;
+        // The wall column as one bit mask at bit `x_w·H` of the block set; it spans at most
+        // two of its 64-bit words.
+        let column = ((1u128 << h) - 1) & !(1u128 << door_y);
+        let start = u32::from(wall_x) * u32::from(h);
+        let wide = column << (start & 63);
+        let word = (start >> 6) as usize;
+        self.board.blocks[word & 3] = wide as u64;
+        self.board.blocks[(word + 1) & 3] = (wide >> 64) as u64;
+        self.board.door = self.cell(wall_x, door_y);
         let left = (0, wall_x);
         let right = (wall_x + 1, w - wall_x - 1);
         let (near, far) = if agent_left {
@@ -106,17 +157,16 @@ impl State {
         } else {
             (right, left)
         };
-        let (ax, ay) = draw_cell(rng, near.0, near.1, h, NONE);
-        let agent = self.cell(ax, ay);
-        let (kx, ky) = draw_cell(rng, near.0, near.1, h, agent);
+        let (ax, ay) = draw_cell(rng, near.0, near.1, h);
+        let (kx, ky) = draw_other_cell(rng, near.0, near.1, h, (ax, ay));
         self.agent_x = ax;
         self.agent_y = ay;
-        self.key = self.cell(kx, ky);
+        self.board.key = self.cell(kx, ky);
         // To the key, pick, to the door (the last move enters it from the near side).
         let mut length = dist(ax, kx) + dist(ay, ky) + 1 + dist(kx, wall_x) + dist(ky, door_y);
         if self.task == Task::DoorGoal {
-            let (gx, gy) = draw_cell(rng, far.0, far.1, h, NONE);
-            self.goal = self.cell(gx, gy);
+            let (gx, gy) = draw_cell(rng, far.0, far.1, h);
+            self.board.goal = self.cell(gx, gy);
             length += dist(wall_x, gx) + dist(door_y, gy);
         }
         length
@@ -127,25 +177,25 @@ impl State {
     /// agent's side, the goal next to the door on the other side. Keeps the wall and the
     /// door.
     fn compact(&mut self) {
-        let h = self.height;
+        let h = self.board.height;
         // A vertical neighbour of row y: y + 1, or y − 1 at the top (h ≥ 5).
         let beside = |y: u8| if y + 1 < h { y + 1 } else { y - 1 };
         if self.task == Task::OneRoom {
-            self.goal = self.cell(self.agent_x, beside(self.agent_y));
+            self.board.goal = self.cell(self.agent_x, beside(self.agent_y));
             return;
         }
-        let (wall_x, door_y) = self.xy(self.door);
+        let (wall_x, door_y) = self.xy(self.board.door);
         let agent_left = self.agent_x < wall_x;
         let (near_x, far_x) = if agent_left {
             (wall_x - 1, wall_x + 1)
         } else {
             (wall_x + 1, wall_x - 1)
         };
-        self.key = self.cell(near_x, door_y);
+        self.board.key = self.cell(near_x, door_y);
         self.agent_x = near_x;
         self.agent_y = beside(door_y);
         if self.task == Task::DoorGoal {
-            self.goal = self.cell(far_x, door_y);
+            self.board.goal = self.cell(far_x, door_y);
         }
     }
 }

@@ -5,7 +5,7 @@
 //! `cell = x·H + y`, so the observation index of channel `c` is `cell·7 + c` (x-major).
 //!
 //! - [`Config`]: size, task and step limit, validated once.
-//! - [`State`]: the whole episode state, a 48-byte `Copy` value. Snapshot and restore (the
+//! - [`State`]: the whole episode state, a 56-byte `Copy` value. Snapshot and restore (the
 //!   relay and the monitor's reset) are plain copies; [`State::matches`] is the self-play
 //!   distance `D(s, s*) ≤ ε` with `ε = 0`, i.e. equal observations.
 //! - [`State::step`]: the rules. [`State::generate`]: seeded layouts.
@@ -32,9 +32,9 @@
 //!   are open rectangles at least one column wide, so the key is always reachable and the
 //!   door is always reachable from the key.
 //! - **How positions are drawn** (see [`State::generate_with`] for the exact order): integers
-//!   only, through [`crate::rng::Pcg32::below`]; the second object of a room is drawn among the room's
-//!   cells minus the first, so objects are distinct without rejection. A layout whose
-//!   shortest solution exceeds the step limit is drawn again (up to [`LAYOUT_ATTEMPTS`]
+//!   only, exactly uniform draws from [`crate::rng::Pcg32`]; the second object of a room is
+//!   drawn among the room's cells minus the first, so objects are distinct without
+//!   rejection. A layout whose shortest solution exceeds the step limit is drawn again (up to [`LAYOUT_ATTEMPTS`]
 //!   times); if every attempt fails, which only a step limit far below the default can
 //!   cause, the last wall is kept and the objects are put next to each other and the door,
 //!   which is solvable in the task's minimum number of steps ([`Task::min_steps`]), and
@@ -317,27 +317,50 @@ pub struct Transition {
     pub completed: bool,
 }
 
-/// The whole state of an episode: layout, positions, key and door, step counter.
+/// Everything in the observation but the agent: the map and the objects on it.
 ///
-/// A small `Copy` value, so a snapshot is `let snap = state;` and a restore `state = snap;`.
-/// `PartialEq` compares everything, the step counter included; [`State::matches`] compares
-/// what the agent observes.
+/// Kept together, in a fixed layout, because [`ActiveIndices`] caches the observation's
+/// indices for one `Board` and compares it on every step; with `repr(C)` and the bytes
+/// adjacent, that comparison compiles to a few wide loads.
+#[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct State {
+struct Board {
     /// Bit `cell` of the 256-bit set is a block. Four words, so that `cell >> 6` of a `u8`
     /// cell indexes it without a bounds check.
     blocks: [u64; 4],
     width: u8,
     height: u8,
+    /// The closed door's cell, or [`NONE`] (no door, or opened).
+    door: u8,
+    /// The goal's cell, or [`NONE`] (Task 2).
+    goal: u8,
+    /// The key's cell while it lies on the map, else [`NONE`].
+    key: u8,
+}
+
+impl Board {
+    /// No board: width 0, so it equals no real one (an empty cache).
+    const NONE: Board = Board {
+        blocks: [0; 4],
+        width: 0,
+        height: 0,
+        door: NONE,
+        goal: NONE,
+        key: NONE,
+    };
+}
+
+/// The whole state of an episode: layout, positions, key and door, step counter.
+///
+/// A small `Copy` value (56 bytes), so a snapshot is `let snap = state;` and a restore
+/// `state = snap;`. `PartialEq` compares everything, the step counter included;
+/// [`State::matches`] compares what the agent observes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct State {
+    board: Board,
     task: Task,
     agent_x: u8,
     agent_y: u8,
-    /// The key's cell while it lies on the map, else [`NONE`].
-    key: u8,
-    /// The goal's cell, or [`NONE`] (Task 2).
-    goal: u8,
-    /// The closed door's cell, or [`NONE`] (no door, or opened).
-    door: u8,
     holding_key: bool,
     done: bool,
     steps: u16,
@@ -349,15 +372,17 @@ impl State {
     /// Generation and parsing start from it.
     const fn empty(config: Config) -> State {
         State {
-            blocks: [0; 4],
-            width: config.width,
-            height: config.height,
+            board: Board {
+                blocks: [0; 4],
+                width: config.width,
+                height: config.height,
+                door: NONE,
+                goal: NONE,
+                key: NONE,
+            },
             task: config.task,
             agent_x: 0,
             agent_y: 0,
-            key: NONE,
-            goal: NONE,
-            door: NONE,
             holding_key: false,
             done: false,
             steps: 0,
@@ -368,22 +393,22 @@ impl State {
     /// The cell index `x·H + y` of `(x, y)`.
     #[inline]
     const fn cell(&self, x: u8, y: u8) -> u8 {
-        x * self.height + y
+        x * self.board.height + y
     }
 
     /// `(x, y)` of a cell index.
     #[inline]
     const fn xy(&self, cell: u8) -> (u8, u8) {
-        (cell / self.height, cell % self.height)
+        (cell / self.board.height, cell % self.board.height)
     }
 
     #[inline]
     const fn is_block_cell(&self, cell: u8) -> bool {
-        (self.blocks[(cell >> 6) as usize] >> (cell & 63)) & 1 == 1
+        (self.board.blocks[(cell >> 6) as usize] >> (cell & 63)) & 1 == 1
     }
 
     const fn set_block(&mut self, cell: u8) {
-        self.blocks[(cell >> 6) as usize] |= 1 << (cell & 63);
+        self.board.blocks[(cell >> 6) as usize] |= 1 << (cell & 63);
     }
 
     const fn opt_xy(&self, cell: u8) -> Option<(usize, usize)> {
@@ -399,8 +424,8 @@ impl State {
     #[must_use]
     pub const fn config(&self) -> Config {
         Config {
-            width: self.width,
-            height: self.height,
+            width: self.board.width,
+            height: self.board.height,
             task: self.task,
             step_limit: self.step_limit,
         }
@@ -409,13 +434,13 @@ impl State {
     /// Width W.
     #[must_use]
     pub const fn width(&self) -> usize {
-        self.width as usize
+        self.board.width as usize
     }
 
     /// Height H.
     #[must_use]
     pub const fn height(&self) -> usize {
-        self.height as usize
+        self.board.height as usize
     }
 
     /// The task.
@@ -439,19 +464,19 @@ impl State {
     /// The key's `(x, y)` while it lies on the map.
     #[must_use]
     pub const fn key(&self) -> Option<(usize, usize)> {
-        self.opt_xy(self.key)
+        self.opt_xy(self.board.key)
     }
 
     /// The goal's `(x, y)`, if the map has one.
     #[must_use]
     pub const fn goal(&self) -> Option<(usize, usize)> {
-        self.opt_xy(self.goal)
+        self.opt_xy(self.board.goal)
     }
 
     /// The door's `(x, y)` while it is closed.
     #[must_use]
     pub const fn closed_door(&self) -> Option<(usize, usize)> {
-        self.opt_xy(self.door)
+        self.opt_xy(self.board.door)
     }
 
     /// The agent holds the key.
@@ -504,15 +529,10 @@ impl State {
     /// building either vector. The step counter is not observed and not compared.
     #[must_use]
     pub fn matches(&self, other: &State) -> bool {
-        self.width == other.width
-            && self.height == other.height
+        self.board == other.board
             && self.agent_x == other.agent_x
             && self.agent_y == other.agent_y
             && self.holding_key == other.holding_key
-            && self.key == other.key
-            && self.goal == other.goal
-            && self.door == other.door
-            && self.blocks == other.blocks
     }
 
     /// Applies one action (see the module doc for the rules).
@@ -523,13 +543,13 @@ impl State {
         }
         let (x, y) = (self.agent_x, self.agent_y);
         let completed = match action {
-            Action::Up if y + 1 < self.height => self.enter(x, y + 1),
+            Action::Up if y + 1 < self.board.height => self.enter(x, y + 1),
             Action::Down if y > 0 => self.enter(x, y - 1),
             Action::Left if x > 0 => self.enter(x - 1, y),
-            Action::Right if x + 1 < self.width => self.enter(x + 1, y),
+            Action::Right if x + 1 < self.board.width => self.enter(x + 1, y),
             Action::Pick => {
-                if self.key == self.cell(x, y) {
-                    self.key = NONE;
+                if self.board.key == self.cell(x, y) {
+                    self.board.key = NONE;
                     self.holding_key = true;
                 }
                 false
@@ -555,18 +575,18 @@ impl State {
             return false;
         }
         let mut opened = false;
-        if cell == self.door {
+        if cell == self.board.door {
             if !self.holding_key {
                 return false;
             }
-            self.door = NONE;
+            self.board.door = NONE;
             opened = true;
         }
         self.agent_x = x;
         self.agent_y = y;
         match self.task {
             Task::OpenDoor => opened,
-            Task::OneRoom | Task::DoorGoal => cell == self.goal,
+            Task::OneRoom | Task::DoorGoal => cell == self.board.goal,
         }
     }
 
