@@ -135,15 +135,15 @@ pub mod kernels {
     #[inline]
     pub fn dot(a: &[f32], b: &[f32]) -> f32 {
         let mut acc = [0.0f32; 8];
-        let mut ca = a.chunks_exact(8);
-        let mut cb = b.chunks_exact(8);
-        for (x, y) in (&mut ca).zip(&mut cb) {
+        let (ca, ra) = a.as_chunks::<8>();
+        let (cb, rb) = b.as_chunks::<8>();
+        for (x, y) in ca.iter().zip(cb) {
             for k in 0..8 {
                 acc[k] += x[k] * y[k];
             }
         }
         let mut tail = 0.0f32;
-        for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        for (x, y) in ra.iter().zip(rb) {
             tail += x * y;
         }
         ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7])) + tail

@@ -302,19 +302,7 @@ pub fn update<M: PpoModel>(
                 .par_iter_mut()
                 .zip(mb.par_chunks(CHUNK).zip(mb_targets.par_chunks(CHUNK)))
                 .map(|(grad, (idx, tg))| {
-                    grad.zero();
-                    let mut stats = LossStats::default();
-                    for (&i, t) in idx.iter().zip(tg) {
-                        model_ref.sample_grad(
-                            &inputs[i as usize],
-                            t,
-                            &coefs,
-                            scale,
-                            grad,
-                            &mut stats,
-                        )?;
-                    }
-                    Ok(stats)
+                    chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad)
                 })
                 .collect();
             let used = mb.len().div_ceil(CHUNK);
@@ -373,6 +361,24 @@ pub fn update<M: PpoModel>(
         });
     }
     Ok(out)
+}
+
+/// The gradient of one chunk of samples, accumulated in sample order into `grad`.
+fn chunk_grad<M: PpoModel>(
+    model: &M,
+    inputs: &[M::Input],
+    idx: &[u32],
+    targets: &[Target],
+    coefs: &LossCoefs,
+    scale: f32,
+    grad: &mut M,
+) -> Result<LossStats, hgr_core::Error> {
+    grad.zero();
+    let mut stats = LossStats::default();
+    for (&i, t) in idx.iter().zip(targets) {
+        model.sample_grad(&inputs[i as usize], t, coefs, scale, grad, &mut stats)?;
+    }
+    Ok(stats)
 }
 
 fn non_finite_quantity(s: &LossStats) -> &'static str {
