@@ -1,8 +1,9 @@
 //! Seeded layout generation: the wall, the door and the start positions of Tasks 1–3.
 //!
-//! Integer arithmetic only, every draw an exactly uniform bounded integer from [`Pcg32`], so
-//! a seed gives the same layout on every target. Resets are frequent (random actions stop an
-//! episode after six steps on average), so the draws avoid integer division. Rooms are open rectangles, so the shortest solution of a drawn
+//! Integer arithmetic only, every draw through [`Pcg32::below`], so a seed gives the same
+//! layout on every target. Resets are frequent (random actions stop an episode after six
+//! steps on average), so a room cell becomes `(x, y)` by a reciprocal multiply rather than
+//! a division, and the wall is written as one bit mask. Rooms are open rectangles, so the shortest solution of a drawn
 //! layout is a sum of Manhattan distances; a layout whose solution does not fit the step
 //! limit is drawn again.
 use super::{Config, MAX_CELLS, MAX_SIZE, MIN_SIZE, State, Task};
@@ -18,23 +19,6 @@ pub const LAYOUT_ATTEMPTS: u32 = 64;
 /// `|a − b|` of two coordinates.
 const fn dist(a: u8, b: u8) -> u16 {
     a.abs_diff(b) as u16
-}
-
-/// A uniform integer in `0..bound` (`bound ≥ 1`): Lemire's nearly divisionless method
-/// ("Fast random integer generation in an interval", 2019). Same distribution as
-/// [`Pcg32::below`] (exactly uniform), but the division that finds the rejection threshold
-/// runs only in the rare case it is needed; a reset does about six draws, and a division is
-/// slower than the whole rest of a draw.
-#[inline]
-fn below(rng: &mut Pcg32, bound: u32) -> u32 {
-    let mut m = u64::from(rng.next_u32()) * u64::from(bound);
-    if (m as u32) < bound {
-        let threshold = bound.wrapping_neg() % bound;
-        while (m as u32) < threshold {
-            m = u64::from(rng.next_u32()) * u64::from(bound);
-        }
-    }
-    (m >> 32) as u32
 }
 
 /// `⌊2¹⁶ / h⌋ + 1` for every height: `(r · RECIP[h]) >> 16` is `r / h` for every cell
@@ -71,11 +55,12 @@ const _: () = {
     }
 };
 
-/// A uniform cell of the rectangle `x0..x0 + cols` × `0..h`.
+/// A uniform cell of the rectangle `x0..x0 + cols` × `0..h`: one draw among its cells,
+/// numbered column-major.
 #[inline]
 fn draw_cell(rng: &mut Pcg32, x0: u8, cols: u8, h: u8) -> (u8, u8) {
-    let x = x0 + below(rng, u32::from(cols)) as u8;
-    (x, below(rng, u32::from(h)) as u8)
+    let (x, y) = split(rng.below(u32::from(cols) * u32::from(h)), h);
+    (x0 + x, y)
 }
 
 /// A uniform cell of the rectangle `x0..x0 + cols` × `0..h` other than `(sx, sy)`, which lies
@@ -84,7 +69,7 @@ fn draw_cell(rng: &mut Pcg32, x0: u8, cols: u8, h: u8) -> (u8, u8) {
 fn draw_other_cell(rng: &mut Pcg32, x0: u8, cols: u8, h: u8, (sx, sy): (u8, u8)) -> (u8, u8) {
     let n = u32::from(cols) * u32::from(h);
     let skip = u32::from(sx - x0) * u32::from(h) + u32::from(sy);
-    let mut r = below(rng, n - 1);
+    let mut r = rng.below(n - 1);
     if r >= skip {
         r += 1;
     }
@@ -103,14 +88,17 @@ impl State {
     /// A random start state of `config`'s task, drawn from `rng`, solvable within the step
     /// limit.
     ///
-    /// Every draw `below(n)` is a uniform integer in `0..n` by Lemire's method on
-    /// [`Pcg32::next_u32`]. Draw order of one attempt (a retry draws it all again):
-    /// - Task 1: the agent as `x = below(W)`, `y = below(H)`, then the goal as cell
-    ///   `below(W·H − 1)` of the others, numbered column-major (as the map is).
+    /// Every draw is [`Pcg32::below`]; a cell of a room is one draw among the room's cells,
+    /// numbered column-major (as the map is), and the second object of a room one draw among
+    /// the other cells. Draw order of one attempt (a retry draws it all again):
+    /// - Task 1: the agent among all cells, then the goal among the others.
     /// - Tasks 2 and 3: the wall column `x_w = 1 + below(W − 2)`, the door row `below(H)`,
-    ///   the agent's side `below(2)` (0: left of the wall), the agent as a column of the side
-    ///   then a row, the key as a cell of the side's others (numbered column-major), then
-    ///   (Task 3) the goal as a column of the other side then a row.
+    ///   the agent's side `below(2)` (0: left of the wall), the agent among the side's
+    ///   cells, the key among the side's other cells, then (Task 3) the goal among the
+    ///   other side's cells.
+    ///
+    /// This order is a compatibility contract: golden fixtures elsewhere in the workspace
+    /// record rollouts on these layouts.
     #[must_use]
     pub fn generate_with(config: Config, rng: &mut Pcg32) -> State {
         let mut state = State::empty(config);
@@ -138,9 +126,9 @@ impl State {
             return dist(ax, gx) + dist(ay, gy);
         }
         // w ≥ 5, so the wall has at least 3 possible columns and both rooms are non-empty.
-        let wall_x = 1 + below(rng, u32::from(w - 2)) as u8;
-        let door_y = below(rng, u32::from(h)) as u8;
-        let agent_left = below(rng, 2) == 0;
+        let wall_x = 1 + rng.below(u32::from(w - 2)) as u8;
+        let door_y = rng.below(u32::from(h)) as u8;
+        let agent_left = rng.below(2) == 0;
         // The wall column as one bit mask at bit `x_w·H` of the block set; it spans at most
         // two of its 64-bit words.
         let column = ((1u128 << h) - 1) & !(1u128 << door_y);

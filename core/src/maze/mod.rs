@@ -32,7 +32,7 @@
 //!   are open rectangles at least one column wide, so the key is always reachable and the
 //!   door is always reachable from the key.
 //! - **How positions are drawn** (see [`State::generate_with`] for the exact order): integers
-//!   only, exactly uniform draws from [`crate::rng::Pcg32`]; the second object of a room is
+//!   only, through [`crate::rng::Pcg32::below`]; the second object of a room is
 //!   drawn among the room's cells minus the first, so objects are distinct without
 //!   rejection. A layout whose shortest solution exceeds the step limit is drawn again (up to [`LAYOUT_ATTEMPTS`]
 //!   times); if every attempt fails, which only a step limit far below the default can
