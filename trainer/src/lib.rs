@@ -6,9 +6,12 @@
 //! - [`ppo`]: GAE and the deterministic, parallel PPO update.
 //! - [`maze_nets`]: the networks as trained on MazeBase (sparse inputs).
 //! - [`flat`]: flat PPO on MazeBase, the no-hierarchy reference.
+//! - [`game`]: the monitor–student game of pretraining (Algorithm 1) as bookkeeping.
 //! - [`init`]: seeded weight initialisation.
 //! - [`metrics`]: fixed metric names and the CSV log.
+pub mod export;
 pub mod flat;
+pub mod game;
 pub mod grad;
 pub mod init;
 pub mod loss;

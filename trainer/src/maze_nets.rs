@@ -6,7 +6,9 @@
 //! zero, so one compiled network type serves every size.
 use hgr_core::heads::HeadLayout;
 use hgr_core::maze::{self, ActiveIndices};
-use hgr_core::policy::{Monitor, MonitorActs, Obs};
+use hgr_core::policy::{
+    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+};
 use hgr_core::rng::Pcg32;
 
 use crate::grad::{self, Tensors};
@@ -136,4 +138,202 @@ pub fn same_bits<T: Tensors>(a: &T, b: &T) -> bool {
         .iter()
         .zip(b.tensors())
         .all(|(x, y)| x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()))
+}
+
+/// Goal-code size K (paper's HSP setting: 8).
+pub const CODE: usize = 8;
+
+/// φ on MazeBase observations.
+pub type MazePhi = Phi<OBS_CAP, HIDDEN, CODE>;
+/// The student π_S(s | g) on MazeBase.
+pub type MazeStudent = Student<OBS_CAP, HIDDEN, CODE, { maze::N_ACTIONS }>;
+/// The teacher π_T on MazeBase (it sees the full observation).
+pub type MazeTeacher = Teacher<OBS_CAP, HIDDEN, CODE>;
+
+/// The student with its state embedding: in pretraining g = φ(s*) (target-only form on
+/// MazeBase), so the student's loss trains φ too.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudentModel {
+    /// φ.
+    pub phi: Box<MazePhi>,
+    /// π_S.
+    pub student: Box<MazeStudent>,
+}
+
+impl Tensors for StudentModel {
+    fn tensors(&self) -> Vec<&[f32]> {
+        let mut v = self.phi.tensors();
+        v.extend(self.student.tensors());
+        v
+    }
+    fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        let mut v = self.phi.tensors_mut();
+        v.extend(self.student.tensors_mut());
+        v
+    }
+}
+
+impl StudentModel {
+    /// A freshly initialised student and φ.
+    pub fn new(rng: &mut Pcg32) -> Self {
+        let mut phi = Box::new(MazePhi::ZERO);
+        init::uniform(&mut phi.l1, TYPICAL_ACTIVE, 1.0, rng);
+        init::uniform(&mut phi.l2, HIDDEN, 1.0, rng);
+        let mut student = Box::new(MazeStudent::ZERO);
+        init::uniform(&mut student.w1, TYPICAL_ACTIVE, 1.0, rng);
+        init::uniform(&mut student.w2, HIDDEN, 1.0, rng);
+        init::uniform(&mut student.wg, CODE, 1.0, rng);
+        init::uniform(&mut student.pi, HIDDEN, 0.01, rng);
+        init::uniform(&mut student.v, HIDDEN, 1.0, rng);
+        StudentModel { phi, student }
+    }
+
+    /// The code of a goal.
+    pub fn code(&self, goal: &Goal) -> Result<[f32; CODE], hgr_core::Error> {
+        match goal {
+            Goal::Target(t) => self.phi.embed(Obs::Sparse(t.as_slice())),
+            Goal::Code(c) => Ok(*c),
+        }
+    }
+}
+
+/// What the student is conditioned on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Goal {
+    /// A target state, encoded by φ (pretraining; gradients reach φ).
+    Target(SparseObs),
+    /// A code proposed by the teacher (fine-tuning; φ is not involved).
+    Code([f32; CODE]),
+}
+
+/// One student sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StudentInput {
+    /// State.
+    pub obs: SparseObs,
+    /// Goal.
+    pub goal: Goal,
+    /// Action taken (or imitated).
+    pub action: u8,
+}
+
+impl PpoModel for StudentModel {
+    type Input = StudentInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(StudentModel {
+            phi: Box::new(MazePhi::ZERO),
+            student: Box::new(MazeStudent::ZERO),
+        })
+    }
+
+    fn sample_grad(
+        &self,
+        input: &StudentInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let mut phi_acts = PhiActs::ZERO;
+        let g = match &input.goal {
+            Goal::Target(t) => {
+                self.phi.forward(Obs::Sparse(t.as_slice()), &mut phi_acts)?;
+                phi_acts.code
+            }
+            Goal::Code(c) => *c,
+        };
+        let obs = Obs::Sparse(input.obs.as_slice());
+        let mut acts = StudentActs::ZERO;
+        self.student.forward(obs, &g, &mut acts)?;
+        let mut d_logits = [0.0f32; maze::N_ACTIONS];
+        let d_value = loss::categorical(
+            &acts.logits,
+            action_layout(),
+            &[input.action],
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_logits,
+            stats,
+        );
+        let dg = grad::student_backward(
+            &self.student,
+            obs,
+            &g,
+            &acts,
+            &d_logits,
+            d_value,
+            &mut grad.student,
+        );
+        if let Goal::Target(t) = &input.goal {
+            grad::phi_backward(
+                &self.phi,
+                Obs::Sparse(t.as_slice()),
+                &phi_acts,
+                &dg,
+                &mut grad.phi,
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A freshly initialised teacher (log-std 0).
+pub fn new_teacher(rng: &mut Pcg32) -> Box<MazeTeacher> {
+    let mut t = Box::new(MazeTeacher::ZERO);
+    init::uniform(&mut t.l1, TYPICAL_ACTIVE, 2f32.sqrt(), rng);
+    init::uniform(&mut t.l2, HIDDEN, 2f32.sqrt(), rng);
+    init::uniform(&mut t.mean, HIDDEN, 0.01, rng);
+    init::uniform(&mut t.v, HIDDEN, 1.0, rng);
+    t
+}
+
+/// One teacher sample: state and the raw (unmapped) Gaussian action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TeacherInput {
+    /// State.
+    pub obs: SparseObs,
+    /// Raw action `a` (the code is `clip(0.3·a, −1, 1)·5`).
+    pub action: [f32; CODE],
+}
+
+impl PpoModel for MazeTeacher {
+    type Input = TeacherInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(MazeTeacher::ZERO)
+    }
+
+    fn sample_grad(
+        &self,
+        input: &TeacherInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let obs = Obs::Sparse(input.obs.as_slice());
+        let mut acts = TeacherActs::ZERO;
+        self.forward(obs, &mut acts)?;
+        let mut d_mean = [0.0f32; CODE];
+        let mut d_log_std = [0.0f32; CODE];
+        let d_value = loss::gaussian(
+            &acts.mean,
+            &self.log_std,
+            &input.action,
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_mean,
+            &mut d_log_std,
+            stats,
+        );
+        grad::teacher_backward(self, obs, &acts, &d_mean, &d_log_std, d_value, grad);
+        Ok(())
+    }
 }

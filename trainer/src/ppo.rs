@@ -237,6 +237,31 @@ pub fn gae(
     }
 }
 
+/// GAE with a discount of its own for every transition: `discounts[t]` multiplies the value
+/// after step `t` (and the trace), and 0 ends an episode there. [`gae`] is the case of a
+/// constant γ with 0 at episode ends; the monitor's return uses γ within a round and the
+/// round discount (0.7) across rounds.
+pub fn gae_discounted(
+    rewards: &[f32],
+    values: &[f32],
+    discounts: &[f32],
+    bootstrap: f32,
+    lambda: f32,
+    advantages: &mut [f32],
+    returns: &mut [f32],
+) {
+    let n = rewards.len();
+    let mut last = 0.0f32;
+    for t in (0..n).rev() {
+        let next_value = if t + 1 < n { values[t + 1] } else { bootstrap };
+        let d = discounts[t];
+        let delta = rewards[t] + d * next_value - values[t];
+        last = delta + d * lambda * last;
+        advantages[t] = last;
+        returns[t] = last + values[t];
+    }
+}
+
 /// Fisher–Yates shuffle of `0..n` with the run's PRNG.
 pub fn permutation(n: usize, rng: &mut Pcg32) -> Vec<u32> {
     let mut idx: Vec<u32> = (0..n as u32).collect();

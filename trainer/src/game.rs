@@ -1,0 +1,407 @@
+//! The monitor–student game of HGR's pretraining (Algorithm 1) on MazeBase, as bookkeeping
+//! separate from the policies: a [`Players`] value chooses the actions (the networks while
+//! training, a script in tests), [`GameRunner`] plays the rounds and records every decision
+//! with its reward.
+//!
+//! One game has K rounds. In a round the monitor acts from the round's start state for up to
+//! T_M moves, or until it chooses STOP (MazeBase's `stop` action); its final state is the
+//! target s*. The state goes back to the round's start and the student acts for up to T_S
+//! steps on g = E(s*, s); it succeeds as soon as its state matches s* exactly (ε = 0).
+//! R_S = 1 on success, else 0, and R_M = 1 − R_S.
+//!
+//! Decisions the paper leaves open, as built here:
+//! - **Auxiliary penalty** (eq. 4): the count of consecutive failures persists across rounds
+//!   and games; a success resets it, and when it reaches n the monitor gets R_M − r and the
+//!   count restarts. (Algorithm 1 resets the count inside its round loop, which would never
+//!   let it reach n > 1; the text's "continuously proposes n tasks" is what is built.)
+//! - **State relay** (eq. 5): after a success the next round starts from the student's final
+//!   state; after a failure, or after K consecutive successes, from a fresh random state. A
+//!   new game always starts fresh. With the relay off every round starts fresh (HSP).
+//! - External reward and the episode's end are ignored: a move that completes the task, and
+//!   the step limit, do not stop the game ([`State::restart`] after every move).
+//! - `stop` is a decision without a move: for the monitor it is STOP; for the student it ends
+//!   its turn. The student's success is checked after each of its decisions, so it must act
+//!   (e.g. `stop`) even when the target is its start state.
+//! - The monitor's return crosses rounds with discount 0.7 (the paper's "discount ratio of
+//!   0.7 between rounds"): its last decision of round k has reward R'_M(k) and discount 0.7
+//!   to its first decision of round k + 1; the last round ends its episode. Each student turn
+//!   is an episode of its own.
+//! - Imitation (α1): every monitor move (not STOP) of a round is also a student sample, on
+//!   the monitor's state with the round's target, trained toward the monitor's action.
+use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::rng::Pcg32;
+
+use crate::maze_nets::SparseObs;
+
+/// The game's settings (MazeBase defaults from the paper).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GameConfig {
+    /// Rounds per game, K (paper: 4).
+    pub rounds: usize,
+    /// Most monitor moves per round, T_M (paper: 5).
+    pub t_monitor: usize,
+    /// Most student steps per round, T_S (paper: 7).
+    pub t_student: usize,
+    /// State relay on (eq. 5).
+    pub relay: bool,
+    /// Auxiliary penalty on (eq. 4).
+    pub auxiliary_penalty: bool,
+    /// Consecutive failures that trigger the penalty, n (paper: 4).
+    pub penalty_after: u32,
+    /// The penalty r (> 1; paper: 2).
+    pub penalty: f32,
+    /// Discount of the monitor's return between rounds (paper: 0.7).
+    pub round_discount: f32,
+}
+
+impl Default for GameConfig {
+    fn default() -> Self {
+        GameConfig {
+            rounds: 4,
+            t_monitor: 5,
+            t_student: 7,
+            relay: true,
+            auxiliary_penalty: true,
+            penalty_after: 4,
+            penalty: 2.0,
+            round_discount: 0.7,
+        }
+    }
+}
+
+impl GameConfig {
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.rounds == 0 {
+            return Err("rounds (K) must be at least 1".into());
+        }
+        if self.t_monitor == 0 || self.t_monitor > 64 {
+            return Err(format!(
+                "t_monitor must be in 1..=64, got {}",
+                self.t_monitor
+            ));
+        }
+        if self.t_student == 0 || self.t_student > 64 {
+            return Err(format!(
+                "t_student must be in 1..=64, got {}",
+                self.t_student
+            ));
+        }
+        if self.penalty_after == 0 {
+            return Err("penalty_after (n) must be at least 1".into());
+        }
+        if !(self.penalty.is_finite() && self.penalty > 1.0) {
+            return Err(format!(
+                "penalty (r) must be greater than 1 so the penalised reward is negative, got {}",
+                self.penalty
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.round_discount) {
+            return Err(format!(
+                "round_discount must be in [0, 1], got {}",
+                self.round_discount
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What a player's policy returned for one decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Action index (MazeBase order; `stop` = 5).
+    pub action: u8,
+    /// `log π(action)` under the behaviour policy.
+    pub logp: f32,
+    /// Value estimate of the state.
+    pub value: f32,
+}
+
+/// The two players' policies.
+pub trait Players {
+    /// The monitor's decision on `obs` after using the fraction `time` of its moves.
+    fn monitor(&mut self, obs: &[u16], time: f32) -> Result<Decision, String>;
+    /// The student's decision on `obs` toward the target observation `target`.
+    fn student(&mut self, obs: &[u16], target: &[u16]) -> Result<Decision, String>;
+}
+
+/// One monitor decision with its reward and the discount to the next one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MonitorStep {
+    /// State.
+    pub obs: SparseObs,
+    /// Fraction of T_M used before deciding.
+    pub time: f32,
+    /// The decision.
+    pub decision: Decision,
+    /// Reward after the decision (R'_M on the round's last decision, else 0).
+    pub reward: f32,
+    /// Discount to the next monitor decision: γ within a round (`None`), the round discount
+    /// across rounds (`Some(0.7)`), `Some(0)` at the end of the game.
+    pub discount: Option<f32>,
+}
+
+/// One student decision with its reward.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StudentStep {
+    /// State.
+    pub obs: SparseObs,
+    /// The round's target.
+    pub target: SparseObs,
+    /// The decision.
+    pub decision: Decision,
+    /// R_S on the deciding step (1 on success), else 0.
+    pub reward: f32,
+    /// The student's turn ended with this decision.
+    pub done: bool,
+}
+
+/// An imitation sample: a monitor move on the student's inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImitationStep {
+    /// The monitor's state.
+    pub obs: SparseObs,
+    /// The round's target.
+    pub target: SparseObs,
+    /// The monitor's move.
+    pub action: u8,
+}
+
+/// What happened in one round (for tests and statistics).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoundSummary {
+    /// The round started from the previous student's final state (relay).
+    pub relayed: bool,
+    /// Monitor moves made.
+    pub monitor_moves: usize,
+    /// The student reached the target.
+    pub success: bool,
+    /// Student decisions taken.
+    pub student_steps: usize,
+    /// The monitor's reward R'_M.
+    pub monitor_reward: f32,
+    /// The auxiliary penalty fired this round.
+    pub penalised: bool,
+}
+
+/// Everything one or more games recorded.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GameRecord {
+    /// Monitor decisions, in order.
+    pub monitor: Vec<MonitorStep>,
+    /// Student decisions, in order.
+    pub student: Vec<StudentStep>,
+    /// Imitation samples.
+    pub imitation: Vec<ImitationStep>,
+    /// Rounds, in order.
+    pub rounds: Vec<RoundSummary>,
+}
+
+impl GameRecord {
+    /// Empties the record, keeping its allocations.
+    pub fn clear(&mut self) {
+        self.monitor.clear();
+        self.student.clear();
+        self.imitation.clear();
+        self.rounds.clear();
+    }
+
+    /// Environment steps: monitor and student decisions.
+    pub fn decisions(&self) -> usize {
+        self.monitor.len() + self.student.len()
+    }
+}
+
+/// Plays games in one environment, carrying the failure count and the relay across them.
+#[derive(Debug, Clone)]
+pub struct GameRunner {
+    cfg: GameConfig,
+    maze: maze::Config,
+    rng: Pcg32,
+    failures: u32,
+    obs: ActiveIndices,
+    target_obs: ActiveIndices,
+    /// Every "fresh" state is this one instead of a random layout (scripted tests).
+    fixed_start: Option<State>,
+}
+
+impl GameRunner {
+    /// A runner for `maze`, drawing fresh states from `rng`.
+    pub fn new(cfg: GameConfig, maze: maze::Config, rng: Pcg32) -> Self {
+        GameRunner {
+            cfg,
+            maze,
+            rng,
+            failures: 0,
+            obs: ActiveIndices::new(),
+            target_obs: ActiveIndices::new(),
+            fixed_start: None,
+        }
+    }
+
+    /// Makes every fresh state a copy of `state` instead of a random layout, so that a
+    /// scripted game is the same whatever the relay does.
+    pub fn with_fixed_start(mut self, state: State) -> Self {
+        self.fixed_start = Some(state);
+        self
+    }
+
+    /// The current count of consecutive student failures.
+    pub fn failures(&self) -> u32 {
+        self.failures
+    }
+
+    /// A fresh random start state.
+    pub fn fresh_state(&mut self) -> State {
+        if let Some(state) = self.fixed_start {
+            return state;
+        }
+        let seed = (u64::from(self.rng.next_u32()) << 32) | u64::from(self.rng.next_u32());
+        State::generate(self.maze, seed)
+    }
+
+    /// Plays one game from a fresh state, appending to `out`.
+    pub fn play(&mut self, players: &mut impl Players, out: &mut GameRecord) -> Result<(), String> {
+        let start = self.fresh_state();
+        self.play_from(start, players, out)
+    }
+
+    /// Plays one game whose first round starts at `start`.
+    pub fn play_from(
+        &mut self,
+        mut start: State,
+        players: &mut impl Players,
+        out: &mut GameRecord,
+    ) -> Result<(), String> {
+        let cfg = self.cfg;
+        let mut relayed = false;
+        let mut successes_in_a_row = 0usize;
+        for round in 0..cfg.rounds {
+            start.restart();
+            // Monitor's turn.
+            let mut state = start;
+            let first_monitor = out.monitor.len();
+            let mut moves = 0;
+            for t in 0..cfg.t_monitor {
+                state.observe_active(&mut self.obs);
+                let obs = sparse(&self.obs)?;
+                let time = t as f32 / cfg.t_monitor as f32;
+                let d = players.monitor(self.obs.as_slice(), time)?;
+                out.monitor.push(MonitorStep {
+                    obs,
+                    time,
+                    decision: d,
+                    reward: 0.0,
+                    discount: None,
+                });
+                let action = action(d.action)?;
+                if action == Action::Stop {
+                    break;
+                }
+                out.imitation.push(ImitationStep {
+                    obs,
+                    target: obs,
+                    action: d.action,
+                });
+                play_move(&mut state, action)?;
+                moves += 1;
+            }
+            let target = state;
+            target.observe_active(&mut self.target_obs);
+            let target_sparse = sparse(&self.target_obs)?;
+            // The imitation samples of this round learn toward the round's target.
+            let n_imitation = out.imitation.len();
+            for im in &mut out.imitation[n_imitation - moves..] {
+                im.target = target_sparse;
+            }
+
+            // Student's turn from the round's start.
+            let mut state = start;
+            let mut success = false;
+            let mut steps = 0;
+            for _ in 0..cfg.t_student {
+                state.observe_active(&mut self.obs);
+                let obs = sparse(&self.obs)?;
+                let d = players.student(self.obs.as_slice(), self.target_obs.as_slice())?;
+                let action = action(d.action)?;
+                if action != Action::Stop {
+                    play_move(&mut state, action)?;
+                }
+                steps += 1;
+                success = state.matches(&target);
+                let done = success || action == Action::Stop || steps == cfg.t_student;
+                out.student.push(StudentStep {
+                    obs,
+                    target: target_sparse,
+                    decision: d,
+                    reward: if success { 1.0 } else { 0.0 },
+                    done,
+                });
+                if done {
+                    break;
+                }
+            }
+
+            // Rewards (eq. 4).
+            let mut monitor_reward = if success { 0.0 } else { 1.0 };
+            let mut penalised = false;
+            if success {
+                self.failures = 0;
+            } else {
+                self.failures += 1;
+                if cfg.auxiliary_penalty && self.failures >= cfg.penalty_after {
+                    monitor_reward -= cfg.penalty;
+                    penalised = true;
+                    self.failures = 0;
+                }
+            }
+            let last_round = round + 1 == cfg.rounds;
+            if let Some(last) = out.monitor[first_monitor..].last_mut() {
+                last.reward = monitor_reward;
+                last.discount = Some(if last_round { 0.0 } else { cfg.round_discount });
+            }
+            out.rounds.push(RoundSummary {
+                relayed,
+                monitor_moves: moves,
+                success,
+                student_steps: steps,
+                monitor_reward,
+                penalised,
+            });
+
+            // Next round's start (eq. 5).
+            if success {
+                successes_in_a_row += 1;
+            } else {
+                successes_in_a_row = 0;
+            }
+            if cfg.relay && success && successes_in_a_row < cfg.rounds {
+                start = state;
+                relayed = true;
+            } else {
+                if successes_in_a_row >= cfg.rounds {
+                    successes_in_a_row = 0;
+                }
+                start = self.fresh_state();
+                relayed = false;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Moves the agent, ignoring the task's completion and the step limit (pretraining plays on
+/// past both).
+fn play_move(state: &mut State, action: Action) -> Result<(), String> {
+    state.step(action).map_err(|e| e.to_string())?;
+    state.restart();
+    Ok(())
+}
+
+fn action(index: u8) -> Result<Action, String> {
+    Action::try_from(index).map_err(|e| e.to_string())
+}
+
+fn sparse(obs: &ActiveIndices) -> Result<SparseObs, String> {
+    SparseObs::from_buffer(obs)
+}
