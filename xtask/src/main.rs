@@ -21,7 +21,9 @@ usage: cargo xtask <command>
 commands:
   setup   install what a fresh machine needs (rustup targets, system packages)
   ci      setup, then fmt check, clippy -D warnings, all tests, embedded builds
-  bench   run the benchmarks and write target/bench/summary.json";
+  bench   run the benchmarks and write target/bench/summary.json
+  golden  regenerate fixtures/ (random-init blobs, golden traces, harness case index)
+  cross   replay the golden traces on wasm32 (node) and thumbv7em (qemu-system-arm)";
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -29,6 +31,8 @@ fn main() -> Result<()> {
         Some("setup") => setup(),
         Some("ci") => ci(),
         Some("bench") => bench(&args[1..]),
+        Some("golden") => golden(),
+        Some("cross") => cross_targets(),
         Some("-h" | "--help" | "help") | None => {
             println!("{USAGE}");
             Ok(())
@@ -94,6 +98,7 @@ fn setup() -> Result<()> {
             run("rustup", &["target", "add", target])?;
         }
     }
+    setup_qemu()?;
     Ok(())
 }
 
@@ -127,6 +132,7 @@ fn ci() -> Result<()> {
             )?;
         }
     }
+    cross_targets()?;
     // Tests last, so that the closing lines of the log are the test runner's.
     run("cargo", &["test", "--workspace"])?;
     Ok(())
@@ -207,4 +213,87 @@ fn collect_criterion(dir: &Path, summary: &mut BTreeMap<String, f64>) -> Result<
         }
     }
     Ok(())
+}
+
+/// Installs `qemu-system-arm` (for the thumbv7em golden rollouts) unless it is present.
+fn setup_qemu() -> Result<()> {
+    let present = Command::new("qemu-system-arm")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if present {
+        eprintln!("qemu-system-arm: installed");
+        return Ok(());
+    }
+    run("apt-get", &["update"])?;
+    run("apt-get", &["install", "-y", "qemu-system-arm"])
+}
+
+/// Regenerates `fixtures/` on purpose: the golden tests of `hgr-tests` with
+/// `UPDATE_EXPECT=1` rewrite the random-init blobs from their recipes, every golden trace
+/// and `harness/common/src/cases.rs`. `fixtures/v1/` is frozen and never rewritten.
+fn golden() -> Result<()> {
+    eprintln!("$ UPDATE_EXPECT=1 cargo test -p hgr-tests --test integration golden::");
+    let status = Command::new("cargo")
+        .args([
+            "test",
+            "-p",
+            "hgr-tests",
+            "--test",
+            "integration",
+            "golden::",
+        ])
+        .env("UPDATE_EXPECT", "1")
+        .current_dir(root())
+        .status()
+        .context("could not start `cargo`")?;
+    if !status.success() {
+        bail!("regenerating the golden fixtures failed with {status}");
+    }
+    Ok(())
+}
+
+/// Runs a command in `dir`, echoing it, and fails with its exit status.
+fn run_in(dir: &Path, program: &str, args: &[&str]) -> Result<()> {
+    eprintln!("$ (cd {}) {program} {}", dir.display(), args.join(" "));
+    let status = Command::new(program)
+        .args(args)
+        .current_dir(dir)
+        .env("CARGO_TARGET_DIR", target_dir().join("harness"))
+        .status()
+        .with_context(|| format!("could not start `{program}`"))?;
+    if !status.success() {
+        bail!("`{program} {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
+}
+
+/// The golden rollouts on the embedded targets: the `harness/` workspace (excluded from
+/// the root one) built for wasm32-unknown-unknown and run under node, and built for
+/// thumbv7em-none-eabihf and run under qemu-system-arm (mps2-an386, semihosting). Each
+/// replays every `fixtures/` case against its committed trace and exits non-zero on any
+/// difference.
+fn cross_targets() -> Result<()> {
+    let harness = root().join("harness");
+    run_in(
+        &harness,
+        "cargo",
+        &[
+            "build",
+            "--release",
+            "-p",
+            "hgr-harness-wasm",
+            "--target",
+            "wasm32-unknown-unknown",
+        ],
+    )?;
+    let wasm = target_dir().join("harness/wasm32-unknown-unknown/release/hgr_harness_wasm.wasm");
+    let wasm = wasm.to_str().context("target folder is not UTF-8")?;
+    run_in(&harness, "node", &["wasm/run.mjs", wasm])?;
+    // The runner (qemu-system-arm) and the linker script come from harness/qemu/.cargo.
+    run_in(
+        &harness.join("qemu"),
+        "cargo",
+        &["run", "--release", "--target", "thumbv7em-none-eabihf"],
+    )
 }
