@@ -87,7 +87,8 @@ impl Env {
     /// A fresh layout from this environment's stream.
     fn reset(&mut self) {
         let seed = (u64::from(self.rng.next_u32()) << 32) | u64::from(self.rng.next_u32());
-        self.state = State::generate(self.state.config(), seed);
+        // Training layouts have the top bit set; evaluation seeds never do.
+        self.state = State::generate(self.state.config(), seed | crate::hgr::TRAINING_SEED_BIT);
         self.episode_reward = 0.0;
     }
 

@@ -257,7 +257,8 @@ impl GameRunner {
             return state;
         }
         let seed = (u64::from(self.rng.next_u32()) << 32) | u64::from(self.rng.next_u32());
-        State::generate(self.maze, seed)
+        // Training layouts have the top bit set; evaluation seeds never do.
+        State::generate(self.maze, seed | crate::hgr::TRAINING_SEED_BIT)
     }
 
     /// Plays one game from a fresh state, appending to `out`.

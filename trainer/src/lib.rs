@@ -6,6 +6,7 @@
 //! - [`ppo`]: GAE and the deterministic, parallel PPO update.
 //! - [`maze_nets`]: the networks as trained on MazeBase (sparse inputs).
 //! - [`flat`]: flat PPO on MazeBase, the no-hierarchy reference.
+//! - [`hgr`]: HGR on MazeBase: pretraining, fine-tuning, the switches.
 //! - [`game`]: the monitor–student game of pretraining (Algorithm 1) as bookkeeping.
 //! - [`init`]: seeded weight initialisation.
 //! - [`metrics`]: fixed metric names and the CSV log.
@@ -13,6 +14,7 @@ pub mod export;
 pub mod flat;
 pub mod game;
 pub mod grad;
+pub mod hgr;
 pub mod init;
 pub mod loss;
 pub mod maze_nets;

@@ -167,6 +167,8 @@ pub enum TrainError {
     },
     /// A forward pass rejected its input.
     Core(hgr_core::Error),
+    /// An environment or game could not go on (the message says why).
+    Game(String),
 }
 
 impl fmt::Display for TrainError {
@@ -178,6 +180,7 @@ impl fmt::Display for TrainError {
                  before applying it"
             ),
             TrainError::Core(e) => write!(f, "forward pass failed: {e}"),
+            TrainError::Game(e) => write!(f, "environment failed: {e}"),
         }
     }
 }

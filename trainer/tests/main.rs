@@ -3,5 +3,6 @@ mod flat;
 mod gae;
 mod game;
 mod gradcheck;
+mod hgr;
 mod ppo;
 mod util;

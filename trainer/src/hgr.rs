@@ -1,0 +1,843 @@
+//! HGR on MazeBase: pretraining by the monitor–student game (Algorithm 1, [`crate::game`])
+//! and fine-tuning with the teacher (Algorithm 2), with the paper's switches.
+//!
+//! - **Pretraining**: every environment plays whole games each iteration; the monitor is
+//!   trained with PPO on its decisions (entropy β = 0.01, its return crossing rounds with the
+//!   round discount), the student and φ jointly on the student's decisions plus the
+//!   imitation samples (α1 = 0.03) of the monitor's moves toward the same target.
+//! - **Fine-tuning**: every environment plays whole task episodes; the teacher proposes a
+//!   code every T_Tea steps (a Gaussian sample mapped by `clip(0.3·a, −1, 1)·5`), the student
+//!   acts on it; the teacher learns from the summed external reward of its macro-steps and
+//!   the student from the external reward of its steps.
+//! - **Switches**: relay and penalty (in [`GameConfig`]; both off is HSP), `pretrain = false`
+//!   (teacher and student from scratch), `finetune = false` (the pretrained student driven by
+//!   random codes: nothing is trained after pretraining).
+//! - **Evaluation** ([`HgrTrainer::evaluate`]): the deployed agent (teacher + student + φ)
+//!   is exported as a weight blob, loaded into `hgr-runtime` and run greedily on seeds never
+//!   used in training; that success rate is `eval/success_rate`.
+//!
+//! Whole games and whole episodes per iteration mean that between iterations no episode is
+//! in flight: the run's state is the networks, optimisers, PRNG streams and counters.
+use std::time::Instant;
+
+use hgr_core::heads;
+use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::nn::Linear;
+use hgr_core::policy::{
+    EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, code_from_action,
+};
+use hgr_core::rng::Pcg32;
+use rayon::prelude::*;
+
+use crate::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
+use crate::loss::{self, Target};
+use crate::maze_nets::{
+    self, CODE, Goal, MazeMonitor, MazeTeacher, MonitorInput, SparseObs, StudentInput,
+    StudentModel, TeacherInput,
+};
+use crate::metrics::Row;
+use crate::optim::RmsProp;
+use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
+
+/// Set in every layout seed training draws, never in an evaluation seed.
+pub const TRAINING_SEED_BIT: u64 = 1 << 63;
+
+/// Environments per parallel task (fixed, so sums do not depend on the thread count).
+const ENV_GROUP: usize = 4;
+
+/// Every setting of an HGR run on MazeBase. Defaults are the paper's where it gives them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HgrConfig {
+    /// Map and task (the task is only used by fine-tuning and evaluation).
+    pub maze: maze::Config,
+    /// Run seed: every layout, draw and shuffle derives from it.
+    pub seed: u64,
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Environment steps (monitor and student decisions in pretraining, agent steps in
+    /// fine-tuning) for the whole run.
+    pub total_steps: u64,
+    /// Of those, steps spent pretraining (ignored when `pretrain` is off).
+    pub pretrain_steps: u64,
+    /// The game (K, T_M, T_S, relay, penalty, round discount).
+    pub game: GameConfig,
+    /// Games per environment per pretraining iteration.
+    pub games_per_iteration: usize,
+    /// Imitation coefficient α1 of the student on the monitor's moves (paper: 0.03).
+    pub imitation: f32,
+    /// Pretraining stage on (off: the "without pretraining" ablation).
+    pub pretrain: bool,
+    /// Fine-tuning stage on (off: the "without fine-tuning" ablation, the pretrained student
+    /// driven by random codes).
+    pub finetune: bool,
+    /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
+    pub t_teacher: usize,
+    /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
+    pub teacher_decisions: usize,
+    /// Episodes per environment per fine-tuning iteration.
+    pub episodes_per_iteration: usize,
+    /// PPO of the monitor (entropy β = 0.01).
+    pub monitor_ppo: PpoConfig,
+    /// PPO of the student and φ.
+    pub student_ppo: PpoConfig,
+    /// PPO of the teacher.
+    pub teacher_ppo: PpoConfig,
+}
+
+impl HgrConfig {
+    /// The paper's settings for a map and task, with `total_steps` of which 40% pretrain.
+    pub fn new(maze: maze::Config, seed: u64, total_steps: u64) -> Self {
+        HgrConfig {
+            maze,
+            seed,
+            num_envs: 64,
+            total_steps,
+            pretrain_steps: total_steps / 5 * 2,
+            game: GameConfig::default(),
+            games_per_iteration: 2,
+            imitation: 0.03,
+            pretrain: true,
+            finetune: true,
+            t_teacher: 5,
+            teacher_decisions: 8,
+            episodes_per_iteration: 2,
+            monitor_ppo: PpoConfig {
+                ent_coef: 0.01,
+                ..PpoConfig::default()
+            },
+            student_ppo: PpoConfig::default(),
+            teacher_ppo: PpoConfig::default(),
+        }
+    }
+
+    /// HSP: the same code with relay and penalty off.
+    pub fn hsp(mut self) -> Self {
+        self.game.relay = false;
+        self.game.auxiliary_penalty = false;
+        self
+    }
+
+    /// The episode step limit of fine-tuning and evaluation.
+    pub fn episode_steps(&self) -> usize {
+        self.t_teacher * self.teacher_decisions
+    }
+
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.num_envs == 0 {
+            return Err("num_envs must be at least 1".into());
+        }
+        if self.games_per_iteration == 0 {
+            return Err("games_per_iteration must be at least 1".into());
+        }
+        if self.episodes_per_iteration == 0 {
+            return Err("episodes_per_iteration must be at least 1".into());
+        }
+        if self.t_teacher == 0 || self.teacher_decisions == 0 {
+            return Err("t_teacher and teacher_decisions must be at least 1".into());
+        }
+        if self.episode_steps() > usize::from(u16::MAX) {
+            return Err("t_teacher × teacher_decisions is too long an episode".into());
+        }
+        if !(self.imitation.is_finite() && self.imitation >= 0.0) {
+            return Err(format!(
+                "imitation must be non-negative and finite, got {}",
+                self.imitation
+            ));
+        }
+        if self.pretrain_steps > self.total_steps {
+            return Err(format!(
+                "pretrain_steps ({}) exceeds total_steps ({})",
+                self.pretrain_steps, self.total_steps
+            ));
+        }
+        self.game.validate()?;
+        maze::Config::with_task(self.maze.width(), self.maze.height(), self.maze.task())
+            .and_then(|c| c.with_step_limit(self.episode_steps() as u16))
+            .map_err(|e| e.to_string())?;
+        for (name, p) in [
+            ("monitor_ppo", &self.monitor_ppo),
+            ("student_ppo", &self.student_ppo),
+            ("teacher_ppo", &self.teacher_ppo),
+        ] {
+            p.validate().map_err(|e| format!("{name}: {e}"))?;
+        }
+        Ok(())
+    }
+}
+
+/// Which stage an iteration ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The monitor–student game.
+    Pretrain,
+    /// Teacher and student on the task.
+    Finetune,
+}
+
+/// Statistics of one iteration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HgrStats {
+    /// Environment steps so far.
+    pub global_step: u64,
+    /// The stage.
+    pub stage: Stage,
+    /// Student (and φ) losses.
+    pub student: UpdateStats,
+    /// Monitor losses (pretraining).
+    pub monitor: UpdateStats,
+    /// Teacher losses (fine-tuning).
+    pub teacher: UpdateStats,
+    /// Pretraining: fraction of rounds the student won. Fine-tuning: fraction of episodes
+    /// that completed the task.
+    pub success_rate: f64,
+    /// Pretraining: fraction of rounds that fired the auxiliary penalty.
+    pub penalty_rate: f64,
+    /// Pretraining: fraction of rounds that started from a relayed state.
+    pub relay_rate: f64,
+    /// Mean episode reward (fine-tuning).
+    pub episode_reward: f64,
+    /// Steps per second of this iteration, updates included.
+    pub sps: f64,
+}
+
+impl HgrStats {
+    /// The metrics row (same columns in both stages).
+    pub fn row(&self) -> Row {
+        let mut row = vec![
+            ("global_step", self.global_step as f64),
+            (
+                "stage",
+                match self.stage {
+                    Stage::Pretrain => 0.0,
+                    Stage::Finetune => 1.0,
+                },
+            ),
+        ];
+        row.extend(crate::metrics::loss_columns(&self.student));
+        let m = &self.monitor;
+        row.extend([
+            ("monitor/losses/policy", m.policy),
+            ("monitor/losses/value", m.value),
+            ("monitor/losses/entropy", m.entropy),
+        ]);
+        let t = &self.teacher;
+        row.extend([
+            ("teacher/losses/policy", t.policy),
+            ("teacher/losses/value", t.value),
+            ("teacher/losses/entropy", t.entropy),
+            ("charts/SPS", self.sps),
+            ("charts/success_rate", self.success_rate),
+            ("charts/episode_reward", self.episode_reward),
+            ("game/penalty_rate", self.penalty_rate),
+            ("game/relay_rate", self.relay_rate),
+        ]);
+        row
+    }
+}
+
+/// One environment slot: the game runner (pretraining), the task state (fine-tuning) and
+/// the policy-sampling stream.
+#[derive(Debug, Clone)]
+struct Slot {
+    runner: GameRunner,
+    rng: Pcg32,
+    obs: ActiveIndices,
+}
+
+/// An HGR run in progress.
+#[derive(Debug)]
+pub struct HgrTrainer {
+    cfg: HgrConfig,
+    monitor: Box<MazeMonitor>,
+    monitor_opt: RmsProp,
+    student: StudentModel,
+    student_opt: RmsProp,
+    teacher: Box<MazeTeacher>,
+    teacher_opt: RmsProp,
+    slots: Vec<Slot>,
+    rng: Pcg32,
+    iteration: u64,
+    global_step: u64,
+}
+
+/// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
+/// first layers hold exactly the exported weights.
+fn clear_unused_columns<const IN: usize, const OUT: usize>(
+    layer: &mut Linear<IN, OUT>,
+    used: usize,
+) {
+    let start = used.min(IN) * OUT;
+    layer.as_mut_slice()[start..].fill(0.0);
+}
+
+impl HgrTrainer {
+    /// A new run from `cfg.seed`.
+    pub fn new(cfg: HgrConfig) -> Result<Self, String> {
+        cfg.validate()?;
+        let obs_len = cfg.maze.obs_len();
+        let mut init = Pcg32::for_stream(cfg.seed, 0);
+        let mut monitor = maze_nets::new_monitor(&mut init);
+        // The monitor's time input is the capacity's last column: keep it, clear the rest.
+        let time_column = monitor.l1.as_slice()[maze_nets::OBS_CAP * maze_nets::HIDDEN..].to_vec();
+        clear_unused_columns(&mut monitor.l1, obs_len);
+        monitor.l1.as_mut_slice()[maze_nets::OBS_CAP * maze_nets::HIDDEN..]
+            .copy_from_slice(&time_column);
+        let mut student = StudentModel::new(&mut init);
+        clear_unused_columns(&mut student.phi.l1, obs_len);
+        clear_unused_columns(&mut student.student.w1, obs_len);
+        let mut teacher = maze_nets::new_teacher(&mut init);
+        clear_unused_columns(&mut teacher.l1, obs_len);
+        let maze = cfg
+            .maze
+            .with_step_limit(cfg.episode_steps() as u16)
+            .map_err(|e| e.to_string())?;
+        let slots = (0..cfg.num_envs)
+            .map(|i| Slot {
+                runner: GameRunner::new(
+                    cfg.game,
+                    maze,
+                    Pcg32::for_stream(cfg.seed, 1000 + i as u64),
+                ),
+                rng: Pcg32::for_stream(cfg.seed, 2 + i as u64),
+                obs: ActiveIndices::new(),
+            })
+            .collect();
+        Ok(HgrTrainer {
+            monitor_opt: cfg.monitor_ppo.optimizer(&*monitor),
+            student_opt: cfg.student_ppo.optimizer(&student),
+            teacher_opt: cfg.teacher_ppo.optimizer(&*teacher),
+            monitor,
+            student,
+            teacher,
+            slots,
+            rng: Pcg32::for_stream(cfg.seed, 1),
+            iteration: 0,
+            global_step: 0,
+            cfg,
+        })
+    }
+
+    /// The run's settings.
+    pub fn config(&self) -> &HgrConfig {
+        &self.cfg
+    }
+
+    /// Environment steps so far.
+    pub fn global_step(&self) -> u64 {
+        self.global_step
+    }
+
+    /// Whether the step budget is spent.
+    pub fn finished(&self) -> bool {
+        self.global_step >= self.cfg.total_steps
+    }
+
+    /// The stage the next iteration runs.
+    pub fn stage(&self) -> Stage {
+        if self.cfg.pretrain && self.global_step < self.cfg.pretrain_steps {
+            Stage::Pretrain
+        } else {
+            Stage::Finetune
+        }
+    }
+
+    /// The student with φ.
+    pub fn student(&self) -> &StudentModel {
+        &self.student
+    }
+
+    /// The teacher.
+    pub fn teacher(&self) -> &MazeTeacher {
+        &self.teacher
+    }
+
+    /// The monitor.
+    pub fn monitor(&self) -> &MazeMonitor {
+        &self.monitor
+    }
+
+    /// The MazeBase spec of the deployed agent.
+    pub fn spec(&self) -> Result<hgr_runtime::Spec, hgr_runtime::Error> {
+        let m = &self.cfg.maze;
+        hgr_runtime::Spec::new(
+            hgr_runtime::Env::MazeBase {
+                width: m.width() as u8,
+                height: m.height() as u8,
+                task: Some(m.task().number()),
+            },
+            EncoderForm::TargetOnly,
+            maze_nets::HIDDEN,
+            CODE,
+            self.cfg.t_teacher as u32,
+            1,
+            maze::N_ACTIONS,
+            &[],
+        )
+    }
+
+    /// The weight blob of the deployed agent (φ, student, teacher), in the runtime's format.
+    pub fn export_blob(&self) -> Result<Vec<u8>, hgr_runtime::Error> {
+        crate::export::blob(
+            &self.spec()?,
+            &self.student.phi,
+            &self.student.student,
+            &self.teacher,
+        )
+    }
+
+    /// `eval/success_rate`: the exported agent loaded into `hgr-runtime` and run greedily
+    /// for `episodes` layouts with seeds `seed_offset ..`, which training never uses (its
+    /// layout seeds all have the top bit set).
+    pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
+        let blob = self.export_blob()?;
+        let mut agent = hgr_runtime::Agent::<
+            { maze_nets::OBS_CAP },
+            { maze_nets::HIDDEN },
+            CODE,
+            { maze::N_ACTIONS },
+        >::boxed();
+        agent.load(&blob)?;
+        let mut wins = 0u64;
+        for i in 0..episodes {
+            let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
+            let ret = hgr_runtime::maze::maze_rollout(&*agent, seed, None, &mut |_| Ok(()))?;
+            if ret > 0.0 {
+                wins += 1;
+            }
+        }
+        Ok(if episodes == 0 {
+            0.0
+        } else {
+            wins as f64 / episodes as f64
+        })
+    }
+
+    /// One iteration of the current stage.
+    pub fn iterate(&mut self) -> Result<HgrStats, TrainError> {
+        let start = Instant::now();
+        let mut stats = match self.stage() {
+            Stage::Pretrain => self.pretrain_iteration()?,
+            Stage::Finetune => self.finetune_iteration()?,
+        };
+        self.iteration += 1;
+        stats.global_step = self.global_step;
+        stats.sps /= start.elapsed().as_secs_f64().max(1e-9);
+        Ok(stats)
+    }
+
+    fn pretrain_iteration(&mut self) -> Result<HgrStats, TrainError> {
+        let games = self.cfg.games_per_iteration;
+        let monitor = &*self.monitor;
+        let student = &self.student;
+        let records: Vec<Result<Vec<GameRecord>, TrainError>> = self
+            .slots
+            .par_chunks_mut(ENV_GROUP)
+            .map(|slots| {
+                slots
+                    .iter_mut()
+                    .map(|slot| {
+                        let mut record = GameRecord::default();
+                        let mut players = NetPlayers {
+                            monitor,
+                            student,
+                            rng: &mut slot.rng,
+                        };
+                        for _ in 0..games {
+                            slot.runner
+                                .play(&mut players, &mut record)
+                                .map_err(TrainError::Game)?;
+                        }
+                        Ok(record)
+                    })
+                    .collect()
+            })
+            .collect();
+
+        let gamma_m = self.cfg.monitor_ppo.gamma;
+        let (mut m_inputs, mut m_targets) = (Vec::new(), Vec::new());
+        let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
+        let (mut rounds, mut wins, mut penalties, mut relays, mut steps) =
+            (0u64, 0u64, 0u64, 0u64, 0u64);
+        for group in records {
+            for rec in group? {
+                steps += rec.decisions() as u64;
+                for r in &rec.rounds {
+                    rounds += 1;
+                    wins += u64::from(r.success);
+                    penalties += u64::from(r.penalised);
+                    relays += u64::from(r.relayed);
+                }
+                // Monitor: one sequence per environment, games end their episodes.
+                let rewards: Vec<f32> = rec.monitor.iter().map(|m| m.reward).collect();
+                let values: Vec<f32> = rec.monitor.iter().map(|m| m.decision.value).collect();
+                let discounts: Vec<f32> = rec
+                    .monitor
+                    .iter()
+                    .map(|m| m.discount.unwrap_or(gamma_m))
+                    .collect();
+                let n = rewards.len();
+                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
+                ppo::gae_discounted(
+                    &rewards,
+                    &values,
+                    &discounts,
+                    0.0,
+                    self.cfg.monitor_ppo.gae_lambda,
+                    &mut adv,
+                    &mut ret,
+                );
+                for (k, m) in rec.monitor.iter().enumerate() {
+                    m_inputs.push(MonitorInput {
+                        obs: m.obs,
+                        time: m.time,
+                        action: m.decision.action,
+                    });
+                    m_targets.push(ppo_target(m.decision.logp, adv[k], ret[k]));
+                }
+                // Student: each turn an episode.
+                let rewards: Vec<f32> = rec.student.iter().map(|s| s.reward).collect();
+                let values: Vec<f32> = rec.student.iter().map(|s| s.decision.value).collect();
+                let dones: Vec<bool> = rec.student.iter().map(|s| s.done).collect();
+                let n = rewards.len();
+                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
+                ppo::gae(
+                    &rewards,
+                    &values,
+                    &dones,
+                    0.0,
+                    self.cfg.student_ppo.gamma,
+                    self.cfg.student_ppo.gae_lambda,
+                    &mut adv,
+                    &mut ret,
+                );
+                for (k, s) in rec.student.iter().enumerate() {
+                    s_inputs.push(StudentInput {
+                        obs: s.obs,
+                        goal: Goal::Target(s.target),
+                        action: s.decision.action,
+                    });
+                    s_targets.push(ppo_target(s.decision.logp, adv[k], ret[k]));
+                }
+                if self.cfg.imitation > 0.0 {
+                    for im in &rec.imitation {
+                        s_inputs.push(StudentInput {
+                            obs: im.obs,
+                            goal: Goal::Target(im.target),
+                            action: im.action,
+                        });
+                        s_targets.push(Target {
+                            w_ppo: 0.0,
+                            w_bc: self.cfg.imitation,
+                            ..Target::default()
+                        });
+                    }
+                }
+            }
+        }
+        let monitor_stats = ppo::update(
+            &mut *self.monitor,
+            &mut self.monitor_opt,
+            &m_inputs,
+            &m_targets,
+            &self.cfg.monitor_ppo,
+            &mut self.rng,
+            self.iteration,
+        )?;
+        let student_stats = ppo::update(
+            &mut self.student,
+            &mut self.student_opt,
+            &s_inputs,
+            &s_targets,
+            &self.cfg.student_ppo,
+            &mut self.rng,
+            self.iteration,
+        )?;
+        self.global_step += steps;
+        let frac = |k: u64| {
+            if rounds == 0 {
+                0.0
+            } else {
+                k as f64 / rounds as f64
+            }
+        };
+        Ok(HgrStats {
+            global_step: self.global_step,
+            stage: Stage::Pretrain,
+            student: student_stats,
+            monitor: monitor_stats,
+            teacher: UpdateStats::default(),
+            success_rate: frac(wins),
+            penalty_rate: frac(penalties),
+            relay_rate: frac(relays),
+            episode_reward: 0.0,
+            sps: steps as f64,
+        })
+    }
+
+    fn finetune_iteration(&mut self) -> Result<HgrStats, TrainError> {
+        let cfg = &self.cfg;
+        let episodes = cfg.episodes_per_iteration;
+        let (t_teacher, train) = (cfg.t_teacher, cfg.finetune);
+        let student = &self.student;
+        let teacher = &*self.teacher;
+        let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
+            .slots
+            .par_chunks_mut(ENV_GROUP)
+            .map(|slots| {
+                slots
+                    .iter_mut()
+                    .map(|slot| {
+                        let mut batch = EpisodeBatch::default();
+                        for _ in 0..episodes {
+                            let state = slot.runner.fresh_state();
+                            run_episode(
+                                student, teacher, state, t_teacher, train, slot, &mut batch,
+                            )?;
+                        }
+                        Ok(batch)
+                    })
+                    .collect()
+            })
+            .collect();
+        let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
+        let (mut t_inputs, mut t_targets) = (Vec::new(), Vec::new());
+        let (mut n_episodes, mut successes, mut reward, mut steps) = (0u64, 0u64, 0.0f64, 0u64);
+        for group in results {
+            for b in group? {
+                n_episodes += b.episodes;
+                successes += b.successes;
+                reward += b.reward;
+                steps += b.student.len() as u64;
+                let (s_gamma, s_lambda) = (cfg.student_ppo.gamma, cfg.student_ppo.gae_lambda);
+                let rewards: Vec<f32> = b.student.iter().map(|s| s.reward).collect();
+                let values: Vec<f32> = b.student.iter().map(|s| s.value).collect();
+                let dones: Vec<bool> = b.student.iter().map(|s| s.done).collect();
+                let n = rewards.len();
+                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
+                ppo::gae(
+                    &rewards, &values, &dones, 0.0, s_gamma, s_lambda, &mut adv, &mut ret,
+                );
+                for (k, s) in b.student.iter().enumerate() {
+                    s_inputs.push(s.input);
+                    s_targets.push(ppo_target(s.logp, adv[k], ret[k]));
+                }
+                let rewards: Vec<f32> = b.teacher.iter().map(|s| s.reward).collect();
+                let values: Vec<f32> = b.teacher.iter().map(|s| s.value).collect();
+                let dones: Vec<bool> = b.teacher.iter().map(|s| s.done).collect();
+                let n = rewards.len();
+                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
+                ppo::gae(
+                    &rewards,
+                    &values,
+                    &dones,
+                    0.0,
+                    cfg.teacher_ppo.gamma,
+                    cfg.teacher_ppo.gae_lambda,
+                    &mut adv,
+                    &mut ret,
+                );
+                for (k, s) in b.teacher.iter().enumerate() {
+                    t_inputs.push(s.input);
+                    t_targets.push(ppo_target(s.logp, adv[k], ret[k]));
+                }
+            }
+        }
+        let (mut student_stats, mut teacher_stats) =
+            (UpdateStats::default(), UpdateStats::default());
+        if train {
+            teacher_stats = ppo::update(
+                &mut *self.teacher,
+                &mut self.teacher_opt,
+                &t_inputs,
+                &t_targets,
+                &self.cfg.teacher_ppo,
+                &mut self.rng,
+                self.iteration,
+            )?;
+            student_stats = ppo::update(
+                &mut self.student,
+                &mut self.student_opt,
+                &s_inputs,
+                &s_targets,
+                &self.cfg.student_ppo,
+                &mut self.rng,
+                self.iteration,
+            )?;
+        }
+        self.global_step += steps;
+        let per = |v: f64| {
+            if n_episodes == 0 {
+                0.0
+            } else {
+                v / n_episodes as f64
+            }
+        };
+        Ok(HgrStats {
+            global_step: self.global_step,
+            stage: Stage::Finetune,
+            student: student_stats,
+            monitor: UpdateStats::default(),
+            teacher: teacher_stats,
+            success_rate: per(successes as f64),
+            penalty_rate: 0.0,
+            relay_rate: 0.0,
+            episode_reward: per(reward),
+            sps: steps as f64,
+        })
+    }
+}
+
+fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
+    Target {
+        logp_old,
+        advantage,
+        ret,
+        w_ppo: 1.0,
+        w_bc: 0.0,
+    }
+}
+
+/// The networks as the game's players, sampling with one environment's stream.
+struct NetPlayers<'a> {
+    monitor: &'a MazeMonitor,
+    student: &'a StudentModel,
+    rng: &'a mut Pcg32,
+}
+
+impl Players for NetPlayers<'_> {
+    fn monitor(&mut self, obs: &[u16], time: f32) -> Result<Decision, String> {
+        let mut acts = MonitorActs::ZERO;
+        self.monitor
+            .forward(Obs::Sparse(obs), time, &mut acts)
+            .map_err(|e| e.to_string())?;
+        decide(&acts.logits, acts.value, self.rng)
+    }
+
+    fn student(&mut self, obs: &[u16], target: &[u16]) -> Result<Decision, String> {
+        let g = self
+            .student
+            .phi
+            .embed(Obs::Sparse(target))
+            .map_err(|e| e.to_string())?;
+        let mut acts = StudentActs::ZERO;
+        self.student
+            .student
+            .forward(Obs::Sparse(obs), &g, &mut acts)
+            .map_err(|e| e.to_string())?;
+        decide(&acts.logits, acts.value, self.rng)
+    }
+}
+
+fn decide(logits: &[f32], value: f32, rng: &mut Pcg32) -> Result<Decision, String> {
+    let a = heads::sample(logits, rng).map_err(|e| e.to_string())?;
+    let action = a as u8;
+    Ok(Decision {
+        action,
+        logp: loss::categorical_log_prob(logits, maze_nets::action_layout(), &[action]),
+        value,
+    })
+}
+
+/// A recorded step of the student in fine-tuning.
+#[derive(Debug, Clone, Copy)]
+struct FtStudentStep {
+    input: StudentInput,
+    logp: f32,
+    value: f32,
+    reward: f32,
+    done: bool,
+}
+
+/// A recorded teacher macro-step.
+#[derive(Debug, Clone, Copy)]
+struct FtTeacherStep {
+    input: TeacherInput,
+    logp: f32,
+    value: f32,
+    reward: f32,
+    done: bool,
+}
+
+/// One environment's fine-tuning episodes.
+#[derive(Debug, Clone, Default)]
+struct EpisodeBatch {
+    student: Vec<FtStudentStep>,
+    teacher: Vec<FtTeacherStep>,
+    episodes: u64,
+    successes: u64,
+    reward: f64,
+}
+
+/// One task episode: the teacher proposes a code every `t_teacher` steps (or, when the
+/// teacher is not trained, a uniformly random code), the student samples its actions on it.
+#[allow(clippy::too_many_arguments)]
+fn run_episode(
+    student: &StudentModel,
+    teacher: &MazeTeacher,
+    mut state: State,
+    t_teacher: usize,
+    train_teacher: bool,
+    slot: &mut Slot,
+    batch: &mut EpisodeBatch,
+) -> Result<(), TrainError> {
+    let mut t_acts = TeacherActs::ZERO;
+    let mut s_acts = StudentActs::ZERO;
+    let mut total = 0.0f32;
+    let mut completed = false;
+    while !state.is_done() {
+        state.observe_active(&mut slot.obs);
+        let obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
+        let (raw, code) = if train_teacher {
+            teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
+            let raw = teacher.sample_action(&t_acts, &mut slot.rng);
+            (raw, code_from_action(&raw))
+        } else {
+            let code: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
+            (code, code)
+        };
+        let mut macro_reward = 0.0f32;
+        for _ in 0..t_teacher {
+            if state.is_done() {
+                break;
+            }
+            state.observe_active(&mut slot.obs);
+            let s_obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
+            student
+                .student
+                .forward(Obs::Sparse(s_obs.as_slice()), &code, &mut s_acts)?;
+            let a = heads::sample(&s_acts.logits, &mut slot.rng)?;
+            let action = a as u8;
+            let logp =
+                loss::categorical_log_prob(&s_acts.logits, maze_nets::action_layout(), &[action]);
+            let tr = state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
+            macro_reward += tr.reward;
+            completed |= tr.completed;
+            batch.student.push(FtStudentStep {
+                input: StudentInput {
+                    obs: s_obs,
+                    goal: Goal::Code(code),
+                    action,
+                },
+                logp,
+                value: s_acts.value,
+                reward: tr.reward,
+                done: tr.done,
+            });
+        }
+        total += macro_reward;
+        if train_teacher {
+            batch.teacher.push(FtTeacherStep {
+                input: TeacherInput { obs, action: raw },
+                logp: loss::gaussian_log_prob(&t_acts.mean, &teacher.log_std, &raw),
+                value: t_acts.value,
+                reward: macro_reward,
+                done: state.is_done(),
+            });
+        }
+    }
+    batch.episodes += 1;
+    batch.successes += u64::from(completed);
+    batch.reward += f64::from(total);
+    Ok(())
+}

@@ -1,0 +1,102 @@
+//! HGR on MazeBase: both stages run, the stage switches, and the same seed gives the same
+//! weights on one thread or two.
+use hgr_core::maze;
+use hgr_trainer::hgr::{HgrConfig, HgrTrainer, Stage};
+use hgr_trainer::maze_nets::same_bits;
+
+fn small(seed: u64) -> HgrConfig {
+    let mut cfg = HgrConfig::new(maze::Config::new(7, 7, 3).unwrap(), seed, 6_000);
+    cfg.num_envs = 8;
+    cfg.pretrain_steps = 3_000;
+    cfg
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
+}
+
+fn run(cfg: HgrConfig, threads: usize) -> (HgrTrainer, Vec<Stage>) {
+    let mut t = HgrTrainer::new(cfg).unwrap();
+    let mut stages = vec![];
+    pool(threads).install(|| {
+        while !t.finished() {
+            stages.push(t.iterate().unwrap().stage);
+        }
+    });
+    (t, stages)
+}
+
+#[test]
+fn hgr_runs_both_stages_and_is_thread_count_independent() {
+    let (a, stages) = run(small(3), 1);
+    let (b, _) = run(small(3), 2);
+    assert!(stages.contains(&Stage::Pretrain) && stages.contains(&Stage::Finetune));
+    let first_finetune = stages.iter().position(|s| *s == Stage::Finetune).unwrap();
+    assert!(
+        stages[first_finetune..]
+            .iter()
+            .all(|s| *s == Stage::Finetune)
+    );
+    assert!(same_bits(a.student(), b.student()));
+    assert!(same_bits(a.teacher(), b.teacher()));
+    assert!(same_bits(a.monitor(), b.monitor()));
+    let (c, _) = run(small(4), 2);
+    assert!(!same_bits(a.student(), c.student()));
+}
+
+#[test]
+fn without_pretraining_only_finetunes_and_without_finetuning_trains_no_teacher() {
+    let mut cfg = small(5);
+    cfg.pretrain = false;
+    let (t, stages) = run(cfg, 2);
+    assert!(stages.iter().all(|s| *s == Stage::Finetune));
+    let fresh = HgrTrainer::new(small(5)).unwrap();
+    assert!(
+        same_bits(t.monitor(), fresh.monitor()),
+        "the monitor never trains"
+    );
+
+    let mut cfg = small(5);
+    cfg.finetune = false;
+    let (t, _) = run(cfg, 2);
+    assert!(
+        same_bits(t.teacher(), fresh.teacher()),
+        "the teacher never trains"
+    );
+    assert!(
+        !same_bits(t.student(), fresh.student()),
+        "pretraining trained the student"
+    );
+}
+
+#[test]
+fn bad_configs_are_rejected_by_name() {
+    let mut cfg = small(1);
+    cfg.pretrain_steps = cfg.total_steps + 1;
+    assert!(HgrTrainer::new(cfg).unwrap_err().contains("pretrain_steps"));
+    let mut cfg = small(1);
+    cfg.game.penalty = 0.5;
+    assert!(HgrTrainer::new(cfg).unwrap_err().contains("penalty"));
+    let mut cfg = small(1);
+    cfg.student_ppo.lr = f32::NAN;
+    assert!(
+        HgrTrainer::new(cfg)
+            .unwrap_err()
+            .contains("student_ppo: lr")
+    );
+}
+
+#[test]
+fn evaluation_runs_the_exported_blob_in_the_runtime() {
+    let (t, _) = run(small(6), 2);
+    let blob = t.export_blob().unwrap();
+    let spec = hgr_runtime::inspect(&blob).unwrap();
+    assert_eq!(spec, t.spec().unwrap());
+    let a = t.evaluate(50, 0).unwrap();
+    let b = t.evaluate(50, 0).unwrap();
+    assert!((0.0..=1.0).contains(&a));
+    assert_eq!(a, b);
+}
