@@ -76,6 +76,19 @@ pub enum Error {
         /// What is wrong.
         reason: &'static str,
     },
+    /// A PCG32 stream increment that is even: the generator's increment is always odd.
+    RngIncrement {
+        /// The offending increment.
+        inc: u64,
+    },
+    /// Serialized maze-state bytes that no generated or parsed state, nor any state stepped
+    /// from one, can have.
+    MazeBytes {
+        /// Byte offset of the offending field (the length, for a wrong length).
+        offset: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
 }
 
 impl fmt::Display for Error {
@@ -127,6 +140,13 @@ impl fmt::Display for Error {
                 column,
                 reason,
             } => write!(f, "maze map line {line}, column {column}: {reason}"),
+            Error::RngIncrement { inc } => write!(
+                f,
+                "PCG32 increment {inc:#x} is even: a generator's increment is always odd"
+            ),
+            Error::MazeBytes { offset, reason } => {
+                write!(f, "maze state bytes, offset {offset}: {reason}")
+            }
         }
     }
 }

@@ -4,6 +4,8 @@
 //! integers, and floats are built from integer bits. The trainer uses it too, one stream per
 //! environment ([`Pcg32::for_stream`]).
 
+use crate::Error;
+
 const MULTIPLIER: u64 = 6_364_136_223_846_793_005;
 
 /// SplitMix64 finaliser: spreads a seed over all 64 bits.
@@ -41,6 +43,23 @@ impl Pcg32 {
     #[must_use]
     pub const fn for_stream(seed: u64, stream: u64) -> Self {
         Pcg32::new(splitmix64(seed ^ splitmix64(stream)), stream)
+    }
+
+    /// The generator's whole state, `(state, inc)`, for checkpoints: [`Pcg32::from_parts`]
+    /// gives back a generator that continues the same sequence.
+    #[must_use]
+    pub const fn to_parts(&self) -> (u64, u64) {
+        (self.state, self.inc)
+    }
+
+    /// A generator from [`Pcg32::to_parts`]. Every `state` is valid; `inc` must be odd, as
+    /// every constructor makes it (an even increment would give a generator whose low bits
+    /// have a short period), so an even one is [`Error::RngIncrement`].
+    pub const fn from_parts(state: u64, inc: u64) -> Result<Self, Error> {
+        if inc & 1 == 0 {
+            return Err(Error::RngIncrement { inc });
+        }
+        Ok(Pcg32 { state, inc })
     }
 
     const fn advance(&mut self) {

@@ -71,3 +71,25 @@ fn streams_differ_and_repeat() {
     assert_ne!(a, b);
     assert_eq!(a, a2);
 }
+
+#[test]
+fn parts_round_trip_continues_the_sequence() {
+    let mut rng = Pcg32::for_stream(5, 3);
+    for _ in 0..10 {
+        rng.next_u32();
+    }
+    let (state, inc) = rng.to_parts();
+    let mut copy = Pcg32::from_parts(state, inc).unwrap();
+    let a: Vec<u32> = (0..8).map(|_| rng.next_u32()).collect();
+    let b: Vec<u32> = (0..8).map(|_| copy.next_u32()).collect();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn from_parts_rejects_an_even_increment() {
+    assert_eq!(
+        Pcg32::from_parts(1, 54),
+        Err(hgr_core::Error::RngIncrement { inc: 54 })
+    );
+    assert!(Pcg32::from_parts(0, 1).is_ok());
+}

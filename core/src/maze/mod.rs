@@ -12,6 +12,8 @@
 //! - [`State::observe_dense`] and [`State::observe_active`] (into an [`ActiveIndices`]
 //!   buffer): the binary observation, dense or as ascending active indices.
 //! - [`State::render`] and [`State::parse`]: the ASCII map for people and for tests.
+//! - [`State::to_bytes`] and [`State::from_bytes`]: a checked fixed-size byte form, for
+//!   checkpoints.
 //!
 //! # Rules
 //! A move into a block or off the map does nothing (the step still counts). The door cell is
@@ -46,9 +48,11 @@
 use crate::Error;
 
 mod ascii;
+mod bytes;
 mod generate;
 mod obs;
 
+pub use bytes::{STATE_BYTES, STATE_FORMAT};
 pub use generate::{LAYOUT_ATTEMPTS, LAYOUT_STREAM};
 pub use obs::{ActiveIndices, MAX_ACTIVE};
 
