@@ -23,9 +23,7 @@ use std::time::Instant;
 use hgr_core::heads;
 use hgr_core::maze::{self, Action, ActiveIndices, State};
 use hgr_core::nn::Linear;
-use hgr_core::policy::{
-    EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, code_from_action,
-};
+use hgr_core::policy::{EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, code_from_action};
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
