@@ -361,3 +361,155 @@ fn rollout_env(
     net.forward(Obs::Sparse(env.obs.as_slice()), env.time(), &mut acts)?;
     Ok(acts.value)
 }
+
+/// The checkpoint payload of a flat PPO run: everything [`FlatTrainer::iterate`] reads.
+/// The rollout buffer is not saved: every iteration overwrites it before reading it.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct FlatCheckpoint {
+    /// The run's config, to refuse a checkpoint of another run.
+    seed: u64,
+    env: crate::config::EnvFile,
+    flat: crate::config::FlatFile,
+    /// The network's tensors in [`crate::grad::Tensors`] order.
+    net: Vec<Vec<f32>>,
+    /// RMSProp's running means, in the same order.
+    square_avg: Vec<Vec<f32>>,
+    /// The update's shuffle stream, `(state, inc)`.
+    rng: (u64, u64),
+    envs: Vec<EnvCheckpoint>,
+    iteration: u64,
+    global_step: u64,
+}
+
+/// One environment mid-episode.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct EnvCheckpoint {
+    /// [`State::to_bytes`].
+    state: Vec<u8>,
+    rng: (u64, u64),
+    episode_reward: f32,
+}
+
+impl FlatTrainer {
+    /// The name of flat PPO checkpoints.
+    pub const ALGO: &'static str = "flat";
+
+    /// Everything needed to continue bit for bit ([`crate::run`]'s envelope around a
+    /// postcard payload).
+    pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        use crate::grad::Tensors;
+        let ck = FlatCheckpoint {
+            seed: self.cfg.seed,
+            env: crate::config::EnvFile::from_maze(self.cfg.maze),
+            flat: crate::config::FlatFile::from(&self.cfg),
+            net: self.net.tensors().iter().map(|t| t.to_vec()).collect(),
+            square_avg: self.opt.state().to_vec(),
+            rng: self.rng.to_parts(),
+            envs: self
+                .envs
+                .iter()
+                .map(|e| EnvCheckpoint {
+                    state: e.state.to_bytes().to_vec(),
+                    rng: e.rng.to_parts(),
+                    episode_reward: e.episode_reward,
+                })
+                .collect(),
+            iteration: self.iteration,
+            global_step: self.global_step,
+        };
+        crate::run::encode(Self::ALGO, &ck)
+    }
+
+    /// The run `checkpoint` saved, for `cfg` (which must be the config it was saved with).
+    /// A corrupt checkpoint, one of another algorithm or run, or one whose shapes or
+    /// states are impossible, is an error saying which.
+    pub fn restore(cfg: FlatConfig, bytes: &[u8]) -> Result<Self, String> {
+        use crate::grad::Tensors;
+        let ck: FlatCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
+        let saved = ck.flat.to_config(
+            ck.env.maze().map_err(|e| format!("checkpoint: {e}"))?,
+            ck.seed,
+        );
+        if saved != cfg {
+            return Err(format!(
+                "checkpoint belongs to another run: it was saved with {saved:?}, the run's \
+                 config is {cfg:?}"
+            ));
+        }
+        let mut t = FlatTrainer::new(cfg)?;
+        {
+            let mut tensors = t.net.tensors_mut();
+            if tensors.len() != ck.net.len()
+                || tensors.iter().zip(&ck.net).any(|(a, b)| a.len() != b.len())
+            {
+                return Err("checkpoint network shapes do not match the model".into());
+            }
+            for (dst, src) in tensors.iter_mut().zip(&ck.net) {
+                dst.copy_from_slice(src);
+            }
+        }
+        if !t.net.all_finite() {
+            return Err("checkpoint network has a NaN or infinite weight".into());
+        }
+        t.opt
+            .set_state(ck.square_avg)
+            .map_err(|e| format!("checkpoint: {e}"))?;
+        let parts = |(s, i): (u64, u64)| {
+            Pcg32::from_parts(s, i).map_err(|e| format!("checkpoint PRNG: {e}"))
+        };
+        t.rng = parts(ck.rng)?;
+        if ck.envs.len() != t.envs.len() {
+            return Err(format!(
+                "checkpoint has {} environments, the config {}",
+                ck.envs.len(),
+                t.envs.len()
+            ));
+        }
+        for (i, (env, saved)) in t.envs.iter_mut().zip(ck.envs).enumerate() {
+            let state = State::from_bytes(&saved.state)
+                .map_err(|e| format!("checkpoint environment {i}: {e}"))?;
+            if state.config() != env.state.config() {
+                return Err(format!(
+                    "checkpoint environment {i} is a different maze than the config's"
+                ));
+            }
+            env.state = state;
+            env.rng = parts(saved.rng)?;
+            env.episode_reward = saved.episode_reward;
+        }
+        let batch = t.batch_size() as u64;
+        if ck.global_step != ck.iteration.saturating_mul(batch) {
+            return Err(format!(
+                "checkpoint counters disagree: {} iterations of {batch} steps is not step {}",
+                ck.iteration, ck.global_step
+            ));
+        }
+        t.iteration = ck.iteration;
+        t.global_step = ck.global_step;
+        Ok(t)
+    }
+}
+
+impl crate::run::Algorithm for FlatTrainer {
+    fn name(&self) -> &'static str {
+        Self::ALGO
+    }
+
+    fn iterate(&mut self) -> Result<metrics::Row, TrainError> {
+        FlatTrainer::iterate(self).map(|s| s.row())
+    }
+
+    fn global_step(&self) -> u64 {
+        self.global_step
+    }
+
+    fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        FlatTrainer::checkpoint(self)
+    }
+
+    /// None: the flat agent is one monitor-shaped network, and the runtime's blob holds a
+    /// teacher, a student and φ (`runtime/FORMAT.md`); there is no faithful mapping.
+    fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
+        Ok(None)
+    }
+}

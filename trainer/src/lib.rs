@@ -10,6 +10,9 @@
 //! - [`game`]: the monitor–student game of pretraining (Algorithm 1) as bookkeeping.
 //! - [`init`]: seeded weight initialisation.
 //! - [`metrics`]: fixed metric names and the CSV log.
+//! - [`config`]: the run configuration as config files and checkpoints hold it.
+//! - [`run`]: the run loop, run directory, checkpoints and resumption behind `trainer train`.
+pub mod config;
 pub mod export;
 pub mod flat;
 pub mod game;
@@ -21,3 +24,4 @@ pub mod maze_nets;
 pub mod metrics;
 pub mod optim;
 pub mod ppo;
+pub mod run;

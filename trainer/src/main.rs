@@ -1,12 +1,9 @@
-//! The `trainer` command line.
+//! The `trainer` command line (see [`cli`]): `trainer train ...` and
+//! `trainer train --resume DIR`.
+mod cli;
+
 use clap::Parser;
 
-/// Train HGR agents and export their weight blobs.
-#[derive(Debug, Parser)]
-#[command(version, about)]
-struct Cli {}
-
 fn main() -> anyhow::Result<()> {
-    let _cli = Cli::parse();
-    anyhow::bail!("no training command is available yet: see the project's issues")
+    cli::run(cli::Cli::parse())
 }

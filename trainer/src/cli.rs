@@ -1,0 +1,225 @@
+//! The `trainer` command line: raw arguments (clap), then one validated run config.
+//!
+//! Layers, lowest first: the defaults of [`RunConfig`], the `--config` file, the options
+//! given on the command line. Each option is checked on its own first (so a message names
+//! `--size 13`, not a config key), then the merged config as a whole (naming keys such as
+//! `flat.ppo.lr`). The output folder is created and proved writable before any training.
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Args, Parser, Subcommand};
+use hgr_trainer::config::{Algo, RunConfig};
+use hgr_trainer::flat::FlatTrainer;
+use hgr_trainer::run::{self, RunDir, RunOptions};
+
+/// Train HGR agents on MazeBase and export their weight blobs.
+#[derive(Debug, Parser)]
+#[command(name = "trainer", version, about)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train a new run into a run folder, or continue one with --resume.
+    ///
+    /// The folder gets config.json (the full resolved config), metrics.csv (one row per
+    /// epoch), curve.svg (success rate against environment steps), checkpoint.bin (written
+    /// atomically every checkpoint_every epochs and at the end) and agent.blob (the
+    /// deployed agent, for algorithms that have one). Option values override the config
+    /// file, which overrides the defaults.
+    Train(TrainArgs),
+}
+
+#[derive(Debug, Args)]
+struct TrainArgs {
+    /// Environment. Only `maze` (MazeBase Key-Door) exists. [default: maze]
+    #[arg(long, value_name = "ENV")]
+    env: Option<String>,
+    /// MazeBase task: 1 (reach the goal), 2 (open the door), 3 (goal behind the door).
+    /// [default: 3]
+    #[arg(long, value_name = "N")]
+    task: Option<u64>,
+    /// Maze width and height, 5 to 12 (the paper uses 7 and 9). [default: 9]
+    #[arg(long, value_name = "N")]
+    size: Option<u64>,
+    /// Run seed; every layout, weight and draw derives from it. [default: 1]
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// Environment steps to train for. [default: 2000000]
+    #[arg(long, value_name = "N")]
+    steps: Option<u64>,
+    /// Worker threads (the results are the same bits for any count).
+    /// [default: all cores]
+    #[arg(long, value_name = "N")]
+    threads: Option<u64>,
+    /// Config file, TOML (or JSON if the name ends in .json), with any fields of
+    /// config.json; unknown keys are errors. Options given here override it.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Algorithm: `flat` (flat PPO); `hgr` once it is wired into the CLI. [default: flat]
+    #[arg(long, value_name = "ALGO")]
+    algo: Option<String>,
+    /// Run folder; it must not hold a run already.
+    /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}]
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Continue the run in DIR from its last checkpoint, with its saved config (only
+    /// --threads may be given with it). Rows that a killed run wrote after its checkpoint
+    /// are dropped from metrics.csv.
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = ["env", "task", "size", "seed", "steps", "config", "algo", "out"]
+    )]
+    resume: Option<PathBuf>,
+}
+
+/// Runs the parsed command line.
+pub(crate) fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Train(args) => train(args),
+    }
+}
+
+fn train(args: TrainArgs) -> Result<()> {
+    let threads = match args.threads {
+        Some(0) => bail!("--threads 0: must be at least 1"),
+        Some(n) => Some(usize::try_from(n).map_err(|_| anyhow!("--threads {n}: too large"))?),
+        None => None,
+    };
+    let (cfg, dir, resuming) = match &args.resume {
+        Some(root) => {
+            let dir = RunDir::open(root)?;
+            let text = dir.read_config()?;
+            let path = dir.path(RunDir::CONFIG);
+            let cfg =
+                RunConfig::parse(&text, true).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+            cfg.validate()
+                .map_err(|e| anyhow!("{}: invalid config value: {e}", path.display()))?;
+            (cfg, dir, true)
+        }
+        None => {
+            let cfg = resolve(&args)?;
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| Path::new("runs").join(cfg.run_name()));
+            // Before any training: the folder must exist, be writable and hold no run.
+            let dir = RunDir::create(&out)?;
+            dir.write_config(&cfg.to_json())?;
+            (cfg, dir, false)
+        }
+    };
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = threads {
+            b = b.num_threads(n);
+        }
+        b.build().context("could not start the worker threads")?
+    };
+    let opts = RunOptions {
+        total_steps: cfg.total_steps,
+        checkpoint_every: cfg.checkpoint_every,
+        plot_every: cfg.plot_every,
+        title: format!(
+            "{} on MazeBase task {} {}x{}, seed {}",
+            cfg.algo.name(),
+            cfg.env.task,
+            cfg.env.width,
+            cfg.env.height,
+            cfg.seed
+        ),
+        progress: true,
+    };
+    let checkpoint = if resuming {
+        dir.read_checkpoint()?
+    } else {
+        None
+    };
+    let ck_path = dir.path(RunDir::CHECKPOINT);
+    match cfg.algo {
+        Algo::Flat => {
+            let flat = cfg.flat_config().map_err(|e| anyhow!(e))?;
+            let mut alg = match &checkpoint {
+                Some(bytes) => FlatTrainer::restore(flat, bytes)
+                    .map_err(|e| anyhow!("{}: {e}", ck_path.display()))?,
+                None => FlatTrainer::new(flat).map_err(|e| anyhow!(e))?,
+            };
+            announce(&dir, &cfg, resuming, run::Algorithm::global_step(&alg));
+            pool.install(|| run::train(&mut alg, &dir, &opts))?;
+        }
+        Algo::Hgr => bail!("--algo hgr is not wired into the trainer CLI yet; use --algo flat"),
+    }
+    Ok(())
+}
+
+fn announce(dir: &RunDir, cfg: &RunConfig, resuming: bool, step: u64) {
+    if resuming {
+        eprintln!(
+            "resuming {} at step {step} of {}",
+            dir.root().display(),
+            cfg.total_steps
+        );
+    } else {
+        eprintln!(
+            "training {} for {} steps into {}",
+            cfg.run_name(),
+            cfg.total_steps,
+            dir.root().display()
+        );
+    }
+}
+
+/// Defaults, then the config file, then the options; each option checked by name, then the
+/// whole config by key.
+fn resolve(args: &TrainArgs) -> Result<RunConfig> {
+    let mut cfg = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--config {}: could not read it", path.display()))?;
+            let json = path.extension().is_some_and(|e| e == "json");
+            RunConfig::parse(&text, json)
+                .map_err(|e| anyhow!("--config {}: {e}", path.display()))?
+        }
+        None => RunConfig::default(),
+    };
+    if let Some(env) = args.env.as_ref().filter(|e| *e != "maze") {
+        bail!("--env {env}: unknown environment (the only one is `maze`)");
+    }
+    if let Some(algo) = &args.algo {
+        cfg.algo = match algo.as_str() {
+            "flat" => Algo::Flat,
+            "hgr" => bail!("--algo hgr: HGR is not wired into the trainer CLI yet; use flat"),
+            _ => bail!("--algo {algo}: unknown algorithm (expected flat or hgr)"),
+        };
+    }
+    if let Some(task) = args.task {
+        if !(1..=3).contains(&task) {
+            bail!("--task {task}: must be 1, 2 or 3");
+        }
+        cfg.env.task = task as u8;
+    }
+    if let Some(size) = args.size {
+        if !(5..=12).contains(&size) {
+            bail!("--size {size}: must be in 5..=12");
+        }
+        cfg.env.width = size as usize;
+        cfg.env.height = size as usize;
+    }
+    if let Some(seed) = args.seed {
+        cfg.seed = seed;
+    }
+    if let Some(steps) = args.steps {
+        if steps == 0 {
+            bail!("--steps 0: must be at least 1");
+        }
+        cfg.total_steps = steps;
+    }
+    cfg.validate().map_err(|e| match &args.config {
+        Some(p) => anyhow!("--config {}: invalid config value: {e}", p.display()),
+        None => anyhow!("invalid config value: {e}"),
+    })?;
+    Ok(cfg)
+}

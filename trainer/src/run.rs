@@ -1,0 +1,654 @@
+//! Running a training algorithm inside a run directory: epochs, the metrics CSV, the
+//! learning-curve plot, atomic checkpoints, the exported blob and resumption.
+//!
+//! An algorithm plugs in through [`Algorithm`] plus a restore constructor of its own
+//! (`fn restore(cfg, bytes) -> Result<Self, String>`). Its checkpoint is a [`seal`]ed
+//! envelope around its own serde payload, and must hold everything the next epoch reads
+//! (weights, optimiser state, every environment and PRNG stream, counters), so that a run
+//! killed at any point and resumed from its last checkpoint ends with the same bits as one
+//! that never stopped.
+//!
+//! The run directory:
+//! - `config.json`: the full resolved [`crate::config::RunConfig`].
+//! - `metrics.csv`: one row per epoch under the fixed names of [`crate::metrics`], flushed
+//!   per row. On resume, rows past the checkpoint (written by the killed run after it) are
+//!   dropped, so the file always reads as one uninterrupted run.
+//! - `curve.svg`: success rates against environment steps, redrawn periodically.
+//! - `checkpoint.bin`: the latest checkpoint, replaced atomically (temp file in the same
+//!   folder, fsync, rename, fsync of the folder), so a kill leaves the old or the new one.
+//! - `agent.blob`: the deployed agent's weight blob (runtime format), written at the end by
+//!   algorithms that have a deployable agent.
+//!
+//! # Checkpoint envelope (format 1)
+//! | offset | size | field |
+//! | --- | --- | --- |
+//! | 0 | 8 | magic `HGR-CKPT` |
+//! | 8 | 2 | format version, little-endian ([`CHECKPOINT_VERSION`]) |
+//! | 10 | 1 | length `n` of the algorithm name |
+//! | 11 | n | algorithm name, ASCII (`flat`, `hgr`) |
+//! | 11 + n | 8 | payload length `p`, little-endian |
+//! | 19 + n | p | payload: the algorithm's postcard-encoded checkpoint struct |
+//! | 19 + n + p | 4 | CRC-32 (IEEE) of every byte before it, little-endian |
+use std::fs::{self, File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::metrics::Row;
+use crate::ppo::TrainError;
+
+/// A training algorithm the run loop can drive, checkpoint and export.
+pub trait Algorithm {
+    /// The name written into checkpoints and logs (`"flat"`, `"hgr"`).
+    fn name(&self) -> &'static str;
+
+    /// One epoch (for PPO: one rollout and one update); its metrics row under the fixed
+    /// names, starting with `global_step`.
+    fn iterate(&mut self) -> Result<Row, TrainError>;
+
+    /// Environment steps so far.
+    fn global_step(&self) -> u64;
+
+    /// Everything needed to continue bit for bit, as a [`seal`]ed envelope.
+    fn checkpoint(&self) -> Result<Vec<u8>>;
+
+    /// The deployed agent's weight blob in the runtime's format, or `None` when the
+    /// algorithm has no agent the runtime can represent.
+    fn export_blob(&self) -> Result<Option<Vec<u8>>>;
+}
+
+/// Magic bytes at the start of every checkpoint.
+pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
+/// The envelope's format version.
+pub const CHECKPOINT_VERSION: u16 = 1;
+
+/// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
+pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {
+    assert!(
+        algo.len() <= usize::from(u8::MAX),
+        "algorithm names are short"
+    );
+    let mut out = Vec::with_capacity(payload.len() + 32);
+    out.extend_from_slice(&CHECKPOINT_MAGIC);
+    out.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+    out.push(algo.len() as u8);
+    out.extend_from_slice(algo.as_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(payload);
+    let crc = hgr_runtime::crc32::crc32(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+/// The payload of a checkpoint written by `algo`, after checking the magic, version, name,
+/// length and checksum; an error saying which check failed.
+pub fn unseal<'a>(bytes: &'a [u8], algo: &str) -> Result<&'a [u8], String> {
+    if bytes.len() < 11 || bytes[..8] != CHECKPOINT_MAGIC {
+        return Err("not an hgr checkpoint (bad magic)".into());
+    }
+    let version = u16::from_le_bytes([bytes[8], bytes[9]]);
+    if version != CHECKPOINT_VERSION {
+        return Err(format!(
+            "checkpoint format version {version} is not supported (this build reads \
+             {CHECKPOINT_VERSION})"
+        ));
+    }
+    let n = usize::from(bytes[10]);
+    let Some(name) = bytes.get(11..11 + n) else {
+        return Err("checkpoint is truncated (algorithm name)".into());
+    };
+    if name != algo.as_bytes() {
+        return Err(format!(
+            "checkpoint was written by algorithm `{}`, not `{algo}`",
+            String::from_utf8_lossy(name)
+        ));
+    }
+    let at = 11 + n;
+    let Some(len) = bytes.get(at..at + 8) else {
+        return Err("checkpoint is truncated (payload length)".into());
+    };
+    let len = u64::from_le_bytes(len.try_into().unwrap_or_else(|_| unreachable!()));
+    let body = at + 8;
+    let expected = usize::try_from(len)
+        .ok()
+        .and_then(|l| l.checked_add(body + 4))
+        .ok_or("checkpoint payload length is impossible")?;
+    if bytes.len() != expected {
+        return Err(format!(
+            "checkpoint is {} bytes, its header says {expected} (truncated or extended)",
+            bytes.len()
+        ));
+    }
+    let (content, crc) = bytes.split_at(expected - 4);
+    let crc = u32::from_le_bytes(crc.try_into().unwrap_or_else(|_| unreachable!()));
+    if hgr_runtime::crc32::crc32(content) != crc {
+        return Err("checkpoint checksum does not match: the file is corrupt".into());
+    }
+    Ok(&content[body..])
+}
+
+/// [`seal`] of a postcard-encoded value.
+pub fn encode<T: Serialize>(algo: &str, value: &T) -> Result<Vec<u8>> {
+    let payload = postcard::to_allocvec(value).context("could not encode the checkpoint")?;
+    Ok(seal(algo, &payload))
+}
+
+/// The value [`encode`] wrote, checked by [`unseal`]; trailing payload bytes are an error.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8], algo: &str) -> Result<T, String> {
+    let payload = unseal(bytes, algo)?;
+    let (value, rest) = postcard::take_from_bytes(payload)
+        .map_err(|e| format!("checkpoint payload does not decode: {e}"))?;
+    if !rest.is_empty() {
+        return Err(format!(
+            "checkpoint payload has {} unexpected trailing bytes",
+            rest.len()
+        ));
+    }
+    Ok(value)
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename
+/// over `path`, fsync of the folder. A reader (or a resumed run) sees the old content or the
+/// new, never a mix.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .with_context(|| format!("{} has no file name", path.display()))?;
+    let mut tmp_name = name.to_os_string();
+    tmp_name.push(".tmp");
+    let tmp = dir.join(tmp_name);
+    let mut file =
+        File::create(&tmp).with_context(|| format!("could not create {}", tmp.display()))?;
+    file.write_all(bytes)
+        .and_then(|()| file.sync_all())
+        .with_context(|| format!("could not write {}", tmp.display()))?;
+    drop(file);
+    fs::rename(&tmp, path)
+        .with_context(|| format!("could not rename {} to {}", tmp.display(), path.display()))?;
+    // The rename itself is durable only once the folder is synced.
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("could not sync the folder {}", dir.display()))
+}
+
+/// A run directory (module doc) and its file names.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    root: PathBuf,
+}
+
+impl RunDir {
+    /// `config.json`.
+    pub const CONFIG: &'static str = "config.json";
+    /// `metrics.csv`.
+    pub const METRICS: &'static str = "metrics.csv";
+    /// `checkpoint.bin`.
+    pub const CHECKPOINT: &'static str = "checkpoint.bin";
+    /// `curve.svg`.
+    pub const PLOT: &'static str = "curve.svg";
+    /// `agent.blob`.
+    pub const BLOB: &'static str = "agent.blob";
+
+    /// Creates the folder for a new run and proves it writable, before any training. A
+    /// folder that already holds a run is refused (it would be overwritten).
+    pub fn create(root: &Path) -> Result<RunDir> {
+        fs::create_dir_all(root)
+            .with_context(|| format!("could not create the run folder {}", root.display()))?;
+        let dir = RunDir {
+            root: root.to_path_buf(),
+        };
+        for name in [Self::CONFIG, Self::METRICS, Self::CHECKPOINT] {
+            if dir.path(name).exists() {
+                bail!(
+                    "{} already holds a run ({name} exists): continue it with `trainer train \
+                     --resume {}`, or choose another --out",
+                    root.display(),
+                    root.display()
+                );
+            }
+        }
+        let probe = dir.path(".write-probe");
+        File::create(&probe)
+            .and_then(|mut f| f.write_all(b"ok"))
+            .with_context(|| format!("the run folder {} is not writable", root.display()))?;
+        fs::remove_file(&probe).with_context(|| format!("could not remove {}", probe.display()))?;
+        Ok(dir)
+    }
+
+    /// An existing run's folder (it must hold `config.json`).
+    pub fn open(root: &Path) -> Result<RunDir> {
+        let dir = RunDir {
+            root: root.to_path_buf(),
+        };
+        if !dir.path(Self::CONFIG).is_file() {
+            bail!(
+                "{} is not a run folder: it has no {}",
+                root.display(),
+                Self::CONFIG
+            );
+        }
+        Ok(dir)
+    }
+
+    /// The folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// A file of the run.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.root.join(name)
+    }
+
+    /// The saved config's text.
+    pub fn read_config(&self) -> Result<String> {
+        let p = self.path(Self::CONFIG);
+        fs::read_to_string(&p).with_context(|| format!("could not read {}", p.display()))
+    }
+
+    /// Saves the config (atomically).
+    pub fn write_config(&self, text: &str) -> Result<()> {
+        write_atomic(&self.path(Self::CONFIG), text.as_bytes())
+    }
+
+    /// The last checkpoint's bytes, if there is one.
+    pub fn read_checkpoint(&self) -> Result<Option<Vec<u8>>> {
+        let p = self.path(Self::CHECKPOINT);
+        match fs::read(&p) {
+            Ok(b) => Ok(Some(b)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e).with_context(|| format!("could not read {}", p.display())),
+        }
+    }
+}
+
+/// The metrics CSV: one row per epoch, flushed per row; on resume the rows past the
+/// checkpoint are dropped first.
+#[derive(Debug)]
+struct MetricsLog {
+    out: BufWriter<File>,
+    path: PathBuf,
+    /// The header, once known (read back on resume, else the first row's names).
+    columns: Option<Vec<String>>,
+}
+
+/// What the plot draws of one epoch.
+#[derive(Debug, Clone, Copy)]
+struct CurvePoint {
+    step: f64,
+    success: Option<f64>,
+    eval: Option<f64>,
+}
+
+impl MetricsLog {
+    /// Opens `path` so that it holds the header and exactly the rows with `global_step ≤
+    /// keep_until` (all rows a checkpoint at that step had reported), rewriting it
+    /// atomically if rows must go; returns the kept rows' curve points.
+    fn open(path: &Path, keep_until: u64) -> Result<(MetricsLog, Vec<CurvePoint>)> {
+        let text = match fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+            Err(e) => return Err(e).with_context(|| format!("could not read {}", path.display())),
+        };
+        let mut lines = text.split_inclusive('\n');
+        let mut kept = String::new();
+        let mut columns = None;
+        let mut points = Vec::new();
+        // A header without its newline is a header the killed run did not finish.
+        if let Some(header) = lines.next().filter(|h| h.ends_with('\n')) {
+            let cols: Vec<String> = header.trim_end().split(',').map(str::to_owned).collect();
+            kept.push_str(header);
+            let at = |name: &str| cols.iter().position(|c| c == name);
+            let (step_at, success_at, eval_at) = (
+                at("global_step"),
+                at("charts/success_rate"),
+                at("eval/success_rate"),
+            );
+            for line in lines {
+                // A row without its newline was cut off by the kill.
+                if !line.ends_with('\n') {
+                    break;
+                }
+                let values: Vec<&str> = line.trim_end().split(',').collect();
+                let num = |i: Option<usize>| i.and_then(|i| values.get(i)?.parse::<f64>().ok());
+                let Some(step) = num(step_at) else {
+                    bail!("{}: a row has no readable global_step", path.display());
+                };
+                if step > keep_until as f64 {
+                    break;
+                }
+                kept.push_str(line);
+                points.push(CurvePoint {
+                    step,
+                    success: num(success_at),
+                    eval: num(eval_at),
+                });
+            }
+            columns = Some(cols);
+        }
+        if kept.len() != text.len() {
+            write_atomic(path, kept.as_bytes())?;
+        }
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("could not open {}", path.display()))?;
+        Ok((
+            MetricsLog {
+                out: BufWriter::new(file),
+                path: path.to_path_buf(),
+                columns,
+            },
+            points,
+        ))
+    }
+
+    fn write(&mut self, row: &Row) -> Result<()> {
+        let names: Vec<&str> = row.iter().map(|(n, _)| *n).collect();
+        match &self.columns {
+            None => {
+                writeln!(self.out, "{}", names.join(","))
+                    .with_context(|| format!("could not write {}", self.path.display()))?;
+                self.columns = Some(names.iter().map(|s| (*s).to_owned()).collect());
+            }
+            Some(cols) if !cols.iter().map(String::as_str).eq(names.iter().copied()) => {
+                bail!(
+                    "metrics columns changed in {}: the file has {}, the run reports {}",
+                    self.path.display(),
+                    cols.join(","),
+                    names.join(",")
+                )
+            }
+            Some(_) => {}
+        }
+        let values: Vec<String> = row.iter().map(|(_, v)| format!("{v}")).collect();
+        writeln!(self.out, "{}", values.join(","))
+            .and_then(|()| self.out.flush())
+            .with_context(|| format!("could not write {}", self.path.display()))
+    }
+}
+
+fn value(row: &Row, name: &str) -> Option<f64> {
+    row.iter().find(|(n, _)| *n == name).map(|&(_, v)| v)
+}
+
+/// A plotted metric: its name, its colour and how to read it from a point.
+type Series = (&'static str, &'static str, fn(&CurvePoint) -> Option<f64>);
+
+/// The learning curve as a self-contained SVG: `charts/success_rate` and, where the run
+/// evaluates, `eval/success_rate` against environment steps.
+fn plot_svg(title: &str, points: &[CurvePoint]) -> String {
+    const W: f64 = 720.0;
+    const H: f64 = 420.0;
+    const L: f64 = 64.0;
+    const R: f64 = 24.0;
+    const T: f64 = 40.0;
+    const B: f64 = 48.0;
+    let max_step = points.iter().map(|p| p.step).fold(1.0, f64::max);
+    let x = |s: f64| L + (W - L - R) * s / max_step;
+    let y = |v: f64| T + (H - T - B) * (1.0 - v.clamp(0.0, 1.0));
+    let mut svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" \
+         viewBox=\"0 0 {W} {H}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"{W}\" height=\"{H}\" fill=\"white\"/>\n\
+         <text x=\"{L}\" y=\"24\" font-size=\"14\">{}</text>\n",
+        escape(title)
+    );
+    for i in 0..=5 {
+        let v = f64::from(i) / 5.0;
+        svg += &format!(
+            "<line x1=\"{L}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/>\
+             <text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{v:.1}</text>\n",
+            W - R,
+            L - 6.0,
+            y(v) + 4.0,
+            y = y(v)
+        );
+        let s = max_step * v;
+        svg += &format!(
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n",
+            x(s),
+            H - B + 16.0,
+            human(s)
+        );
+    }
+    svg += &format!(
+        "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">environment steps</text>\n\
+         <text x=\"16\" y=\"{:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {:.1})\">\
+         success rate</text>\n",
+        (L + W - R) / 2.0,
+        H - 12.0,
+        (T + H - B) / 2.0,
+        (T + H - B) / 2.0
+    );
+    let series: [Series; 2] = [
+        ("charts/success_rate", "#1f77b4", |p| p.success),
+        ("eval/success_rate", "#d62728", |p| p.eval),
+    ];
+    let mut legend_y = T + 8.0;
+    for (name, colour, get) in series {
+        let pts: Vec<String> = points
+            .iter()
+            .filter_map(|p| get(p).map(|v| format!("{:.1},{:.1}", x(p.step), y(v))))
+            .collect();
+        if pts.is_empty() {
+            continue;
+        }
+        svg += &format!(
+            "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\" points=\"{}\"/>\n\
+             <line x1=\"{}\" x2=\"{}\" y1=\"{legend_y}\" y2=\"{legend_y}\" stroke=\"{colour}\" \
+             stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{name}</text>\n",
+            pts.join(" "),
+            L + 12.0,
+            L + 36.0,
+            L + 42.0,
+            legend_y + 4.0
+        );
+        legend_y += 16.0;
+    }
+    svg += &format!(
+        "<rect x=\"{L}\" y=\"{T}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#333\"/>\n\
+         </svg>\n",
+        W - L - R,
+        H - T - B
+    );
+    svg
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// `1.2M`, `350k`, `0`: short axis labels.
+fn human(v: f64) -> String {
+    if v >= 1e6 {
+        format!("{:.1}M", v / 1e6)
+    } else if v >= 1e3 {
+        format!("{:.0}k", v / 1e3)
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+/// How a run is driven (from [`crate::config::RunConfig`]).
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Stop once this many environment steps are done.
+    pub total_steps: u64,
+    /// Checkpoint every this many epochs (and at the end).
+    pub checkpoint_every: u64,
+    /// Redraw the plot every this many epochs (and at the end).
+    pub plot_every: u64,
+    /// The plot's title.
+    pub title: String,
+    /// Show a progress bar on stderr (it stays hidden when stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// Environment steps at the end.
+    pub global_step: u64,
+    /// Epochs run by this invocation.
+    pub epochs: u64,
+    /// `charts/success_rate` of the last epoch run, if any ran.
+    pub last_success_rate: Option<f64>,
+    /// Whether a blob was written.
+    pub blob_written: bool,
+}
+
+/// Trains `alg` in `dir` until `opts.total_steps`, starting from whatever step `alg` is at
+/// (0 for a new run, the checkpoint's for a resumed one).
+pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Result<RunSummary> {
+    let start_step = alg.global_step();
+    let (mut log, mut points) = MetricsLog::open(&dir.path(RunDir::METRICS), start_step)?;
+    let mut epoch = points.len() as u64;
+    let bar = if opts.progress {
+        ProgressBar::with_draw_target(Some(opts.total_steps), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {human_pos}/{human_len} steps  {msg}  [{elapsed_precise}, eta {eta}]",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(start_step.min(opts.total_steps));
+    // Lines that must be seen even without a terminal (the bar is hidden then).
+    let say = |msg: String| bar.suspend(|| eprintln!("{msg}"));
+    let t0 = Instant::now();
+    let mut summary = RunSummary {
+        global_step: start_step,
+        epochs: 0,
+        last_success_rate: None,
+        blob_written: false,
+    };
+    while alg.global_step() < opts.total_steps {
+        let row = alg.iterate().map_err(|e| {
+            anyhow::anyhow!(
+                "{e} (epoch {}); {} keeps the last checkpoint",
+                epoch + 1,
+                dir.root().display()
+            )
+        })?;
+        epoch += 1;
+        summary.epochs += 1;
+        log.write(&row)?;
+        let success = value(&row, "charts/success_rate");
+        summary.last_success_rate = success;
+        points.push(CurvePoint {
+            step: alg.global_step() as f64,
+            success,
+            eval: value(&row, "eval/success_rate"),
+        });
+        let sps = value(&row, "charts/SPS").unwrap_or(0.0);
+        bar.set_position(alg.global_step().min(opts.total_steps));
+        bar.set_message(format!(
+            "SPS {sps:.0}  success {:.3}",
+            success.unwrap_or(0.0)
+        ));
+        let finished = alg.global_step() >= opts.total_steps;
+        if epoch.is_multiple_of(opts.plot_every) || finished {
+            write_atomic(
+                &dir.path(RunDir::PLOT),
+                plot_svg(&opts.title, &points).as_bytes(),
+            )?;
+        }
+        if epoch.is_multiple_of(opts.checkpoint_every) || finished {
+            write_atomic(&dir.path(RunDir::CHECKPOINT), &alg.checkpoint()?)?;
+            if bar.is_hidden() {
+                say(format!(
+                    "epoch {epoch}: step {} of {}, success rate {:.3}, checkpoint written",
+                    alg.global_step(),
+                    opts.total_steps,
+                    success.unwrap_or(0.0)
+                ));
+            }
+        }
+    }
+    bar.finish_and_clear();
+    // A run resumed after its end (or asked for no more steps) still gets its final files.
+    if summary.epochs == 0 {
+        write_atomic(
+            &dir.path(RunDir::PLOT),
+            plot_svg(&opts.title, &points).as_bytes(),
+        )?;
+        if !dir.path(RunDir::CHECKPOINT).exists() {
+            write_atomic(&dir.path(RunDir::CHECKPOINT), &alg.checkpoint()?)?;
+        }
+    }
+    match alg.export_blob()? {
+        Some(blob) => {
+            write_atomic(&dir.path(RunDir::BLOB), &blob)?;
+            summary.blob_written = true;
+        }
+        None => say(format!(
+            "{}: no weight blob exported (the runtime deploys teacher + student + phi; this \
+             algorithm trains none of them)",
+            alg.name()
+        )),
+    }
+    summary.global_step = alg.global_step();
+    say(format!(
+        "done: {} epochs, {} environment steps in {:.1} s; results in {}",
+        summary.epochs,
+        summary.global_step,
+        t0.elapsed().as_secs_f64(),
+        dir.root().display()
+    ));
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn envelope_round_trips_and_rejects_damage() {
+        let sealed = seal("flat", b"payload");
+        assert_eq!(unseal(&sealed, "flat").unwrap(), b"payload");
+        assert!(unseal(&sealed, "hgr").unwrap_err().contains("`flat`"));
+        assert!(unseal(&sealed[..sealed.len() - 1], "flat").is_err());
+        let mut flipped = sealed.clone();
+        flipped[22] ^= 1;
+        assert!(unseal(&flipped, "flat").unwrap_err().contains("corrupt"));
+        assert!(unseal(b"junk", "flat").unwrap_err().contains("magic"));
+        let mut v2 = sealed;
+        v2[8] = 2;
+        assert!(unseal(&v2, "flat").unwrap_err().contains("version 2"));
+    }
+
+    #[test]
+    fn plot_lists_only_series_present() {
+        let pts = [
+            CurvePoint {
+                step: 10.0,
+                success: Some(0.5),
+                eval: None,
+            },
+            CurvePoint {
+                step: 20.0,
+                success: Some(0.7),
+                eval: None,
+            },
+        ];
+        let svg = plot_svg("t", &pts);
+        assert!(svg.contains("charts/success_rate"));
+        assert!(!svg.contains("eval/success_rate"));
+        assert!(svg.ends_with("</svg>\n"));
+    }
+}
