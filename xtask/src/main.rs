@@ -225,8 +225,27 @@ fn setup_qemu() -> Result<()> {
         eprintln!("qemu-system-arm: installed");
         return Ok(());
     }
-    run("apt-get", &["update"])?;
-    run("apt-get", &["install", "-y", "qemu-system-arm"])
+    apt_get(&["update"])?;
+    apt_get(&[
+        "install",
+        "-y",
+        "--no-install-recommends",
+        "qemu-system-arm",
+    ])
+}
+
+/// Runs apt-get non-interactively: CI has no terminal, so no package may ask a question.
+fn apt_get(args: &[&str]) -> Result<()> {
+    eprintln!("$ apt-get {}", args.join(" "));
+    let status = Command::new("apt-get")
+        .args(args)
+        .env("DEBIAN_FRONTEND", "noninteractive")
+        .status()
+        .context("could not start `apt-get`")?;
+    if !status.success() {
+        bail!("`apt-get {}` failed with {status}", args.join(" "));
+    }
+    Ok(())
 }
 
 /// Regenerates `fixtures/` on purpose: the golden tests of `hgr-tests` with
