@@ -39,20 +39,20 @@ struct TrainArgs {
     env: Option<String>,
     /// MazeBase task: 1 (reach the goal), 2 (open the door), 3 (goal behind the door).
     /// [default: 3]
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     task: Option<u64>,
     /// Maze width and height, 5 to 12 (the paper uses 7 and 9). [default: 9]
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     size: Option<u64>,
     /// Run seed; every layout, weight and draw derives from it. [default: 1]
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Environment steps to train for. [default: 2000000]
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     steps: Option<u64>,
     /// Worker threads (the results are the same bits for any count).
     /// [default: all cores]
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     threads: Option<u64>,
     /// Config file, TOML (or JSON if the name ends in .json), with any fields of
     /// config.json; unknown keys are errors. Options given here override it.

@@ -2,8 +2,18 @@
 //! `trainer train --resume DIR`.
 mod cli;
 
+use std::process::ExitCode;
+
 use clap::Parser;
 
-fn main() -> anyhow::Result<()> {
-    cli::run(cli::Cli::parse())
+fn main() -> ExitCode {
+    match cli::run(cli::Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The whole context chain on one line (which file, then why), and no backtrace
+            // even when RUST_BACKTRACE is set: these are user errors, not crashes.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

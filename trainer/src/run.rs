@@ -624,7 +624,7 @@ mod tests {
         assert!(unseal(&sealed, "hgr").unwrap_err().contains("`flat`"));
         assert!(unseal(&sealed[..sealed.len() - 1], "flat").is_err());
         let mut flipped = sealed.clone();
-        flipped[22] ^= 1;
+        flipped[24] ^= 1; // inside the payload (the header is 23 bytes)
         assert!(unseal(&flipped, "flat").unwrap_err().contains("corrupt"));
         assert!(unseal(b"junk", "flat").unwrap_err().contains("magic"));
         let mut v2 = sealed;

@@ -1,4 +1,6 @@
 //! The one integration-test binary of `hgr-trainer`.
+mod checkpoint;
+mod cli;
 mod flat;
 mod gae;
 mod game;

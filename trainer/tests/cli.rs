@@ -1,0 +1,247 @@
+//! The `trainer` binary: every bad option or config value is refused with a message naming
+//! it, before any run folder exists; an unwritable output folder fails before training; and
+//! a run killed with SIGKILL and resumed ends with the same bits as one that never stopped.
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use hgr_trainer::config::RunConfig;
+use hgr_trainer::flat::FlatTrainer;
+use hgr_trainer::run::{Algorithm, RunDir};
+
+fn trainer(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run the trainer binary")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Runs `args` expecting failure whose message contains every one of `needles`, and checks
+/// that no run folder was made.
+fn refused(args: &[&str], config: Option<(&str, &str)>, needles: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut all: Vec<String> = args.iter().map(|s| (*s).to_owned()).collect();
+    if let Some((name, text)) = config {
+        fs::write(tmp.path().join(name), text).unwrap();
+        all.extend(["--config".into(), name.into()]);
+    }
+    all.extend(["--out".into(), "run".into()]);
+    let all: Vec<&str> = all.iter().map(String::as_str).collect();
+    let out = trainer(tmp.path(), &all);
+    let err = stderr(&out);
+    assert!(!out.status.success(), "{all:?} was accepted");
+    for n in needles {
+        assert!(err.contains(n), "{all:?}: {n:?} not in the message:\n{err}");
+    }
+    assert!(
+        !tmp.path().join("run").exists(),
+        "{all:?} made the run folder"
+    );
+}
+
+#[test]
+fn bad_options_are_rejected_by_name() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["train", "--size", "13"], "--size 13"),
+        (&["train", "--size", "4"], "--size 4"),
+        (&["train", "--task", "4"], "--task 4"),
+        (&["train", "--task", "0"], "--task 0"),
+        (&["train", "--threads", "0"], "--threads 0"),
+        (&["train", "--steps", "0"], "--steps 0"),
+        (&["train", "--env", "ant"], "--env ant"),
+        (&["train", "--algo", "sac"], "--algo sac"),
+        (&["train", "--seed", "abc"], "--seed"),
+        (&["train", "--size", "-3"], "--size"),
+        (&["train", "--threads", "-1"], "--threads"),
+        (&["train", "--bogus"], "--bogus"),
+        (
+            &["train", "--resume", "somewhere", "--task", "1"],
+            "--resume",
+        ),
+    ];
+    for (args, needle) in cases {
+        refused(args, None, &[needle]);
+    }
+}
+
+#[test]
+fn bad_config_values_are_rejected_by_key() {
+    let cases: &[(&str, &str, &[&str])] = &[
+        ("c.toml", "colour = 3\n", &["unknown field", "colour"]),
+        (
+            "c.toml",
+            "[flat]\nn_envs = 3\n",
+            &["unknown field", "n_envs"],
+        ),
+        ("c.toml", "[flat.ppo]\nlr = nan\n", &["flat.ppo.lr", "NaN"]),
+        ("c.toml", "[flat.ppo]\ngamma = 1.5\n", &["flat.ppo.gamma"]),
+        ("c.toml", "[flat.ppo]\nepochs = 0\n", &["flat.ppo.epochs"]),
+        ("c.toml", "[flat]\nnum_envs = 0\n", &["flat.num_envs"]),
+        ("c.toml", "[env]\nwidth = 13\n", &["env.width 13"]),
+        ("c.toml", "[env]\ntask = 7\n", &["env.task 7"]),
+        ("c.toml", "[env]\nstep_limit = 2\n", &["env.step_limit 2"]),
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n",
+            &["unknown variant", "ant"],
+        ),
+        ("c.toml", "algo = \"sac\"\n", &["unknown variant", "sac"]),
+        ("c.toml", "total_steps = 0\n", &["total_steps"]),
+        ("c.toml", "checkpoint_every = 0\n", &["checkpoint_every"]),
+        ("c.toml", "seed = \"one\"\n", &["seed"]),
+        (
+            "c.json",
+            "{\"flat\": {\"ppo\": {\"lrr\": 1}}}",
+            &["unknown field", "lrr"],
+        ),
+        (
+            "c.json",
+            "{\"flat\": {\"ppo\": {\"clip\": -1}}}",
+            &["flat.ppo.clip"],
+        ),
+    ];
+    for (name, text, needles) in cases {
+        refused(&["train"], Some((name, text)), needles);
+    }
+    refused(
+        &["train", "--config", "missing.toml"],
+        None,
+        &["missing.toml"],
+    );
+}
+
+#[test]
+fn unwritable_or_occupied_output_folder_fails_before_training() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("file"), "a regular file").unwrap();
+    let start = Instant::now();
+    let out = trainer(tmp.path(), &["train", "--out", "file/run"]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("could not create the run folder file/run"),
+        "{err}"
+    );
+    assert!(!err.contains("training"), "training started: {err}");
+    assert!(start.elapsed() < Duration::from_secs(5));
+
+    // A folder that holds a run is not overwritten.
+    let run = tmp.path().join("run");
+    fs::create_dir(&run).unwrap();
+    fs::write(run.join("metrics.csv"), "global_step\n1\n").unwrap();
+    let out = trainer(tmp.path(), &["train", "--out", "run"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--resume"), "{}", stderr(&out));
+    assert_eq!(
+        fs::read_to_string(run.join("metrics.csv")).unwrap(),
+        "global_step\n1\n"
+    );
+}
+
+/// 16 environments × 64 steps = 1024 steps an epoch, 120 epochs, a checkpoint every 5.
+const CONFIG: &str = "\
+total_steps = 122880
+checkpoint_every = 5
+plot_every = 20
+[env]
+task = 3
+width = 7
+height = 7
+[flat]
+num_envs = 16
+n_steps = 64
+";
+
+fn without_sps(csv: &str) -> Vec<String> {
+    let sps = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "charts/SPS")
+        .unwrap();
+    csv.lines()
+        .map(|l| {
+            let mut v: Vec<&str> = l.split(',').collect();
+            v.remove(sps);
+            v.join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("c.toml"), CONFIG).unwrap();
+    let base = ["train", "--config", "c.toml", "--seed", "5"];
+
+    let out = trainer(
+        tmp.path(),
+        &[&base[..], &["--threads", "1", "--out", "whole"]].concat(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args([&base[..], &["--threads", "2", "--out", "killed"]].concat())
+        .current_dir(tmp.path())
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = tmp.path().join("killed").join(RunDir::CHECKPOINT);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !ckpt.exists() {
+        assert!(Instant::now() < deadline, "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the kill"
+    );
+    child.kill().unwrap(); // SIGKILL on Unix
+    child.wait().unwrap();
+
+    // It really stopped mid-run: its last checkpoint is short of the end.
+    let cfg_text = fs::read_to_string(tmp.path().join("killed").join(RunDir::CONFIG)).unwrap();
+    let cfg = RunConfig::parse(&cfg_text, true).unwrap();
+    let at_kill =
+        FlatTrainer::restore(cfg.flat_config().unwrap(), &fs::read(&ckpt).unwrap()).unwrap();
+    assert!(Algorithm::global_step(&at_kill) < cfg.total_steps);
+
+    let out = trainer(
+        tmp.path(),
+        &["train", "--resume", "killed", "--threads", "1"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+
+    let read = |run: &str, name: &str| fs::read(tmp.path().join(run).join(name)).unwrap();
+    assert_eq!(
+        read("whole", RunDir::CHECKPOINT),
+        read("killed", RunDir::CHECKPOINT),
+        "final checkpoints (weights, optimiser, environments, streams) differ"
+    );
+    let csv = |run: &str| String::from_utf8(read(run, RunDir::METRICS)).unwrap();
+    assert_eq!(without_sps(&csv("whole")), without_sps(&csv("killed")));
+    assert_eq!(csv("whole").lines().count(), 1 + 120);
+    assert!(
+        String::from_utf8(read("killed", RunDir::PLOT))
+            .unwrap()
+            .contains("<polyline")
+    );
+
+    // Resuming a finished run trains no further and changes nothing.
+    let out = trainer(tmp.path(), &["train", "--resume", "killed"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(
+        read("whole", RunDir::CHECKPOINT),
+        read("killed", RunDir::CHECKPOINT)
+    );
+}
