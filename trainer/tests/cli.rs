@@ -214,6 +214,12 @@ fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     let at_kill =
         FlatTrainer::restore(cfg.flat_config().unwrap(), &fs::read(&ckpt).unwrap()).unwrap();
     assert!(Algorithm::global_step(&at_kill) < cfg.total_steps);
+    // Rows past the checkpoint, as a run killed between its row and its next checkpoint
+    // leaves them (one whole, one cut off mid-line): the resume must drop both.
+    let csv_path = tmp.path().join("killed").join(RunDir::METRICS);
+    let mut csv = fs::read_to_string(&csv_path).unwrap();
+    csv.push_str("999999999,0,0,0,0,0,0,1,0.5,1,0.5\n999999999,0,0");
+    fs::write(&csv_path, csv).unwrap();
 
     let out = trainer(
         tmp.path(),
