@@ -147,45 +147,62 @@ pub fn categorical(
     stats: &mut LossStats,
 ) -> f32 {
     let bins = layout.bins();
+    // Pass 1: log π(a) and the entropy, summed over the heads (the PPO terms need the total
+    // before any head's gradient). One `expf` a logit: with w = exp(l − max) and Σ w = Z,
+    // H = ln Z − Σ w (l − max) / Z.
     let mut logp = 0.0f32;
     let mut entropy = 0.0f32;
-    // log-softmax per head, written into d_logits as scratch first.
+    for (head, &a) in logits.chunks_exact(bins).zip(actions) {
+        let terms = HeadTerms::new(head);
+        logp += head[usize::from(a).min(bins - 1)] - terms.max - terms.log_total;
+        entropy += terms.entropy;
+    }
+    let d_logp = logp_grad(logp, t, c, stats);
+    stats.entropy += f64::from(t.w_ppo) * f64::from(entropy);
+    let d_ent = -t.w_ppo * c.ent;
+    // Pass 2, per head: dlogp/dl_j = [j = a] − p_j; dH_d/dl_j = −p_j (log p_j + H_d).
     for ((head, out), &a) in logits
         .chunks_exact(bins)
         .zip(d_logits.chunks_exact_mut(bins))
         .zip(actions)
     {
-        let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let mut total = 0.0f32;
-        for &l in head {
-            total += libm::expf(l - max);
-        }
-        let log_total = libm::logf(total);
-        for (o, &l) in out.iter_mut().zip(head) {
-            *o = l - max - log_total;
-        }
-        logp += out[usize::from(a).min(bins - 1)];
-        for &lp in out.iter() {
-            entropy -= libm::expf(lp) * lp;
-        }
-    }
-    let d_logp = logp_grad(logp, t, c, stats);
-    stats.entropy += f64::from(t.w_ppo) * f64::from(entropy);
-    let d_ent = -t.w_ppo * c.ent;
-    // Per head: dlogp/dl_j = [j = a] − p_j; dH_d/dl_j = −p_j (log p_j + H_d).
-    for (out, &a) in d_logits.chunks_exact_mut(bins).zip(actions) {
-        let mut h_d = 0.0f32;
-        for &lp in out.iter() {
-            h_d -= libm::expf(lp) * lp;
-        }
-        for (j, o) in out.iter_mut().enumerate() {
-            let lp = *o;
-            let p = libm::expf(lp);
+        let terms = HeadTerms::new(head);
+        let inv_total = 1.0 / terms.total;
+        for (j, (o, &l)) in out.iter_mut().zip(head).enumerate() {
+            let p = libm::expf(l - terms.max) * inv_total;
+            let lp = l - terms.max - terms.log_total;
             let onehot = if j == usize::from(a) { 1.0 } else { 0.0 };
-            *o = scale * (d_logp * (onehot - p) + d_ent * (-p * (lp + h_d)));
+            *o = scale * (d_logp * (onehot - p) + d_ent * (-p * (lp + terms.entropy)));
         }
     }
     scale * value_grad(value, t, c, stats)
+}
+
+/// A head's softmax normaliser and entropy.
+struct HeadTerms {
+    max: f32,
+    total: f32,
+    log_total: f32,
+    entropy: f32,
+}
+
+impl HeadTerms {
+    fn new(head: &[f32]) -> Self {
+        let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let (mut total, mut weighted) = (0.0f32, 0.0f32);
+        for &l in head {
+            let w = libm::expf(l - max);
+            total += w;
+            weighted += w * (l - max);
+        }
+        let log_total = libm::logf(total);
+        HeadTerms {
+            max,
+            total,
+            log_total,
+            entropy: log_total - weighted / total,
+        }
+    }
 }
 
 /// `½ ln(2π)`.

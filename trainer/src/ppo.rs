@@ -21,7 +21,7 @@ use crate::optim::RmsProp;
 
 /// Samples per gradient chunk: the unit of parallel work, fixed so that results do not
 /// depend on the number of threads.
-pub const CHUNK: usize = 128;
+pub const CHUNK: usize = 256;
 
 /// PPO and optimiser settings. Defaults are the paper's where it gives them (RMSProp lr
 /// 0.001, α 0.98, ε 1e-8; clipping 0.2) and common PPO practice elsewhere.
