@@ -20,8 +20,11 @@
 //! - External reward and the episode's end are ignored: a move that completes the task, and
 //!   the step limit, do not stop the game ([`State::restart`] after every move).
 //! - `stop` is a decision without a move: for the monitor it is STOP; for the student it ends
-//!   its turn. The student's success is checked after each of its decisions, so it must act
-//!   (e.g. `stop`) even when the target is its start state.
+//!   its turn as a failure. The student's success is checked before its first decision (a
+//!   target equal to the start is reached at once, with no student sample) and after each
+//!   move. So `stop` never pays in the game: in the task, and in deployment, `stop` ends the
+//!   episode, and a student that had learned to "confirm" targets with it would end task
+//!   episodes early.
 //! - The monitor's return crosses rounds with discount 0.7 (the paper's "discount ratio of
 //!   0.7 between rounds"): its last decision of round k has reward R'_M(k) and discount 0.7
 //!   to its first decision of round k + 1; the last round ends its episode. Each student turn
@@ -251,6 +254,18 @@ impl GameRunner {
         self.failures
     }
 
+    /// What the runner carries from one game to the next: its layout stream and the failure
+    /// count (for checkpoints; between games nothing else is live).
+    pub fn state(&self) -> (Pcg32, u32) {
+        (self.rng, self.failures)
+    }
+
+    /// Restores what [`GameRunner::state`] returned.
+    pub fn set_state(&mut self, rng: Pcg32, failures: u32) {
+        self.rng = rng;
+        self.failures = failures;
+    }
+
     /// A fresh random start state.
     pub fn fresh_state(&mut self) -> State {
         if let Some(state) = self.fixed_start {
@@ -318,9 +333,10 @@ impl GameRunner {
 
             // Student's turn from the round's start.
             let mut state = start;
-            let mut success = false;
+            // A target equal to the start is reached before the student acts.
+            let mut success = state.matches(&target);
             let mut steps = 0;
-            for _ in 0..cfg.t_student {
+            while !success && steps < cfg.t_student {
                 state.observe_active(&mut self.obs);
                 let obs = sparse(&self.obs)?;
                 let d = players.student(self.obs.as_slice(), self.target_obs.as_slice())?;

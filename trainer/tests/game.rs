@@ -144,14 +144,38 @@ fn student_stop_ends_its_turn_and_the_monitor_may_use_all_moves() {
 }
 
 #[test]
-fn target_equal_to_start_needs_one_student_decision() {
+fn target_equal_to_start_is_reached_before_the_student_acts() {
     let mut r = runner(one_round(GameConfig::default()));
     let mut rec = GameRecord::default();
-    // The monitor stops at once; the student's `stop` confirms the start state.
-    r.play_from(open_room(), &mut Script::new(&[STOP], &[STOP]), &mut rec)
+    // The monitor stops at once: the student is already there, and takes no decision.
+    r.play_from(open_room(), &mut Script::new(&[STOP], &[]), &mut rec)
         .unwrap();
     assert!(rec.rounds[0].success);
-    assert_eq!(rec.student[0].reward, 1.0);
+    assert_eq!(rec.rounds[0].student_steps, 0);
+    assert!(rec.student.is_empty());
+    assert_eq!(rec.rounds[0].monitor_reward, 0.0);
+
+    // The monitor walks right and back: the target is the start again.
+    let mut rec = GameRecord::default();
+    r.play_from(
+        open_room(),
+        &mut Script::new(&[R, Action::Left as u8, STOP], &[]),
+        &mut rec,
+    )
+    .unwrap();
+    assert!(rec.rounds[0].success && rec.student.is_empty());
+}
+
+#[test]
+fn student_stop_is_a_failure_even_next_to_the_target() {
+    let mut r = runner(one_round(GameConfig::default()));
+    let mut rec = GameRecord::default();
+    r.play_from(open_room(), &mut Script::new(&[R, STOP], &[STOP]), &mut rec)
+        .unwrap();
+    assert!(!rec.rounds[0].success);
+    assert_eq!(rec.student.len(), 1);
+    assert_eq!(rec.student[0].reward, 0.0);
+    assert!(rec.student[0].done);
 }
 
 #[test]
