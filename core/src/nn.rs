@@ -29,7 +29,7 @@ pub mod kernels {
     /// Adds the weighted columns `Σ_j x_j · W[rows, j]` (j ascending) into one block of
     /// `B` output rows starting at `r0`. Each output element sees the same additions in the
     /// same order whatever the block size, so the result does not depend on `B`.
-    #[inline(always)]
+    #[cfg_attr(feature = "std", inline(always))]
     fn dense_block<const B: usize>(w: &[f32], x: &[f32], rows: usize, r0: usize, out: &mut [f32]) {
         let Some(out) = out.get_mut(r0..r0 + B) else {
             return;
@@ -47,7 +47,7 @@ pub mod kernels {
     }
 
     /// Like [`dense_block`] for a binary input given by its active indices.
-    #[inline(always)]
+    #[cfg_attr(feature = "std", inline(always))]
     fn sparse_block<const B: usize>(
         w: &[f32],
         active: &[u16],
@@ -77,7 +77,7 @@ pub mod kernels {
     }
 
     /// `out = W x` for a column-major `W` with `out.len()` rows and `x.len()` columns.
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn dense(w: &[f32], x: &[f32], out: &mut [f32]) {
         out.fill(0.0);
         dense_add(w, x, out);
@@ -89,7 +89,7 @@ pub mod kernels {
     /// chain of additions, use other fixed orders: 2 to 31 rows are summed in one pass with
     /// one chain per row, and a single row (a value head) as a dot product of eight
     /// interleaved partial sums.
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn dense_add(w: &[f32], x: &[f32], out: &mut [f32]) {
         let rows = out.len();
         match rows {
@@ -116,7 +116,7 @@ pub mod kernels {
 
     /// `out += W x` for fewer than 32 rows: one pass over the columns, one independent
     /// accumulator per row (columns in increasing order for each row).
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     fn small_rows(w: &[f32], x: &[f32], out: &mut [f32]) {
         let rows = out.len();
         let mut acc = [0.0f32; BLOCK];
@@ -132,7 +132,7 @@ pub mod kernels {
 
     /// `Σ a_i b_i` with eight interleaved partial sums combined pairwise: a fixed order that
     /// vectorises.
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn dot(a: &[f32], b: &[f32]) -> f32 {
         let mut acc = [0.0f32; 8];
         let (ca, ra) = a.as_chunks::<8>();
@@ -151,7 +151,7 @@ pub mod kernels {
 
     /// `out = W x` for a binary `x` given by its active indices (ascending for bit-equality
     /// with [`dense`]): the sum of the active columns.
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn sparse(w: &[f32], active: &[u16], out: &mut [f32]) -> Result<(), Error> {
         out.fill(0.0);
         sparse_add(w, active, out)
@@ -161,7 +161,7 @@ pub mod kernels {
     ///
     /// Each output sees the additions in the order [`dense_add`] makes them, so the results
     /// are bit-identical to the dense product of the binary vector.
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn sparse_add(w: &[f32], active: &[u16], out: &mut [f32]) -> Result<(), Error> {
         let rows = out.len();
         if rows == 0 {
@@ -215,7 +215,7 @@ pub mod kernels {
     }
 
     /// `tanh` in place ([`super::tanh`]).
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn tanh_in_place(x: &mut [f32]) {
         for v in x {
             *v = super::tanh(*v);
@@ -223,7 +223,7 @@ pub mod kernels {
     }
 
     /// ReLU in place (`max(x, 0)`, and `0` for `-0.0`).
-    #[inline]
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn relu_in_place(x: &mut [f32]) {
         for v in x {
             *v = if *v > 0.0 { *v } else { 0.0 };
@@ -240,7 +240,7 @@ pub mod kernels {
 /// vectorises a layer's activations. `libm::tanhf` costs about 9 ns a call here, more than a
 /// whole student forward pass may take; this stays within a few ulp of it (tested). NaN
 /// stays NaN.
-#[inline(always)]
+#[cfg_attr(feature = "std", inline(always))]
 #[must_use]
 pub fn tanh(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;

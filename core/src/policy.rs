@@ -24,6 +24,7 @@ pub enum Obs<'a> {
 }
 
 /// First layer `out = W1 x` for either observation form.
+#[cfg_attr(feature = "std", inline(always))]
 fn first_layer<const IN: usize, const OUT: usize>(
     layer: &Linear<IN, OUT>,
     obs: Obs<'_>,
@@ -82,6 +83,7 @@ impl<const OBS: usize, const H: usize, const K: usize> Phi<OBS, H, K> {
     };
 
     /// φ(s) with its activations.
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn forward(&self, obs: Obs<'_>, acts: &mut PhiActs<H, K>) -> Result<(), Error> {
         first_layer(&self.l1, obs, &mut acts.hidden)?;
         kernels::tanh_in_place(&mut acts.hidden);
@@ -164,6 +166,7 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Student<O
     };
 
     /// One forward pass for state `obs` and code `g`.
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn forward(
         &self,
         obs: Obs<'_>,
@@ -232,6 +235,7 @@ impl<const IN: usize, const H: usize, const A: usize> Monitor<IN, H, A> {
     };
 
     /// One forward pass for state `obs` after using the fraction `time` of its steps.
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn forward(
         &self,
         obs: Obs<'_>,
@@ -326,6 +330,7 @@ impl<const OBS: usize, const H: usize, const K: usize> Teacher<OBS, H, K> {
     };
 
     /// One forward pass.
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn forward(&self, obs: Obs<'_>, acts: &mut TeacherActs<H, K>) -> Result<(), Error> {
         first_layer(&self.l1, obs, &mut acts.h1)?;
         kernels::relu_in_place(&mut acts.h1);

@@ -249,7 +249,10 @@ impl FlatTrainer {
                 let mut stats = EpisodeStats::default();
                 let mut bootstrap = Vec::with_capacity(envs.len());
                 for (env, steps) in envs.iter_mut().zip(steps.chunks_mut(n_steps)) {
-                    bootstrap.push(rollout_env(net, env, steps, &mut stats)?);
+                    bootstrap.push(crate::simd::widest(
+                        #[inline(always)]
+                        || rollout_env(net, env, steps, &mut stats),
+                    )?);
                 }
                 Ok((stats, bootstrap))
             })
@@ -319,6 +322,7 @@ impl FlatTrainer {
 
 /// Runs one environment for `steps.len()` steps with the current policy (sampling), and
 /// returns the value of the state it ends in (the GAE bootstrap).
+#[inline(always)]
 fn rollout_env(
     net: &MazeMonitor,
     env: &mut Env,

@@ -124,7 +124,7 @@ impl<const OBS: usize, const H: usize, const K: usize> Tensors for Teacher<OBS, 
 /// Slice kernels of the backward passes (column-major weights, like the core's).
 pub mod kernels {
     /// `G += dy xᵀ` for a column-major `G` with `dy.len()` rows and `x.len()` columns.
-    #[inline]
+    #[inline(always)]
     pub fn outer_add(g: &mut [f32], dy: &[f32], x: &[f32]) {
         let rows = dy.len();
         if rows == 0 {
@@ -141,7 +141,7 @@ pub mod kernels {
 
     /// `G += dy xᵀ` for a binary `x` given by its active indices: `dy` added to each
     /// active column. Indices past the matrix are ignored (the forward pass rejected them).
-    #[inline]
+    #[inline(always)]
     pub fn sparse_outer_add(g: &mut [f32], dy: &[f32], active: &[u16]) {
         let rows = dy.len();
         for &j in active {
@@ -156,7 +156,7 @@ pub mod kernels {
 
     /// `out = Wᵀ dy`: one dot product per column of `W`, with eight partial sums combined
     /// in a fixed order (so it vectorises and still gives the same bits everywhere).
-    #[inline]
+    #[inline(always)]
     pub fn matvec_t(w: &[f32], dy: &[f32], out: &mut [f32]) {
         let rows = dy.len();
         if rows == 0 {
@@ -169,7 +169,7 @@ pub mod kernels {
     }
 
     /// `out += Wᵀ dy`.
-    #[inline]
+    #[inline(always)]
     pub fn matvec_t_add(w: &[f32], dy: &[f32], out: &mut [f32]) {
         let rows = dy.len();
         if rows == 0 {
@@ -181,7 +181,7 @@ pub mod kernels {
     }
 
     /// A dot product with eight interleaved partial sums, reduced pairwise.
-    #[inline]
+    #[inline(always)]
     pub fn dot(a: &[f32], b: &[f32]) -> f32 {
         let mut acc = [0.0f32; 8];
         let (ca, ra) = a.as_chunks::<8>();
@@ -199,7 +199,7 @@ pub mod kernels {
     }
 
     /// `dx = dy ⊙ (1 − y²)`: back through `y = tanh(x)`, in place on `dy`.
-    #[inline]
+    #[inline(always)]
     pub fn tanh_backward(y: &[f32], dy: &mut [f32]) {
         for (d, &v) in dy.iter_mut().zip(y) {
             *d *= 1.0 - v * v;
@@ -207,7 +207,7 @@ pub mod kernels {
     }
 
     /// Back through `y = relu(x)` in place on `dy`: zero where `y` is zero.
-    #[inline]
+    #[inline(always)]
     pub fn relu_backward(y: &[f32], dy: &mut [f32]) {
         for (d, &v) in dy.iter_mut().zip(y) {
             if v <= 0.0 {
@@ -218,6 +218,7 @@ pub mod kernels {
 }
 
 /// `grad += d(out)/d(W) · d_out` for a first layer `out = W x` on either input form.
+#[inline(always)]
 fn first_layer_backward<const IN: usize, const OUT: usize>(
     grad: &mut Linear<IN, OUT>,
     obs: Obs<'_>,
@@ -232,6 +233,7 @@ fn first_layer_backward<const IN: usize, const OUT: usize>(
 /// Back through the policy and value heads over a hidden layer `h`: accumulates the head
 /// gradients and returns `dL/dh` in `dh`.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn heads_backward<const H: usize, const A: usize>(
     pi: &Linear<H, A>,
     v: &Linear<H, 1>,
@@ -254,6 +256,7 @@ fn heads_backward<const H: usize, const A: usize>(
 /// `dL/dvalue = d_value` for one monitor pass (`acts` from the forward pass on `obs`,
 /// `time`).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn monitor_backward<const IN: usize, const H: usize, const A: usize>(
     net: &Monitor<IN, H, A>,
     obs: Obs<'_>,
@@ -290,6 +293,7 @@ pub fn monitor_backward<const IN: usize, const H: usize, const A: usize>(
 
 /// Accumulates the student's gradient for one pass and returns `dL/dg` (for φ).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn student_backward<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     net: &Student<OBS, H, K, A>,
     obs: Obs<'_>,
@@ -323,6 +327,7 @@ pub fn student_backward<const OBS: usize, const H: usize, const K: usize, const 
 }
 
 /// Accumulates φ's gradient for one pass with `dL/dcode = d_code`.
+#[inline(always)]
 pub fn phi_backward<const OBS: usize, const H: usize, const K: usize>(
     net: &Phi<OBS, H, K>,
     obs: Obs<'_>,
@@ -339,6 +344,7 @@ pub fn phi_backward<const OBS: usize, const H: usize, const K: usize>(
 
 /// Accumulates the teacher's gradient for `dL/dmean`, `dL/dlog_std` and `dL/dvalue`.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn teacher_backward<const OBS: usize, const H: usize, const K: usize>(
     net: &Teacher<OBS, H, K>,
     obs: Obs<'_>,

@@ -9,6 +9,7 @@
 //! - [`hgr`]: HGR on MazeBase: pretraining, fine-tuning, the switches.
 //! - [`game`]: the monitor–student game of pretraining (Algorithm 1) as bookkeeping.
 //! - [`init`]: seeded weight initialisation.
+//! - [`simd`]: runtime dispatch of the hot loops to AVX2 / AVX-512 builds.
 //! - [`metrics`]: fixed metric names and the CSV log.
 //! - [`config`]: the run configuration as config files and checkpoints hold it.
 //! - [`run`]: the run loop, run directory, checkpoints and resumption behind `trainer train`.
@@ -24,4 +25,5 @@ pub mod maze_nets;
 pub mod metrics;
 pub mod optim;
 pub mod ppo;
+pub mod simd;
 pub mod run;

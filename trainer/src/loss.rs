@@ -89,6 +89,7 @@ impl LossStats {
 }
 
 /// `dL/dlog π(a)` of the PPO and imitation terms, and the loss statistics of those terms.
+#[inline(always)]
 fn logp_grad(logp: f32, t: &Target, c: &LossCoefs, stats: &mut LossStats) -> f32 {
     let log_ratio = logp - t.logp_old;
     let ratio = libm::expf(log_ratio);
@@ -120,6 +121,7 @@ fn logp_grad(logp: f32, t: &Target, c: &LossCoefs, stats: &mut LossStats) -> f32
 }
 
 /// Value-head gradient and statistics.
+#[inline(always)]
 fn value_grad(value: f32, t: &Target, c: &LossCoefs, stats: &mut LossStats) -> f32 {
     if t.w_ppo == 0.0 {
         return 0.0;
@@ -135,6 +137,7 @@ fn value_grad(value: f32, t: &Target, c: &LossCoefs, stats: &mut LossStats) -> f
 /// `log_probs` is scratch of the logits' length. Logits are assumed finite (the forward
 /// pass of a finite network on a valid input).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn categorical(
     logits: &[f32],
     layout: HeadLayout,

@@ -103,6 +103,7 @@ impl PpoModel for MazeMonitor {
         Box::new(MazeMonitor::ZERO)
     }
 
+    #[inline(always)]
     fn sample_grad(
         &self,
         input: &MonitorInput,
@@ -227,6 +228,7 @@ impl PpoModel for StudentModel {
         })
     }
 
+    #[inline(always)]
     fn sample_grad(
         &self,
         input: &StudentInput,
@@ -307,6 +309,7 @@ impl PpoModel for MazeTeacher {
         Box::new(MazeTeacher::ZERO)
     }
 
+    #[inline(always)]
     fn sample_grad(
         &self,
         input: &TeacherInput,

@@ -401,12 +401,17 @@ fn chunk_grad<M: PpoModel>(
     scale: f32,
     grad: &mut M,
 ) -> Result<LossStats, hgr_core::Error> {
-    grad.zero();
-    let mut stats = LossStats::default();
-    for (&i, t) in idx.iter().zip(targets) {
-        model.sample_grad(&inputs[i as usize], t, coefs, scale, grad, &mut stats)?;
-    }
-    Ok(stats)
+    crate::simd::widest(
+        #[inline(always)]
+        || {
+            grad.zero();
+            let mut stats = LossStats::default();
+            for (&i, t) in idx.iter().zip(targets) {
+                model.sample_grad(&inputs[i as usize], t, coefs, scale, grad, &mut stats)?;
+            }
+            Ok(stats)
+        },
+    )
 }
 
 fn non_finite_quantity(s: &LossStats) -> &'static str {

@@ -52,3 +52,26 @@ fn one_and_two_threads_give_identical_weights() {
     let fresh = FlatTrainer::new(FlatConfig::new(maze::Config::new(9, 9, 3).unwrap(), 7)).unwrap();
     assert!(!same_bits(a.net(), fresh.net()));
 }
+
+#[test]
+fn vector_builds_give_the_baseline_bits() {
+    // The hot loops run compiled for AVX-512 or AVX2 where the CPU has them; the baseline
+    // build must give the same weights.
+    let run = || {
+        let mut cfg = FlatConfig::new(maze::Config::new(7, 7, 2).unwrap(), 11);
+        cfg.num_envs = 16;
+        cfg.n_steps = 32;
+        let mut trainer = FlatTrainer::new(cfg).unwrap();
+        pool(2).install(|| {
+            for _ in 0..3 {
+                trainer.iterate().unwrap();
+            }
+        });
+        trainer
+    };
+    let widest = run();
+    hgr_trainer::simd::force_baseline(true);
+    let baseline = run();
+    hgr_trainer::simd::force_baseline(false);
+    assert!(same_bits(widest.net(), baseline.net()));
+}

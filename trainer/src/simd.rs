@@ -1,0 +1,56 @@
+//! Runtime CPU dispatch for the hot loops: the same Rust code, compiled a second and a third
+//! time with AVX2 and AVX-512 enabled, chosen by what the CPU supports.
+//!
+//! The arithmetic does not change with the vector width: the kernels fix every sum's order,
+//! and Rust never fuses a multiply and an add on its own, so the AVX-512, AVX2 and baseline
+//! builds of a loop give the same bits (the determinism tests run whichever this machine
+//! picks, and `force_baseline` lets a test compare against the baseline build).
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static FORCE_BASELINE: AtomicBool = AtomicBool::new(false);
+
+/// Makes [`widest`] run the baseline build from now on (for tests comparing the builds).
+pub fn force_baseline(on: bool) {
+    FORCE_BASELINE.store(on, Ordering::Relaxed);
+}
+
+/// The instruction set [`widest`] uses on this machine.
+pub fn selected() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if !FORCE_BASELINE.load(Ordering::Relaxed) {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return "avx2";
+        }
+    }
+    "baseline"
+}
+
+/// Runs `f` compiled for the widest vector instructions this CPU has. `f` and what it calls
+/// must be inlined into it to profit (the trainer's hot paths are `#[inline]`).
+#[inline]
+pub fn widest<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    match selected() {
+        // SAFETY: `selected` returned "avx512f" only after detecting AVX-512F on this CPU.
+        "avx512f" => return unsafe { with_avx512(f) },
+        // SAFETY: `selected` returned "avx2" only after detecting AVX2 on this CPU.
+        "avx2" => return unsafe { with_avx2(f) },
+        _ => {}
+    }
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn with_avx512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
