@@ -176,6 +176,59 @@ pub fn maze_rollout_into<const OBS: usize, const H: usize, const K: usize, const
     Ok(n)
 }
 
+/// What [`evaluate`] measured over a set of episodes.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MazeEval {
+    /// Episodes run.
+    pub episodes: u64,
+    /// Of those, episodes that completed the task.
+    pub successes: u64,
+    /// Sum of the episodes' returns.
+    pub total_reward: f64,
+}
+
+impl MazeEval {
+    /// Completed / run (0 when none ran).
+    #[must_use]
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes == 0 {
+            0.0
+        } else {
+            self.successes as f64 / self.episodes as f64
+        }
+    }
+
+    /// Mean return per episode (0 when none ran).
+    #[must_use]
+    pub fn mean_reward(&self) -> f64 {
+        if self.episodes == 0 {
+            0.0
+        } else {
+            self.total_reward / self.episodes as f64
+        }
+    }
+}
+
+/// Runs one greedy episode per seed of `seeds` (with `task` overriding the blob's, as in
+/// [`maze_rollout`]) and counts the completed ones. This is both the trainer's
+/// `eval/success_rate` and `hgr-run eval`, so the two always agree.
+pub fn evaluate<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    task: Option<u8>,
+    seeds: impl IntoIterator<Item = u64>,
+) -> Result<MazeEval, Error> {
+    let mut eval = MazeEval::default();
+    for seed in seeds {
+        let ret = maze_rollout(agent, seed, task, &mut |_| Ok(()))?;
+        eval.episodes += 1;
+        // The only reward is 1 on the step that completes the task, so a positive return
+        // is a completed episode.
+        eval.successes += u64::from(ret > 0.0);
+        eval.total_reward += f64::from(ret);
+    }
+    Ok(eval)
+}
+
 /// The golden trace of a MazeBase episode: a header line, a `teacher` line with the code
 /// bits at every teacher decision, one `step` line per step; with `frames`, the maze after
 /// the start and after every step.

@@ -10,6 +10,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
 use hgr_trainer::config::{Algo, RunConfig};
 use hgr_trainer::flat::FlatTrainer;
+use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
 use hgr_trainer::run::{self, RunDir, RunOptions};
 
 /// Train HGR agents on MazeBase and export their weight blobs.
@@ -58,9 +59,29 @@ struct TrainArgs {
     /// config.json; unknown keys are errors. Options given here override it.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Algorithm: `flat` (flat PPO); `hgr` once it is wired into the CLI. [default: flat]
+    /// Algorithm: `hgr` (monitor–student pretraining, then teacher fine-tuning; writes
+    /// agent.blob and evaluates it on unseen seeds as eval/success_rate) or `flat` (flat
+    /// PPO, the no-hierarchy reference; no blob). [default: hgr]
     #[arg(long, value_name = "ALGO")]
     algo: Option<String>,
+    /// HGR: environment steps of pretraining (the monitor–student game) before
+    /// fine-tuning; at most --steps. [default: 40% of the steps]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pretrain_steps: Option<u64>,
+    /// HGR ablation: turn state relay off (every round starts from a fresh state). With
+    /// --no-penalty too, this is HSP.
+    #[arg(long)]
+    no_relay: bool,
+    /// HGR ablation: turn the auxiliary penalty off.
+    #[arg(long)]
+    no_penalty: bool,
+    /// HGR ablation "without pretraining": fine-tune teacher and student from scratch.
+    #[arg(long)]
+    no_pretrain: bool,
+    /// HGR ablation "without fine-tuning": pretrain only; the student is then driven by
+    /// random codes and nothing more is trained.
+    #[arg(long)]
+    no_finetune: bool,
     /// Run folder; it must not hold a run already.
     /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}]
     #[arg(long, value_name = "DIR")]
@@ -71,7 +92,10 @@ struct TrainArgs {
     #[arg(
         long,
         value_name = "DIR",
-        conflicts_with_all = ["env", "task", "size", "seed", "steps", "config", "algo", "out"]
+        conflicts_with_all = [
+            "env", "task", "size", "seed", "steps", "config", "algo", "out", "pretrain_steps",
+            "no_relay", "no_penalty", "no_pretrain", "no_finetune",
+        ]
     )]
     resume: Option<PathBuf>,
 }
@@ -150,7 +174,16 @@ fn train(args: TrainArgs) -> Result<()> {
             announce(&dir, &cfg, resuming, run::Algorithm::global_step(&alg));
             pool.install(|| run::train(&mut alg, &dir, &opts))?;
         }
-        Algo::Hgr => bail!("--algo hgr is not wired into the trainer CLI yet; use --algo flat"),
+        Algo::Hgr => {
+            let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
+            let mut alg = match &checkpoint {
+                Some(bytes) => HgrTrainer::restore(hgr, bytes)
+                    .map_err(|e| anyhow!("{}: {e}", ck_path.display()))?,
+                None => HgrTrainer::new(hgr).map_err(|e| anyhow!(e))?,
+            };
+            announce(&dir, &cfg, resuming, run::Algorithm::global_step(&alg));
+            pool.install(|| run::train(&mut alg, &dir, &opts))?;
+        }
     }
     Ok(())
 }
@@ -191,7 +224,7 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
     if let Some(algo) = &args.algo {
         cfg.algo = match algo.as_str() {
             "flat" => Algo::Flat,
-            "hgr" => bail!("--algo hgr: HGR is not wired into the trainer CLI yet; use flat"),
+            "hgr" => Algo::Hgr,
             _ => bail!("--algo {algo}: unknown algorithm (expected flat or hgr)"),
         };
     }
@@ -216,6 +249,38 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
             bail!("--steps 0: must be at least 1");
         }
         cfg.total_steps = steps;
+    }
+    let hgr_flags = [
+        ("--pretrain-steps", args.pretrain_steps.is_some()),
+        ("--no-relay", args.no_relay),
+        ("--no-penalty", args.no_penalty),
+        ("--no-pretrain", args.no_pretrain),
+        ("--no-finetune", args.no_finetune),
+    ];
+    if cfg.algo != Algo::Hgr
+        && let Some((flag, _)) = hgr_flags.iter().find(|(_, given)| *given)
+    {
+        bail!(
+            "{flag}: an HGR setting, but the run's algorithm is {}",
+            cfg.algo.name()
+        );
+    }
+    if let Some(n) = args.pretrain_steps {
+        if n > cfg.total_steps {
+            bail!(
+                "--pretrain-steps {n}: more than the run's {} steps",
+                cfg.total_steps
+            );
+        }
+        cfg.hgr.pretrain_steps = Some(n);
+    }
+    cfg.hgr.game.relay &= !args.no_relay;
+    cfg.hgr.game.auxiliary_penalty &= !args.no_penalty;
+    cfg.hgr.pretrain &= !args.no_pretrain;
+    cfg.hgr.finetune &= !args.no_finetune;
+    // config.json records the pretraining budget as a number, not as "40% of the steps".
+    if cfg.hgr.pretrain_steps.is_none() {
+        cfg.hgr.pretrain_steps = Some(HgrConfig::default_pretrain_steps(cfg.total_steps));
     }
     cfg.validate().map_err(|e| match &args.config {
         Some(p) => anyhow!("--config {}: invalid config value: {e}", p.display()),

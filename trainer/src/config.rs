@@ -2,20 +2,23 @@
 //! run directory's `config.json` records, and what checkpoints carry to check that they
 //! belong to the run that loads them.
 //!
-//! These are serde forms of the typed configs ([`FlatConfig`], [`PpoConfig`],
-//! [`maze::Config`]), kept apart from them so the algorithms' structs stay plain (the
+//! These are serde forms of the typed configs ([`HgrConfig`], [`GameConfig`],
+//! [`FlatConfig`], [`PpoConfig`], [`maze::Config`]), kept apart from them so the algorithms' structs stay plain (the
 //! house rule: serialization lives on dedicated types). Every struct takes
 //! `#[serde(default)]`, so a file sets only what it changes, and
 //! `#[serde(deny_unknown_fields)]`, so a misspelt key is an error rather than a silent
 //! default. Conversions destructure exhaustively: a field added to a typed config fails to
 //! compile here until its file form is added too.
 //!
-//! Extension point: an algorithm with settings of its own gets a section of its own next
-//! to [`RunConfig::flat`] (e.g. `hgr: HgrFile`) and an arm in [`RunConfig::validate`].
+//! Each algorithm with settings of its own has a section ([`RunConfig::hgr`],
+//! [`RunConfig::flat`]); [`RunConfig::validate`] checks both, whichever the run uses, so a
+//! bad value is refused wherever it is written.
 use hgr_core::maze;
 use serde::{Deserialize, Serialize};
 
 use crate::flat::FlatConfig;
+use crate::game::GameConfig;
+use crate::hgr::HgrConfig;
 use crate::ppo::PpoConfig;
 
 /// Which trainer a run uses.
@@ -212,11 +215,7 @@ pub struct FlatFile {
 impl Default for FlatFile {
     fn default() -> Self {
         // The maze and seed are placeholders: only the flat fields are taken.
-        let defaults = FlatConfig::new(
-            maze::Config::new(9, 9, 3).unwrap_or_else(|_| unreachable!("9x9 task 3 is valid")),
-            0,
-        );
-        FlatFile::from(&defaults)
+        FlatFile::from(&FlatConfig::new(placeholder_maze(), 0))
     }
 }
 
@@ -250,6 +249,231 @@ impl FlatFile {
     }
 }
 
+/// The pretraining game (`[hgr.game]`), field for field [`GameConfig`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GameFile {
+    /// Rounds per game, K (paper: 4).
+    pub rounds: usize,
+    /// Most monitor moves per round, T_M (paper: 5).
+    pub t_monitor: usize,
+    /// Most student steps per round, T_S (paper: 7).
+    pub t_student: usize,
+    /// State relay (eq. 5); off with `auxiliary_penalty` off is HSP.
+    pub relay: bool,
+    /// Auxiliary penalty (eq. 4).
+    pub auxiliary_penalty: bool,
+    /// Consecutive student failures that trigger the penalty, n (paper: 4).
+    pub penalty_after: u32,
+    /// The penalty r, greater than 1 (paper: 2).
+    pub penalty: f32,
+    /// Discount of the monitor's return between rounds (paper: 0.7).
+    pub round_discount: f32,
+}
+
+impl Default for GameFile {
+    fn default() -> Self {
+        GameFile::from(&GameConfig::default())
+    }
+}
+
+impl From<&GameConfig> for GameFile {
+    fn from(c: &GameConfig) -> Self {
+        let GameConfig {
+            rounds,
+            t_monitor,
+            t_student,
+            relay,
+            auxiliary_penalty,
+            penalty_after,
+            penalty,
+            round_discount,
+        } = *c;
+        GameFile {
+            rounds,
+            t_monitor,
+            t_student,
+            relay,
+            auxiliary_penalty,
+            penalty_after,
+            penalty,
+            round_discount,
+        }
+    }
+}
+
+impl From<&GameFile> for GameConfig {
+    fn from(c: &GameFile) -> Self {
+        let GameFile {
+            rounds,
+            t_monitor,
+            t_student,
+            relay,
+            auxiliary_penalty,
+            penalty_after,
+            penalty,
+            round_discount,
+        } = *c;
+        GameConfig {
+            rounds,
+            t_monitor,
+            t_student,
+            relay,
+            auxiliary_penalty,
+            penalty_after,
+            penalty,
+            round_discount,
+        }
+    }
+}
+
+/// HGR settings (`[hgr]`): [`HgrConfig`] without the maze, the seed and the step budget,
+/// which are the run's ([`RunConfig::env`], [`RunConfig::seed`], [`RunConfig::total_steps`]).
+///
+/// A partial `[hgr.monitor_ppo]` section fills its other keys from [`PpoFile::default`];
+/// that equals the monitor's own defaults (a unit test keeps it so).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HgrFile {
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Environment steps spent pretraining; absent: 40% of `total_steps`. The trainer
+    /// writes the resolved number into `config.json`.
+    pub pretrain_steps: Option<u64>,
+    /// The monitor–student game.
+    pub game: GameFile,
+    /// Games per environment per pretraining iteration.
+    pub games_per_iteration: usize,
+    /// Imitation coefficient α1 of the student on the monitor's moves (paper: 0.03).
+    pub imitation: f32,
+    /// Pretraining stage on (off: the "without pretraining" ablation).
+    pub pretrain: bool,
+    /// Fine-tuning stage on (off: the "without fine-tuning" ablation).
+    pub finetune: bool,
+    /// Steps between teacher decisions, T_Tea (paper: 5).
+    pub t_teacher: usize,
+    /// Teacher decisions per episode (8).
+    pub teacher_decisions: usize,
+    /// Episodes per environment per fine-tuning iteration.
+    pub episodes_per_iteration: usize,
+    /// Evaluate after the first epoch, every this many epochs and after the last.
+    pub eval_every: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: u64,
+    /// First evaluation seed (evaluation seeds stay below 2^63; training's never do).
+    pub eval_seed_offset: u64,
+    /// PPO of the monitor (entropy β = 0.01).
+    pub monitor_ppo: PpoFile,
+    /// PPO of the student and φ.
+    pub student_ppo: PpoFile,
+    /// PPO of the teacher.
+    pub teacher_ppo: PpoFile,
+}
+
+/// A valid maze for the defaults of configs that do not depend on it.
+fn placeholder_maze() -> maze::Config {
+    maze::Config::new(9, 9, 3).unwrap_or_else(|_| unreachable!("9x9 task 3 is valid"))
+}
+
+impl Default for HgrFile {
+    fn default() -> Self {
+        // The maze, seed and budget are placeholders: only the HGR fields are taken, and
+        // the pretraining budget follows the run's total unless a file sets it.
+        let mut file = HgrFile::from(&HgrConfig::new(placeholder_maze(), 0, 0));
+        file.pretrain_steps = None;
+        file
+    }
+}
+
+impl From<&HgrConfig> for HgrFile {
+    fn from(c: &HgrConfig) -> Self {
+        let HgrConfig {
+            maze: _,
+            seed: _,
+            num_envs,
+            total_steps: _,
+            pretrain_steps,
+            ref game,
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            t_teacher,
+            teacher_decisions,
+            episodes_per_iteration,
+            ref monitor_ppo,
+            ref student_ppo,
+            ref teacher_ppo,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+        } = *c;
+        HgrFile {
+            num_envs,
+            pretrain_steps: Some(pretrain_steps),
+            game: GameFile::from(game),
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            t_teacher,
+            teacher_decisions,
+            episodes_per_iteration,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            monitor_ppo: PpoFile::from(monitor_ppo),
+            student_ppo: PpoFile::from(student_ppo),
+            teacher_ppo: PpoFile::from(teacher_ppo),
+        }
+    }
+}
+
+impl HgrFile {
+    /// The typed config for a maze, seed and step budget (not yet validated).
+    pub fn to_config(&self, maze: maze::Config, seed: u64, total_steps: u64) -> HgrConfig {
+        let HgrFile {
+            num_envs,
+            pretrain_steps,
+            ref game,
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            t_teacher,
+            teacher_decisions,
+            episodes_per_iteration,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            ref monitor_ppo,
+            ref student_ppo,
+            ref teacher_ppo,
+        } = *self;
+        let defaults = HgrConfig::new(maze, seed, total_steps);
+        HgrConfig {
+            num_envs,
+            pretrain_steps: pretrain_steps
+                .unwrap_or_else(|| HgrConfig::default_pretrain_steps(total_steps)),
+            game: GameConfig::from(game),
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            t_teacher,
+            teacher_decisions,
+            episodes_per_iteration,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            monitor_ppo: PpoConfig::from(monitor_ppo),
+            student_ppo: PpoConfig::from(student_ppo),
+            teacher_ppo: PpoConfig::from(teacher_ppo),
+            ..defaults
+        }
+    }
+}
+
 /// Everything a run is made of: the file a run directory keeps as `config.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -266,6 +490,8 @@ pub struct RunConfig {
     pub plot_every: u64,
     /// The environment.
     pub env: EnvFile,
+    /// HGR settings (used when `algo = "hgr"`).
+    pub hgr: HgrFile,
     /// Flat PPO settings (used when `algo = "flat"`).
     pub flat: FlatFile,
 }
@@ -273,12 +499,13 @@ pub struct RunConfig {
 impl Default for RunConfig {
     fn default() -> Self {
         RunConfig {
-            algo: Algo::Flat,
+            algo: Algo::Hgr,
             seed: 1,
             total_steps: 2_000_000,
             checkpoint_every: 10,
             plot_every: 10,
             env: EnvFile::default(),
+            hgr: HgrFile::default(),
             flat: FlatFile::default(),
         }
     }
@@ -321,7 +548,38 @@ impl RunConfig {
         Ok(cfg)
     }
 
-    /// Checks every value, naming the first bad one by its key.
+    /// The HGR trainer's config, validated (messages name keys such as `hgr.game.penalty`).
+    /// The episode length is HGR's own (T_Tea × teacher decisions) and must be
+    /// `env.step_limit`, and the runtime's: `hgr-run` and `eval/success_rate` play episodes
+    /// of the default step limit, and a run trained on other lengths would be judged on
+    /// episodes it never saw.
+    pub fn hgr_config(&self) -> Result<HgrConfig, String> {
+        let maze = self.maze()?;
+        let cfg = self.hgr.to_config(maze, self.seed, self.total_steps);
+        cfg.validate().map_err(|e| format!("hgr.{e}"))?;
+        let steps = cfg.episode_steps();
+        if steps != usize::from(maze::DEFAULT_STEP_LIMIT) {
+            return Err(format!(
+                "hgr.teacher_decisions {}: HGR episodes of hgr.t_teacher × \
+                 hgr.teacher_decisions = {steps} steps, but the runtime deploys and evaluates \
+                 episodes of {} steps",
+                cfg.teacher_decisions,
+                maze::DEFAULT_STEP_LIMIT
+            ));
+        }
+        if usize::from(self.env.step_limit) != steps {
+            return Err(format!(
+                "env.step_limit {}: HGR episodes last hgr.t_teacher × hgr.teacher_decisions = \
+                 {steps} steps",
+                self.env.step_limit
+            ));
+        }
+        Ok(cfg)
+    }
+
+    /// Checks every value, naming the first bad one by its key. Both algorithms' sections
+    /// are checked whichever the run uses, so no bad value sits unnoticed in `config.json`;
+    /// the other algorithm's episode-length rules apply only to the algorithm in use.
     pub fn validate(&self) -> Result<(), String> {
         let at_least_one = |key: &str, v: u64| {
             if v == 0 {
@@ -335,9 +593,20 @@ impl RunConfig {
         at_least_one("plot_every", self.plot_every)?;
         self.maze()?;
         match self.algo {
-            Algo::Flat => self.flat_config().map(|_| ()),
-            Algo::Hgr => Err("algo hgr is not wired into the trainer CLI yet; use flat".into()),
+            Algo::Hgr => {
+                self.hgr_config()?;
+                self.flat_config()?;
+            }
+            Algo::Flat => {
+                self.flat_config()?;
+                // Only the section's own values: its episode length is not the flat run's.
+                self.hgr
+                    .to_config(self.maze()?, self.seed, self.total_steps)
+                    .validate()
+                    .map_err(|e| format!("hgr.{e}"))?;
+            }
         }
+        Ok(())
     }
 
     /// The run directory's default name, from the config and seed:
@@ -351,5 +620,41 @@ impl RunConfig {
             self.env.height,
             self.seed
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partial_hgr_ppo_sections_fill_in_the_networks_own_defaults() {
+        // serde fills a partial `[hgr.monitor_ppo]` from `PpoFile::default()`, not from
+        // `HgrFile::default().monitor_ppo`; the two must agree or a one-key section would
+        // silently reset the others.
+        let d = HgrFile::default();
+        for (name, p) in [
+            ("monitor_ppo", &d.monitor_ppo),
+            ("student_ppo", &d.student_ppo),
+            ("teacher_ppo", &d.teacher_ppo),
+        ] {
+            assert_eq!(*p, PpoFile::default(), "{name}");
+        }
+        assert_eq!(d.game, GameFile::default());
+    }
+
+    #[test]
+    fn default_config_round_trips_through_json_and_validates() {
+        let cfg = RunConfig::default();
+        assert_eq!(cfg.algo, Algo::Hgr);
+        cfg.validate().unwrap();
+        assert_eq!(RunConfig::parse(&cfg.to_json(), true).unwrap(), cfg);
+        let hgr = cfg.hgr_config().unwrap();
+        assert_eq!(hgr.total_steps, cfg.total_steps);
+        assert_eq!(hgr.pretrain_steps, cfg.total_steps / 5 * 2);
+        assert_eq!(
+            HgrFile::from(&hgr).to_config(hgr.maze, hgr.seed, hgr.total_steps),
+            hgr
+        );
     }
 }

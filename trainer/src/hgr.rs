@@ -80,9 +80,22 @@ pub struct HgrConfig {
     pub student_ppo: PpoConfig,
     /// PPO of the teacher.
     pub teacher_ppo: PpoConfig,
+    /// Evaluate the deployed agent after the first iteration, every this many iterations
+    /// and after the last (`eval/success_rate`).
+    pub eval_every: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: u64,
+    /// First evaluation seed; evaluation runs on seeds `eval_seed_offset ..
+    /// eval_seed_offset + eval_episodes`, all below [`TRAINING_SEED_BIT`].
+    pub eval_seed_offset: u64,
 }
 
 impl HgrConfig {
+    /// The pretraining budget when none is given: 40% of `total_steps`.
+    pub fn default_pretrain_steps(total_steps: u64) -> u64 {
+        total_steps / 5 * 2
+    }
+
     /// The paper's settings for a map and task, with `total_steps` of which 40% pretrain.
     pub fn new(maze: maze::Config, seed: u64, total_steps: u64) -> Self {
         HgrConfig {
@@ -90,7 +103,7 @@ impl HgrConfig {
             seed,
             num_envs: 64,
             total_steps,
-            pretrain_steps: total_steps / 5 * 2,
+            pretrain_steps: Self::default_pretrain_steps(total_steps),
             game: GameConfig::default(),
             games_per_iteration: 2,
             imitation: 0.03,
@@ -105,6 +118,9 @@ impl HgrConfig {
             },
             student_ppo: PpoConfig::default(),
             teacher_ppo: PpoConfig::default(),
+            eval_every: 10,
+            eval_episodes: 200,
+            eval_seed_offset: 0,
         }
     }
 
@@ -120,22 +136,45 @@ impl HgrConfig {
         self.t_teacher * self.teacher_decisions
     }
 
-    /// Checks every value, naming the first bad one.
+    /// Checks every value, naming the first bad one by its field path (`num_envs`,
+    /// `game.penalty`, `student_ppo.lr`), so a config file can prefix its section.
     pub fn validate(&self) -> Result<(), String> {
-        if self.num_envs == 0 {
-            return Err("num_envs must be at least 1".into());
-        }
-        if self.games_per_iteration == 0 {
-            return Err("games_per_iteration must be at least 1".into());
-        }
-        if self.episodes_per_iteration == 0 {
-            return Err("episodes_per_iteration must be at least 1".into());
-        }
-        if self.t_teacher == 0 || self.teacher_decisions == 0 {
-            return Err("t_teacher and teacher_decisions must be at least 1".into());
+        let at_least_one = |name: &str, v: u64| {
+            if v == 0 {
+                Err(format!("{name} must be at least 1"))
+            } else {
+                Ok(())
+            }
+        };
+        at_least_one("num_envs", self.num_envs as u64)?;
+        at_least_one("games_per_iteration", self.games_per_iteration as u64)?;
+        at_least_one("episodes_per_iteration", self.episodes_per_iteration as u64)?;
+        at_least_one("t_teacher", self.t_teacher as u64)?;
+        at_least_one("teacher_decisions", self.teacher_decisions as u64)?;
+        at_least_one("eval_every", self.eval_every)?;
+        at_least_one("eval_episodes", self.eval_episodes)?;
+        if self
+            .eval_seed_offset
+            .checked_add(self.eval_episodes)
+            .is_none_or(|end| end > TRAINING_SEED_BIT)
+        {
+            return Err(format!(
+                "eval_seed_offset {}: the evaluation seeds {} .. {} + {} must stay below 2^63, \
+                 where the training layouts are",
+                self.eval_seed_offset,
+                self.eval_seed_offset,
+                self.eval_seed_offset,
+                self.eval_episodes
+            ));
         }
         if self.episode_steps() > usize::from(u16::MAX) {
-            return Err("t_teacher × teacher_decisions is too long an episode".into());
+            return Err(format!(
+                "teacher_decisions {}: t_teacher × teacher_decisions = {} steps is too long an \
+                 episode (at most {})",
+                self.teacher_decisions,
+                self.episode_steps(),
+                u16::MAX
+            ));
         }
         if !(self.imitation.is_finite() && self.imitation >= 0.0) {
             return Err(format!(
@@ -149,16 +188,23 @@ impl HgrConfig {
                 self.pretrain_steps, self.total_steps
             ));
         }
-        self.game.validate()?;
+        self.game.validate().map_err(|e| format!("game.{e}"))?;
         maze::Config::with_task(self.maze.width(), self.maze.height(), self.maze.task())
             .and_then(|c| c.with_step_limit(self.episode_steps() as u16))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| {
+                format!(
+                    "teacher_decisions {}: an episode of t_teacher × teacher_decisions = {} \
+                     steps is not a valid step limit: {e}",
+                    self.teacher_decisions,
+                    self.episode_steps()
+                )
+            })?;
         for (name, p) in [
             ("monitor_ppo", &self.monitor_ppo),
             ("student_ppo", &self.student_ppo),
             ("teacher_ppo", &self.teacher_ppo),
         ] {
-            p.validate().map_err(|e| format!("{name}: {e}"))?;
+            p.validate().map_err(|e| format!("{name}.{e}"))?;
         }
         Ok(())
     }
@@ -195,8 +241,11 @@ pub struct HgrStats {
     pub relay_rate: f64,
     /// Mean episode reward (fine-tuning).
     pub episode_reward: f64,
-    /// Steps per second of this iteration, updates included.
+    /// Steps per second of this iteration, updates included (evaluation excluded).
     pub sps: f64,
+    /// `eval/success_rate`: the latest evaluation of the deployed agent on unseen seeds
+    /// ([`HgrTrainer::evaluate`]), carried forward between evaluations.
+    pub eval_success_rate: f64,
 }
 
 impl HgrStats {
@@ -229,6 +278,7 @@ impl HgrStats {
             ("charts/episode_reward", self.episode_reward),
             ("game/penalty_rate", self.penalty_rate),
             ("game/relay_rate", self.relay_rate),
+            ("eval/success_rate", self.eval_success_rate),
         ]);
         row
     }
@@ -257,6 +307,8 @@ pub struct HgrTrainer {
     rng: Pcg32,
     iteration: u64,
     global_step: u64,
+    /// The latest `eval/success_rate` (none before the first iteration).
+    last_eval: Option<f64>,
 }
 
 /// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
@@ -312,6 +364,7 @@ impl HgrTrainer {
             rng: Pcg32::for_stream(cfg.seed, 1),
             iteration: 0,
             global_step: 0,
+            last_eval: None,
             cfg,
         })
     }
@@ -396,22 +449,18 @@ impl HgrTrainer {
             { maze::N_ACTIONS },
         >::boxed();
         agent.load(&blob)?;
-        let mut wins = 0u64;
-        for i in 0..episodes {
-            let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
-            let ret = hgr_runtime::maze::maze_rollout(&*agent, seed, None, &mut |_| Ok(()))?;
-            if ret > 0.0 {
-                wins += 1;
-            }
-        }
-        Ok(if episodes == 0 {
-            0.0
-        } else {
-            wins as f64 / episodes as f64
-        })
+        // The same function `hgr-run eval` calls, so the two figures are one figure.
+        let seeds = (0..episodes).map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT);
+        Ok(hgr_runtime::maze::evaluate(&*agent, None, seeds)?.success_rate())
     }
 
-    /// One iteration of the current stage.
+    /// Iterations run so far.
+    pub fn iteration(&self) -> u64 {
+        self.iteration
+    }
+
+    /// One iteration of the current stage; after the first, every `eval_every`-th and the
+    /// last, also an evaluation ([`HgrStats::eval_success_rate`]).
     pub fn iterate(&mut self) -> Result<HgrStats, TrainError> {
         let start = Instant::now();
         let mut stats = match self.stage() {
@@ -421,6 +470,18 @@ impl HgrTrainer {
         self.iteration += 1;
         stats.global_step = self.global_step;
         stats.sps /= start.elapsed().as_secs_f64().max(1e-9);
+        // Evaluating after the first iteration means every row has a real value (no NaN
+        // in the CSV or the plot); the last iteration's is the run's final figure.
+        if self.iteration == 1
+            || self.iteration.is_multiple_of(self.cfg.eval_every)
+            || self.finished()
+        {
+            let rate = self
+                .evaluate(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
+                .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))?;
+            self.last_eval = Some(rate);
+        }
+        stats.eval_success_rate = self.last_eval.unwrap_or(f64::NAN);
         Ok(stats)
     }
 
@@ -570,6 +631,7 @@ impl HgrTrainer {
             relay_rate: frac(relays),
             episode_reward: 0.0,
             sps: steps as f64,
+            eval_success_rate: f64::NAN,
         })
     }
 
@@ -682,6 +744,7 @@ impl HgrTrainer {
             relay_rate: 0.0,
             episode_reward: per(reward),
             sps: steps as f64,
+            eval_success_rate: f64::NAN,
         })
     }
 }
@@ -838,4 +901,212 @@ fn run_episode(
     batch.successes += u64::from(completed);
     batch.reward += f64::from(total);
     Ok(())
+}
+
+/// The checkpoint payload of an HGR run: everything [`HgrTrainer::iterate`] reads. Whole
+/// games and whole episodes per iteration leave no maze state in flight between
+/// iterations, and the observation buffers are scratch, so neither is saved.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct HgrCheckpoint {
+    /// The run's config, to refuse a checkpoint of another run.
+    seed: u64,
+    total_steps: u64,
+    env: crate::config::EnvFile,
+    hgr: crate::config::HgrFile,
+    /// The networks' tensors in [`crate::grad::Tensors`] order.
+    monitor: Vec<Vec<f32>>,
+    student: Vec<Vec<f32>>,
+    teacher: Vec<Vec<f32>>,
+    /// RMSProp's running means, in the same orders.
+    monitor_opt: Vec<Vec<f32>>,
+    student_opt: Vec<Vec<f32>>,
+    teacher_opt: Vec<Vec<f32>>,
+    /// The updates' shuffle stream, `(state, inc)`.
+    rng: (u64, u64),
+    slots: Vec<SlotCheckpoint>,
+    iteration: u64,
+    global_step: u64,
+    /// The latest `eval/success_rate`, reported again until the next evaluation.
+    last_eval: Option<f64>,
+}
+
+/// One environment slot between iterations.
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct SlotCheckpoint {
+    /// The game runner's layout stream.
+    runner_rng: (u64, u64),
+    /// The game runner's count of consecutive student failures.
+    failures: u32,
+    /// The slot's policy-sampling stream.
+    rng: (u64, u64),
+}
+
+/// Copies saved tensors into a network, checking shapes and finiteness; `what` names the
+/// network in the error.
+fn load_tensors<T: crate::grad::Tensors + ?Sized>(
+    net: &mut T,
+    saved: &[Vec<f32>],
+    what: &str,
+) -> Result<(), String> {
+    {
+        let mut tensors = net.tensors_mut();
+        if tensors.len() != saved.len()
+            || tensors.iter().zip(saved).any(|(a, b)| a.len() != b.len())
+        {
+            return Err(format!("checkpoint {what} shapes do not match the model"));
+        }
+        for (dst, src) in tensors.iter_mut().zip(saved) {
+            dst.copy_from_slice(src);
+        }
+    }
+    if !net.all_finite() {
+        return Err(format!("checkpoint {what} has a NaN or infinite weight"));
+    }
+    Ok(())
+}
+
+fn tensors_of<T: crate::grad::Tensors + ?Sized>(net: &T) -> Vec<Vec<f32>> {
+    net.tensors().iter().map(|t| t.to_vec()).collect()
+}
+
+impl HgrTrainer {
+    /// The name of HGR checkpoints.
+    pub const ALGO: &'static str = "hgr";
+
+    /// Everything needed to continue bit for bit ([`crate::run`]'s envelope around a
+    /// postcard payload).
+    pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        let ck = HgrCheckpoint {
+            seed: self.cfg.seed,
+            total_steps: self.cfg.total_steps,
+            env: crate::config::EnvFile::from_maze(self.cfg.maze),
+            hgr: crate::config::HgrFile::from(&self.cfg),
+            monitor: tensors_of(&*self.monitor),
+            student: tensors_of(&self.student),
+            teacher: tensors_of(&*self.teacher),
+            monitor_opt: self.monitor_opt.state().to_vec(),
+            student_opt: self.student_opt.state().to_vec(),
+            teacher_opt: self.teacher_opt.state().to_vec(),
+            rng: self.rng.to_parts(),
+            slots: self
+                .slots
+                .iter()
+                .map(|s| {
+                    let (runner_rng, failures) = s.runner.state();
+                    SlotCheckpoint {
+                        runner_rng: runner_rng.to_parts(),
+                        failures,
+                        rng: s.rng.to_parts(),
+                    }
+                })
+                .collect(),
+            iteration: self.iteration,
+            global_step: self.global_step,
+            last_eval: self.last_eval,
+        };
+        crate::run::encode(Self::ALGO, &ck)
+    }
+
+    /// The run `checkpoint` saved, for `cfg` (which must be the config it was saved with).
+    /// A corrupt checkpoint, one of another algorithm or run, or one whose shapes, streams
+    /// or counters are impossible, is an error saying which.
+    pub fn restore(cfg: HgrConfig, bytes: &[u8]) -> Result<Self, String> {
+        let ck: HgrCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
+        let saved = ck.hgr.to_config(
+            ck.env.maze().map_err(|e| format!("checkpoint: {e}"))?,
+            ck.seed,
+            ck.total_steps,
+        );
+        if saved != cfg {
+            return Err(format!(
+                "checkpoint belongs to another run: it was saved with {saved:?}, the run's \
+                 config is {cfg:?}"
+            ));
+        }
+        let mut t = HgrTrainer::new(cfg)?;
+        load_tensors(&mut *t.monitor, &ck.monitor, "monitor")?;
+        load_tensors(&mut t.student, &ck.student, "student")?;
+        load_tensors(&mut *t.teacher, &ck.teacher, "teacher")?;
+        for (opt, state, what) in [
+            (&mut t.monitor_opt, ck.monitor_opt, "monitor"),
+            (&mut t.student_opt, ck.student_opt, "student"),
+            (&mut t.teacher_opt, ck.teacher_opt, "teacher"),
+        ] {
+            opt.set_state(state)
+                .map_err(|e| format!("checkpoint {what} optimiser: {e}"))?;
+        }
+        let parts = |(s, i): (u64, u64)| {
+            Pcg32::from_parts(s, i).map_err(|e| format!("checkpoint PRNG: {e}"))
+        };
+        t.rng = parts(ck.rng)?;
+        if ck.slots.len() != t.slots.len() {
+            return Err(format!(
+                "checkpoint has {} environments, the config {}",
+                ck.slots.len(),
+                t.slots.len()
+            ));
+        }
+        let game = t.cfg.game;
+        for (i, (slot, saved)) in t.slots.iter_mut().zip(ck.slots).enumerate() {
+            // The penalty restarts the count when it reaches n, so a higher count is no
+            // state a run can be in.
+            if game.auxiliary_penalty && saved.failures >= game.penalty_after {
+                return Err(format!(
+                    "checkpoint environment {i}: {} consecutive failures, but the penalty \
+                     restarts the count at {}",
+                    saved.failures, game.penalty_after
+                ));
+            }
+            slot.runner
+                .set_state(parts(saved.runner_rng)?, saved.failures);
+            slot.rng = parts(saved.rng)?;
+        }
+        if (ck.iteration == 0) != (ck.global_step == 0) {
+            return Err(format!(
+                "checkpoint counters disagree: {} iterations and {} steps",
+                ck.iteration, ck.global_step
+            ));
+        }
+        if let Some(rate) = ck.last_eval
+            && !(0.0..=1.0).contains(&rate)
+        {
+            return Err(format!(
+                "checkpoint evaluation success rate {rate} is not in [0, 1]"
+            ));
+        }
+        if ck.last_eval.is_none() != (ck.iteration == 0) {
+            return Err("checkpoint has iterations without an evaluation, or the reverse".into());
+        }
+        t.iteration = ck.iteration;
+        t.global_step = ck.global_step;
+        t.last_eval = ck.last_eval;
+        Ok(t)
+    }
+}
+
+impl crate::run::Algorithm for HgrTrainer {
+    fn name(&self) -> &'static str {
+        Self::ALGO
+    }
+
+    /// The iteration's row, `eval/success_rate` included (an evaluation runs after the
+    /// first iteration, so the column has a value in every row).
+    fn iterate(&mut self) -> Result<Row, TrainError> {
+        HgrTrainer::iterate(self).map(|s| s.row())
+    }
+
+    fn global_step(&self) -> u64 {
+        self.global_step
+    }
+
+    fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        HgrTrainer::checkpoint(self)
+    }
+
+    /// The deployed agent: teacher + student + φ in the runtime's blob format.
+    fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
+        use anyhow::Context;
+        let blob = HgrTrainer::export_blob(self).context("could not encode the HGR agent")?;
+        Ok(Some(blob))
+    }
 }

@@ -557,8 +557,11 @@ pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Resu
         });
         let sps = value(&row, "charts/SPS").unwrap_or(0.0);
         bar.set_position(alg.global_step().min(opts.total_steps));
+        let eval = value(&row, "eval/success_rate")
+            .map(|e| format!("  eval {e:.3}"))
+            .unwrap_or_default();
         bar.set_message(format!(
-            "SPS {sps:.0}  success {:.3}",
+            "SPS {sps:.0}  success {:.3}{eval}",
             success.unwrap_or(0.0)
         ));
         let finished = alg.global_step() >= opts.total_steps;
@@ -572,7 +575,7 @@ pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Resu
             write_atomic(&dir.path(RunDir::CHECKPOINT), &alg.checkpoint()?)?;
             if bar.is_hidden() {
                 say(format!(
-                    "epoch {epoch}: step {} of {}, success rate {:.3}, checkpoint written",
+                    "epoch {epoch}: step {} of {}, success rate {:.3}{eval}, checkpoint written",
                     alg.global_step(),
                     opts.total_steps,
                     success.unwrap_or(0.0)

@@ -1,7 +1,8 @@
-//! Flat PPO checkpoints in-process: a restored run continues with the same bits, and a
-//! corrupt, truncated, foreign or mismatched checkpoint is refused with a reason.
+//! Flat PPO and HGR checkpoints in-process: a restored run continues with the same bits,
+//! and a corrupt, truncated, foreign or mismatched checkpoint is refused with a reason.
 use hgr_core::maze;
 use hgr_trainer::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::hgr::{HgrConfig, HgrStats, HgrTrainer, Stage};
 use hgr_trainer::maze_nets::same_bits;
 use hgr_trainer::run::{self, Algorithm};
 
@@ -60,4 +61,78 @@ fn damaged_or_foreign_checkpoints_are_refused_with_a_reason() {
     let payload = run::unseal(&saved, "flat").unwrap();
     assert!(err(&run::seal("hgr", payload), small(3)).contains("`hgr`"));
     assert!(err(&run::seal("flat", &payload[..10]), small(3)).contains("does not decode"));
+}
+
+/// Both stages in a few seconds: 8 environments, pretraining for half of 6000 steps, a
+/// short evaluation every 3 iterations.
+fn small_hgr(seed: u64) -> HgrConfig {
+    let mut cfg = HgrConfig::new(maze::Config::new(7, 7, 3).unwrap(), seed, 6_000);
+    cfg.num_envs = 8;
+    cfg.pretrain_steps = 3_000;
+    cfg.eval_every = 3;
+    cfg.eval_episodes = 20;
+    cfg
+}
+
+/// A row without its timing column, which is the one value a replay may change.
+fn without_sps(stats: &HgrStats) -> HgrStats {
+    HgrStats { sps: 0.0, ..*stats }
+}
+
+#[test]
+fn restored_hgr_run_spanning_both_stages_ends_with_the_same_weights() {
+    let mut whole = HgrTrainer::new(small_hgr(3)).unwrap();
+    let mut cut = HgrTrainer::new(small_hgr(3)).unwrap();
+    // `cut` goes through a checkpoint mid-pretraining and again after its first fine-tuning
+    // iteration, so both stages continue from a restored run.
+    let mut restored_in = vec![];
+    while !whole.finished() {
+        let stage = whole.stage();
+        let a = whole.iterate().unwrap();
+        let b = cut.iterate().unwrap();
+        assert_eq!(
+            without_sps(&a),
+            without_sps(&b),
+            "iteration {}",
+            whole.iteration()
+        );
+        if whole.iteration() == 2 || (stage == Stage::Finetune && !restored_in.contains(&stage)) {
+            let bytes = cut.checkpoint().unwrap();
+            cut = HgrTrainer::restore(small_hgr(3), &bytes).unwrap();
+            assert_eq!(
+                cut.checkpoint().unwrap(),
+                bytes,
+                "restore then save is the identity"
+            );
+            restored_in.push(stage);
+        }
+    }
+    assert_eq!(restored_in, [Stage::Pretrain, Stage::Finetune]);
+    assert!(cut.finished());
+    assert!(same_bits(whole.monitor(), cut.monitor()));
+    assert!(same_bits(whole.student(), cut.student()));
+    assert!(same_bits(whole.teacher(), cut.teacher()));
+    assert_eq!(whole.checkpoint().unwrap(), cut.checkpoint().unwrap());
+    assert_eq!(whole.export_blob().unwrap(), cut.export_blob().unwrap());
+}
+
+#[test]
+fn hgr_checkpoint_of_another_run_or_algorithm_is_refused() {
+    let mut t = HgrTrainer::new(small_hgr(3)).unwrap();
+    t.iterate().unwrap();
+    let saved = t.checkpoint().unwrap();
+    let err = |bytes: &[u8], cfg: HgrConfig| HgrTrainer::restore(cfg, bytes).unwrap_err();
+    assert!(err(&saved, small_hgr(4)).contains("another run"));
+    let mut hsp = small_hgr(3).hsp();
+    hsp.game.relay = true;
+    assert!(err(&saved, hsp).contains("another run"));
+    let mut flipped = saved.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x40;
+    assert!(err(&flipped, small_hgr(3)).contains("corrupt"));
+
+    let flat = FlatTrainer::new(small(3)).unwrap().checkpoint().unwrap();
+    assert!(err(&flat, small_hgr(3)).contains("`flat`"));
+    let payload = run::unseal(&saved, "hgr").unwrap();
+    assert!(err(&run::seal("hgr", &payload[..20]), small_hgr(3)).contains("does not decode"));
 }

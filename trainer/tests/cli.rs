@@ -1,6 +1,7 @@
 //! The `trainer` binary: every bad option or config value is refused with a message naming
 //! it, before any run folder exists; an unwritable output folder fails before training; and
-//! a run killed with SIGKILL and resumed ends with the same bits as one that never stopped.
+//! a run killed with SIGKILL and resumed ends with the same bits as one that never stopped,
+//! for flat PPO and for HGR.
 use std::fs;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -8,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use hgr_trainer::config::RunConfig;
 use hgr_trainer::flat::FlatTrainer;
+use hgr_trainer::hgr::HgrTrainer;
 use hgr_trainer::run::{Algorithm, RunDir};
 
 fn trainer(cwd: &Path, args: &[&str]) -> Output {
@@ -65,6 +67,20 @@ fn bad_options_are_rejected_by_name() {
             &["train", "--resume", "somewhere", "--task", "1"],
             "--resume",
         ),
+        (
+            &["train", "--resume", "somewhere", "--no-relay"],
+            "--resume",
+        ),
+        (&["train", "--algo", "flat", "--no-relay"], "--no-relay"),
+        (
+            &["train", "--algo", "flat", "--pretrain-steps", "5"],
+            "--pretrain-steps",
+        ),
+        (
+            &["train", "--steps", "1000", "--pretrain-steps", "5000"],
+            "--pretrain-steps 5000",
+        ),
+        (&["train", "--pretrain-steps", "-1"], "--pretrain-steps"),
     ];
     for (args, needle) in cases {
         refused(args, None, &[needle]);
@@ -105,6 +121,78 @@ fn bad_config_values_are_rejected_by_key() {
             "c.json",
             "{\"flat\": {\"ppo\": {\"clip\": -1}}}",
             &["flat.ppo.clip"],
+        ),
+        // HGR's section, by key; the flat section is checked even when HGR runs.
+        (
+            "c.toml",
+            "[hgr.game]\npenalty = 0.5\n",
+            &["hgr.game.penalty"],
+        ),
+        ("c.toml", "[hgr.game]\nrounds = 0\n", &["hgr.game.rounds"]),
+        (
+            "c.toml",
+            "[hgr.game]\nround_discount = 2.0\n",
+            &["hgr.game.round_discount"],
+        ),
+        (
+            "c.toml",
+            "[hgr.game]\nrelay = 3\n",
+            &["invalid type", "relay"],
+        ),
+        ("c.toml", "[hgr]\nnum_envs = 0\n", &["hgr.num_envs"]),
+        ("c.toml", "[hgr]\nimitation = -1.0\n", &["hgr.imitation"]),
+        (
+            "c.toml",
+            "total_steps = 1000\n[hgr]\npretrain_steps = 2000\n",
+            &["hgr.pretrain_steps", "total_steps"],
+        ),
+        ("c.toml", "[hgr]\neval_every = 0\n", &["hgr.eval_every"]),
+        (
+            "c.toml",
+            "[hgr]\neval_episodes = 0\n",
+            &["hgr.eval_episodes"],
+        ),
+        (
+            "c.toml",
+            "[hgr]\neval_seed_offset = 9223372036854775807\n",
+            &["hgr.eval_seed_offset"],
+        ),
+        (
+            "c.toml",
+            "[hgr]\nteacher_decisions = 10\n",
+            &["hgr.teacher_decisions 10"],
+        ),
+        ("c.toml", "[env]\nstep_limit = 30\n", &["env.step_limit 30"]),
+        ("c.toml", "[hgr]\nt_teacher = 0\n", &["hgr.t_teacher"]),
+        (
+            "c.toml",
+            "[hgr.student_ppo]\nlr = -1.0\n",
+            &["hgr.student_ppo.lr"],
+        ),
+        (
+            "c.toml",
+            "[hgr.teacher_ppo]\ngamma = 2.0\n",
+            &["hgr.teacher_ppo.gamma"],
+        ),
+        (
+            "c.toml",
+            "[hgr.monitor_ppo]\nepochs = 0\n",
+            &["hgr.monitor_ppo.epochs"],
+        ),
+        (
+            "c.toml",
+            "[hgr]\nrelay = true\n",
+            &["unknown field", "relay"],
+        ),
+        (
+            "c.toml",
+            "algo = \"hgr\"\n[flat]\nnum_envs = 0\n",
+            &["flat.num_envs"],
+        ),
+        (
+            "c.toml",
+            "algo = \"flat\"\n[hgr.game]\npenalty = 1.0\n",
+            &["hgr.game.penalty"],
         ),
     ];
     for (name, text, needles) in cases {
@@ -147,6 +235,7 @@ fn unwritable_or_occupied_output_folder_fails_before_training() {
 
 /// 16 environments × 64 steps = 1024 steps an epoch, 120 epochs, a checkpoint every 5.
 const CONFIG: &str = "\
+algo = \"flat\"
 total_steps = 122880
 checkpoint_every = 5
 plot_every = 20
@@ -249,5 +338,114 @@ fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     assert_eq!(
         read("whole", RunDir::CHECKPOINT),
         read("killed", RunDir::CHECKPOINT)
+    );
+}
+
+/// HGR on 7×7 with 8 environments: about 300 steps an epoch, pretraining for the first
+/// 10 000 steps, a checkpoint every 3 epochs, a 20-episode evaluation every 4.
+const HGR_CONFIG: &str = "\
+total_steps = 20000
+checkpoint_every = 3
+plot_every = 10
+[env]
+task = 3
+width = 7
+height = 7
+[hgr]
+num_envs = 8
+pretrain_steps = 10000
+eval_every = 4
+eval_episodes = 20
+";
+
+#[test]
+fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("c.toml"), HGR_CONFIG).unwrap();
+    // No --algo: HGR is the default.
+    let base = ["train", "--config", "c.toml", "--seed", "5"];
+
+    let out = trainer(
+        tmp.path(),
+        &[&base[..], &["--threads", "1", "--out", "whole"]].concat(),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args([&base[..], &["--threads", "2", "--out", "killed"]].concat())
+        .current_dir(tmp.path())
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpt = tmp.path().join("killed").join(RunDir::CHECKPOINT);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !ckpt.exists() {
+        assert!(Instant::now() < deadline, "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the kill"
+    );
+    child.kill().unwrap(); // SIGKILL on Unix
+    child.wait().unwrap();
+
+    let cfg_text = fs::read_to_string(tmp.path().join("killed").join(RunDir::CONFIG)).unwrap();
+    let cfg = RunConfig::parse(&cfg_text, true).unwrap();
+    assert_eq!(cfg.algo.name(), "hgr");
+    // config.json holds the resolved pretraining budget.
+    assert_eq!(cfg.hgr.pretrain_steps, Some(10_000));
+    let at_kill =
+        HgrTrainer::restore(cfg.hgr_config().unwrap(), &fs::read(&ckpt).unwrap()).unwrap();
+    assert!(Algorithm::global_step(&at_kill) < cfg.total_steps);
+    assert!(
+        !tmp.path().join("killed").join(RunDir::BLOB).exists(),
+        "the blob is written at the end"
+    );
+
+    let out = trainer(
+        tmp.path(),
+        &["train", "--resume", "killed", "--threads", "1"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+
+    let read = |run: &str, name: &str| fs::read(tmp.path().join(run).join(name)).unwrap();
+    assert_eq!(
+        read("whole", RunDir::CHECKPOINT),
+        read("killed", RunDir::CHECKPOINT),
+        "final checkpoints (networks, optimisers, streams, counters) differ"
+    );
+    assert_eq!(read("whole", RunDir::BLOB), read("killed", RunDir::BLOB));
+    let csv = |run: &str| String::from_utf8(read(run, RunDir::METRICS)).unwrap();
+    assert_eq!(without_sps(&csv("whole")), without_sps(&csv("killed")));
+    let header = csv("whole").lines().next().unwrap().to_owned();
+    assert!(header.ends_with(",eval/success_rate"), "{header}");
+    // Both stages ran, and every row has an evaluation.
+    let stage_col = header.split(',').position(|c| c == "stage").unwrap();
+    let stages: Vec<String> = csv("whole")
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(stage_col).unwrap().to_owned())
+        .collect();
+    assert!(stages.contains(&"0".into()) && stages.contains(&"1".into()));
+    assert!(csv("whole").lines().skip(1).all(|l| {
+        l.rsplit(',')
+            .next()
+            .unwrap()
+            .parse::<f64>()
+            .unwrap()
+            .is_finite()
+    }));
+    // The blob is the runtime's: it loads and names the run's maze.
+    let spec = hgr_runtime::inspect(&read("whole", RunDir::BLOB)).unwrap();
+    assert_eq!(
+        spec.env(),
+        hgr_runtime::Env::MazeBase {
+            width: 7,
+            height: 7,
+            task: Some(3)
+        }
     );
 }

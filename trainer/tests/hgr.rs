@@ -82,11 +82,7 @@ fn bad_configs_are_rejected_by_name() {
     assert!(HgrTrainer::new(cfg).unwrap_err().contains("penalty"));
     let mut cfg = small(1);
     cfg.student_ppo.lr = f32::NAN;
-    assert!(
-        HgrTrainer::new(cfg)
-            .unwrap_err()
-            .contains("student_ppo: lr")
-    );
+    assert!(HgrTrainer::new(cfg).unwrap_err().contains("student_ppo.lr"));
 }
 
 #[test]
@@ -99,4 +95,29 @@ fn evaluation_runs_the_exported_blob_in_the_runtime() {
     let b = t.evaluate(50, 0).unwrap();
     assert!((0.0..=1.0).contains(&a));
     assert_eq!(a, b);
+}
+
+#[test]
+fn every_row_reports_the_latest_evaluation_on_unseen_seeds() {
+    let mut cfg = small(7);
+    cfg.eval_every = 4;
+    cfg.eval_episodes = 30;
+    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut columns = None;
+    let mut last = f64::NAN;
+    while !t.finished() {
+        let stats = t.iterate().unwrap();
+        let row = stats.row();
+        let names: Vec<&str> = row.iter().map(|(n, _)| *n).collect();
+        assert!(names.contains(&"eval/success_rate"));
+        // The columns are the same in both stages (the CSV header is fixed).
+        assert_eq!(*columns.get_or_insert_with(|| names.clone()), names);
+        assert!((0.0..=1.0).contains(&stats.eval_success_rate));
+        last = stats.eval_success_rate;
+    }
+    // The last iteration evaluates, so the final row is the finished agent's figure.
+    assert_eq!(
+        last,
+        t.evaluate(cfg.eval_episodes, cfg.eval_seed_offset).unwrap()
+    );
 }
