@@ -1,6 +1,9 @@
 //! RMSProp, as the paper trains every policy (lr 0.001, α 0.98, ε 1e-8), with PyTorch's
 //! update rule: `v ← α v + (1 − α) g²`, `θ ← θ − lr · g / (√v + ε)`.
+use rayon::prelude::*;
+
 use crate::grad::Tensors;
+use crate::ppo::BLOCK;
 
 /// RMSProp state for one parameter set (one running mean of squares per parameter).
 #[derive(Debug, Clone, PartialEq)]
@@ -48,7 +51,8 @@ impl RmsProp {
         Ok(())
     }
 
-    /// One step `params -= lr · grad / (√v + ε)`.
+    /// One step `params -= lr · grad / (√v + ε)`, element-wise, in parallel over fixed
+    /// blocks (each element's arithmetic is the same whatever the split).
     pub fn step<T: Tensors + ?Sized>(&mut self, params: &mut T, grad: &T) {
         let (alpha, lr, eps) = (self.alpha, self.lr, self.eps);
         for ((p, g), v) in params
@@ -57,10 +61,20 @@ impl RmsProp {
             .zip(grad.tensors())
             .zip(self.square_avg.iter_mut())
         {
-            for ((pi, &gi), vi) in p.iter_mut().zip(g).zip(v.iter_mut()) {
-                *vi = alpha * *vi + (1.0 - alpha) * gi * gi;
-                *pi -= lr * gi / (vi.sqrt() + eps);
-            }
+            p.par_chunks_mut(BLOCK)
+                .zip(v.par_chunks_mut(BLOCK))
+                .zip(g.par_chunks(BLOCK))
+                .for_each(|((p, v), g)| {
+                    crate::simd::widest(
+                        #[inline(always)]
+                        || {
+                            for ((pi, &gi), vi) in p.iter_mut().zip(g).zip(v.iter_mut()) {
+                                *vi = alpha * *vi + (1.0 - alpha) * gi * gi;
+                                *pi -= lr * gi / (vi.sqrt() + eps);
+                            }
+                        },
+                    )
+                });
         }
     }
 }

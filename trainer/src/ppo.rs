@@ -340,9 +340,7 @@ pub fn update<M: PpoModel>(
             }
             let (first, rest) = buffers.split_at_mut(1);
             let grad = &mut *first[0];
-            for b in rest.iter().take(used - 1) {
-                grad.add_assign(b);
-            }
+            reduce_into(grad, &rest[..used - 1]);
             if !stats.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
@@ -359,9 +357,11 @@ pub fn update<M: PpoModel>(
             if norm > f64::from(cfg.max_grad_norm) {
                 let s = (f64::from(cfg.max_grad_norm) / (norm + 1e-6)) as f32;
                 for t in grad.tensors_mut() {
-                    for v in t {
-                        *v *= s;
-                    }
+                    t.par_chunks_mut(BLOCK).for_each(|block| {
+                        for v in block {
+                            *v *= s;
+                        }
+                    });
                 }
             }
             opt.step(model, grad);
@@ -453,13 +453,41 @@ fn normalise_advantages(targets: &mut [Target]) {
     }
 }
 
-/// The global L2 norm of a gradient, summed in f64 in tensor order.
-pub fn global_norm<T: Tensors>(grad: &T) -> f64 {
+/// Elements per parallel block of the element-wise passes over whole parameter sets
+/// (reduction, clipping, norm, optimiser). Fixed, so no result depends on the thread count.
+pub const BLOCK: usize = 8192;
+
+/// `first += rest[0] + rest[1] + …`, element by element in buffer order, in parallel over
+/// fixed blocks of elements.
+fn reduce_into<M: Tensors + Sync + Send>(first: &mut M, rest: &[Box<M>]) {
+    if rest.is_empty() {
+        return;
+    }
+    let sources: Vec<Vec<&[f32]>> = rest.iter().map(|b| b.tensors()).collect();
+    for (t, dst) in first.tensors_mut().into_iter().enumerate() {
+        dst.par_chunks_mut(BLOCK)
+            .enumerate()
+            .for_each(|(k, block)| {
+                let start = k * BLOCK;
+                for src in &sources {
+                    for (x, y) in block.iter_mut().zip(&src[t][start..]) {
+                        *x += *y;
+                    }
+                }
+            });
+    }
+}
+
+/// The global L2 norm of a gradient: f64 sums of squares per block of [`BLOCK`] elements
+/// (in parallel), added in tensor and block order.
+pub fn global_norm<T: Tensors + Sync>(grad: &T) -> f64 {
     let mut sq = 0.0f64;
     for t in grad.tensors() {
-        for &v in t {
-            sq += f64::from(v) * f64::from(v);
-        }
+        let partial: Vec<f64> = t
+            .par_chunks(BLOCK)
+            .map(|block| block.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
+            .collect();
+        sq += partial.iter().sum::<f64>();
     }
     sq.sqrt()
 }
