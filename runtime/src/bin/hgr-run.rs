@@ -1,21 +1,35 @@
 //! `hgr-run`: the runtime's command line (feature `std`).
 //!
-//! `hgr-run replay BLOB --seed N` loads a blob (its header says which environment and
-//! sizes) and prints the rollout's golden trace, with the maze frames for MazeBase. Any
-//! failure is one line on stderr and exit status 1; `hgr-run eval` is reserved for issue 6.
-use std::path::PathBuf;
+//! - `hgr-run replay BLOB --seed N [--frames]` loads a blob (its header says which
+//!   environment and sizes) and prints the rollout's golden trace, with the maze frames for
+//!   MazeBase.
+//! - `hgr-run eval BLOB --task T --size N --episodes E --seed-offset S` runs the deployed
+//!   agent greedily on MazeBase seeds `S .. S + E` and prints the success rate and the mean
+//!   reward: the figure the trainer reports as `eval/success_rate`
+//!   (`hgr_runtime::maze::evaluate` behind both).
+//!
+//! Any failure is one line on stderr: exit status 2 for a malformed command line, 1 for
+//! everything else.
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use hgr_runtime::Agent;
+use hgr_runtime::{Agent, Env};
 
 /// Storage for any blob this CLI replays: MazeBase up to 12×12 (1008 inputs), AntGather,
 /// hidden 64, K 8, up to 64 logits. A larger blob is refused with a capacity error.
 type CliAgent = Agent<1008, 64, 8, 64>;
 
+/// Training draws its layouts from seeds with this bit set; evaluation must stay below it.
+const TRAINING_SEED_BIT: u64 = 1 << 63;
+
 #[derive(Debug, Parser)]
-#[command(name = "hgr-run", version, about = "Replay hgr weight blobs")]
+#[command(
+    name = "hgr-run",
+    version,
+    about = "Replay and evaluate hgr weight blobs"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -34,14 +48,41 @@ enum Command {
         #[arg(long)]
         frames: bool,
     },
+    /// Run a MazeBase blob greedily on seeds SEED_OFFSET .. SEED_OFFSET + EPISODES and print
+    /// its success rate and mean reward.
+    ///
+    /// Training layouts come from seeds with the top bit set, so every seed below 2^63 is a
+    /// layout training never saw.
+    Eval {
+        /// The weight blob.
+        blob: PathBuf,
+        /// MazeBase task 1, 2 or 3; it may differ from the task the blob was trained on.
+        #[arg(long, value_parser = clap::value_parser!(u8).range(1..=3))]
+        task: u8,
+        /// Maze width and height; must be the blob's (its input layer is sized for it).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(5..=12))]
+        size: u8,
+        /// Episodes to run, one per seed.
+        #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
+        episodes: u64,
+        /// The first seed.
+        #[arg(long, default_value_t = 0)]
+        seed_offset: u64,
+    },
 }
 
-fn replay(path: &PathBuf, seed: u64, frames: bool) -> Result<()> {
+fn load(path: &Path) -> Result<Box<CliAgent>> {
     let blob = std::fs::read(path).with_context(|| format!("could not read {}", path.display()))?;
     let mut agent = CliAgent::boxed();
-    let spec = *agent
+    agent
         .load(&blob)
         .with_context(|| format!("could not load {}", path.display()))?;
+    Ok(agent)
+}
+
+fn replay(path: &Path, seed: u64, frames: bool) -> Result<()> {
+    let agent = load(path)?;
+    let spec = *agent.spec()?;
     let mut out = String::new();
     hgr_runtime::rollout::replay_with(&agent, seed, frames, &mut out).with_context(|| {
         format!(
@@ -54,10 +95,87 @@ fn replay(path: &PathBuf, seed: u64, frames: bool) -> Result<()> {
     Ok(())
 }
 
+fn eval(path: &Path, task: u8, size: u8, episodes: u64, seed_offset: u64) -> Result<()> {
+    let end = seed_offset
+        .checked_add(episodes)
+        .filter(|&end| end <= TRAINING_SEED_BIT);
+    let Some(end) = end else {
+        bail!(
+            "--seed-offset {seed_offset} --episodes {episodes}: the seeds must stay below 2^63 \
+             (seeds with the top bit set are training layouts)"
+        );
+    };
+    let agent = load(path)?;
+    let spec = *agent.spec()?;
+    let Env::MazeBase {
+        width,
+        height,
+        task: trained,
+    } = spec.env()
+    else {
+        bail!(
+            "{} is an {} agent; eval runs MazeBase agents",
+            path.display(),
+            spec.env().name()
+        );
+    };
+    if (width, height) != (size, size) {
+        bail!(
+            "--size {size}: {} was trained on {width}x{height} mazes, and its input layer fits \
+             only that size",
+            path.display()
+        );
+    }
+    let result = hgr_runtime::maze::evaluate(&*agent, Some(task), seed_offset..end)
+        .with_context(|| format!("could not evaluate {}", path.display()))?;
+    let trained = trained.map_or_else(|| "no task".to_owned(), |t| format!("task {t}"));
+    println!(
+        "{}: MazeBase {width}x{height} (trained on {trained}), task {task}, {episodes} greedy \
+         episodes on seeds {seed_offset}..{end}",
+        path.display()
+    );
+    println!(
+        "success_rate {:.4} ({} of {})",
+        result.success_rate(),
+        result.successes,
+        result.episodes
+    );
+    println!("mean_reward {:.4}", result.mean_reward());
+    Ok(())
+}
+
+/// A usage error as one line: clap's first paragraph (its message, and for missing
+/// arguments their list), without the "For more information" and usage lines.
+fn usage_error_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let paragraph: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.is_empty())
+        .collect();
+    let line = paragraph.join(" ");
+    line.strip_prefix("error: ").unwrap_or(&line).to_owned()
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() => {
+            eprintln!("hgr-run: {}", usage_error_line(&e));
+            return ExitCode::from(2);
+        }
+        // --help and --version.
+        Err(e) => e.exit(),
+    };
     let result = match &cli.command {
         Command::Replay { blob, seed, frames } => replay(blob, *seed, *frames),
+        Command::Eval {
+            blob,
+            task,
+            size,
+            episodes,
+            seed_offset,
+        } => eval(blob, *task, *size, *episodes, *seed_offset),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

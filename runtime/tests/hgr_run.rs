@@ -1,0 +1,150 @@
+//! The `hgr-run` binary on the committed fixture blobs: `eval` prints the figure
+//! `hgr_runtime::maze::evaluate` computes in-process, accepts another task than the trained
+//! one, and refuses a wrong size, a non-MazeBase blob, a bad file or an out-of-range
+//! argument with one line on stderr and a non-zero exit.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use hgr_runtime::Maze9Agent;
+
+fn fixture(case: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../fixtures")
+        .join(case)
+        .join("agent.hgrb")
+}
+
+fn hgr_run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hgr-run"))
+        .args(args)
+        .output()
+        .expect("run the hgr-run binary")
+}
+
+/// Runs `args` expecting failure with exactly one stderr line that contains every needle.
+fn refused(args: &[&str], needles: &[&str]) {
+    let out = hgr_run(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{args:?} was accepted");
+    assert_eq!(err.lines().count(), 1, "{args:?}: not one line:\n{err}");
+    assert!(out.stdout.is_empty(), "{args:?} printed a result");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: {n:?} not in {err:?}");
+    }
+}
+
+#[test]
+fn eval_prints_the_success_rate_of_the_runtime_evaluation() {
+    let blob = fixture("maze9-task1-random");
+    let path = blob.to_str().unwrap();
+    let mut agent = Maze9Agent::boxed();
+    agent.load(&std::fs::read(&blob).unwrap()).unwrap();
+    for task in ["1", "3"] {
+        let out = hgr_run(&[
+            "eval",
+            path,
+            "--task",
+            task,
+            "--size",
+            "9",
+            "--episodes",
+            "300",
+            "--seed-offset",
+            "5",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let expected =
+            hgr_runtime::maze::evaluate(&*agent, Some(task.parse().unwrap()), 5..305).unwrap();
+        assert_eq!(expected.episodes, 300);
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        let line = format!(
+            "success_rate {:.4} ({} of 300)",
+            expected.success_rate(),
+            expected.successes
+        );
+        assert!(stdout.contains(&line), "{line:?} not in:\n{stdout}");
+        assert!(stdout.contains(&format!("task {task}, 300 greedy episodes on seeds 5..305")));
+        assert!(stdout.contains(&format!("mean_reward {:.4}", expected.mean_reward())));
+        if task == "1" {
+            // The trained task: the random fixture solves some layouts, so the count is a
+            // real figure, not a constant zero.
+            assert!(expected.successes > 0);
+        }
+    }
+}
+
+#[test]
+fn eval_refuses_bad_input_with_one_line() {
+    let maze7 = fixture("maze7-task3-random");
+    let maze7 = maze7.to_str().unwrap();
+    let ant = fixture("antgather-random");
+    let ant = ant.to_str().unwrap();
+    let eval = |blob: &str, rest: &[&str]| -> Vec<String> {
+        ["eval", blob]
+            .iter()
+            .chain(rest)
+            .map(|s| (*s).to_owned())
+            .collect()
+    };
+    let cases: &[(Vec<String>, &[&str])] = &[
+        (
+            eval(maze7, &["--task", "3", "--size", "9"]),
+            &["--size 9", "7x7"],
+        ),
+        (eval(ant, &["--task", "3", "--size", "9"]), &["AntGather"]),
+        (
+            eval("no-such.blob", &["--task", "3", "--size", "9"]),
+            &["no-such.blob"],
+        ),
+        (
+            eval(env!("CARGO_MANIFEST_DIR"), &["--task", "3", "--size", "9"]),
+            &["could not read"],
+        ),
+        (
+            eval(maze7, &["--task", "4", "--size", "7"]),
+            &["--task", "4"],
+        ),
+        (
+            eval(maze7, &["--task", "3", "--size", "13"]),
+            &["--size", "13"],
+        ),
+        (eval(maze7, &["--task", "3"]), &["--size"]),
+        (
+            eval(maze7, &["--task", "3", "--size", "7", "--episodes", "0"]),
+            &["--episodes"],
+        ),
+        (
+            eval(
+                maze7,
+                &[
+                    "--task",
+                    "3",
+                    "--size",
+                    "7",
+                    "--seed-offset",
+                    "9223372036854775800",
+                    "--episodes",
+                    "10",
+                ],
+            ),
+            &["--seed-offset", "2^63"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        refused(&args, needles);
+    }
+    // A file that is not a blob.
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml");
+    refused(
+        &eval(manifest.to_str().unwrap(), &["--task", "3", "--size", "7"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        &["could not load", "HGRB"],
+    );
+}
