@@ -195,6 +195,10 @@ pub mod kernels {
         for (x, y) in ra.iter().zip(rb) {
             tail += x * y;
         }
+        // The barrier keeps LLVM's SLP vectoriser from pairing lanes for the final sums,
+        // which made it run the loop 2 lanes wide; with it the loop is one 4-wide (SSE) or
+        // 8-wide (AVX) operation per chunk. Same arithmetic, same order, same bits.
+        let acc = std::hint::black_box(acc);
         ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7])) + tail
     }
 
