@@ -4,6 +4,8 @@
 //! - `ci`: `setup`, then formatting, clippy, every test, and the no_std builds for the
 //!   embedded targets: exactly what `.ci/run` runs.
 //! - `bench`: the benchmarks, summarised into `target/bench/summary.json`.
+//! - `demo`: the README's main job: train HGR on MazeBase Task 3 9×9, replay the exported
+//!   blob with `hgr-run` and evaluate it on unseen seeds.
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -22,6 +24,7 @@ commands:
   setup   install what a fresh machine needs (rustup targets, system packages)
   ci      setup, then fmt check, clippy -D warnings, all tests, embedded builds
   bench   run the benchmarks and write target/bench/summary.json
+  demo    train HGR on MazeBase task 3 9x9 into target/demo/, replay the blob, evaluate it
   golden  regenerate fixtures/ (random-init blobs, golden traces, harness case index)
   cross   replay the golden traces on wasm32 (node) and thumbv7em (qemu-system-arm)";
 
@@ -31,6 +34,7 @@ fn main() -> Result<()> {
         Some("setup") => setup(),
         Some("ci") => ci(),
         Some("bench") => bench(&args[1..]),
+        Some("demo") => demo(),
         Some("golden") => golden(),
         Some("cross") => cross_targets(),
         Some("-h" | "--help" | "help") | None => {
@@ -212,6 +216,96 @@ fn collect_criterion(dir: &Path, summary: &mut BTreeMap<String, f64>) -> Result<
             collect_criterion(&path, summary)?;
         }
     }
+    Ok(())
+}
+
+/// The demo's training budget in environment steps: a few minutes on the project's 2-core
+/// machine (HGR trains roughly 40k steps per second there, evaluations included).
+const DEMO_STEPS: &str = "3000000";
+
+/// The README's main job: HGR on MazeBase Task 3 9×9 with the default settings, then the
+/// exported blob replayed (with the maze drawn) and evaluated greedily on 1000 seeds
+/// training never used. The run folder is removed first, so the demo can be rerun.
+fn demo() -> Result<()> {
+    let name = "hgr-maze-task3-9x9-seed1";
+    let dir = target_dir().join("demo").join(name);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir)
+            .with_context(|| format!("could not remove the previous demo {}", dir.display()))?;
+    }
+    let out = dir.to_str().context("target folder is not UTF-8")?;
+    let t0 = std::time::Instant::now();
+    run(
+        "cargo",
+        &[
+            "run",
+            "--release",
+            "-p",
+            "hgr-trainer",
+            "--bin",
+            "trainer",
+            "--",
+            "train",
+            "--algo",
+            "hgr",
+            "--env",
+            "maze",
+            "--task",
+            "3",
+            "--size",
+            "9",
+            "--seed",
+            "1",
+            "--steps",
+            DEMO_STEPS,
+            "--out",
+            out,
+        ],
+    )?;
+    let trained = t0.elapsed();
+    let blob = dir.join("agent.blob");
+    let blob = blob.to_str().context("target folder is not UTF-8")?;
+    let hgr_run = [
+        "run",
+        "--release",
+        "--quiet",
+        "-p",
+        "hgr-runtime",
+        "--features",
+        "std",
+        "--bin",
+        "hgr-run",
+        "--",
+    ];
+    run(
+        "cargo",
+        &[&hgr_run[..], &["replay", blob, "--seed", "1", "--frames"]].concat(),
+    )?;
+    run(
+        "cargo",
+        &[
+            &hgr_run[..],
+            &[
+                "eval",
+                blob,
+                "--task",
+                "3",
+                "--size",
+                "9",
+                "--episodes",
+                "1000",
+                "--seed-offset",
+                "0",
+            ],
+        ]
+        .concat(),
+    )?;
+    eprintln!(
+        "demo: trained for {DEMO_STEPS} steps in {:.0} s (build included); run folder {} \
+         (config.json, metrics.csv, curve.svg, checkpoint.bin, agent.blob)",
+        trained.as_secs_f64(),
+        dir.display()
+    );
     Ok(())
 }
 
