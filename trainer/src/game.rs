@@ -277,12 +277,14 @@ impl GameRunner {
     }
 
     /// Plays one game from a fresh state, appending to `out`.
+    #[inline(always)]
     pub fn play(&mut self, players: &mut impl Players, out: &mut GameRecord) -> Result<(), String> {
         let start = self.fresh_state();
         self.play_from(start, players, out)
     }
 
     /// Plays one game whose first round starts at `start`.
+    #[inline(always)]
     pub fn play_from(
         &mut self,
         mut start: State,

@@ -502,12 +502,17 @@ impl HgrTrainer {
                             student,
                             rng: &mut slot.rng,
                         };
-                        for _ in 0..games {
-                            slot.runner
-                                .play(&mut players, &mut record)
-                                .map_err(TrainError::Game)?;
-                        }
-                        Ok(record)
+                        crate::simd::widest(
+                            #[inline(always)]
+                            || {
+                                for _ in 0..games {
+                                    slot.runner
+                                        .play(&mut players, &mut record)
+                                        .map_err(TrainError::Game)?;
+                                }
+                                Ok(record)
+                            },
+                        )
                     })
                     .collect()
             })
@@ -649,13 +654,18 @@ impl HgrTrainer {
                     .iter_mut()
                     .map(|slot| {
                         let mut batch = EpisodeBatch::default();
-                        for _ in 0..episodes {
-                            let state = slot.runner.fresh_state();
-                            run_episode(
-                                student, teacher, state, t_teacher, train, slot, &mut batch,
-                            )?;
-                        }
-                        Ok(batch)
+                        crate::simd::widest(
+                            #[inline(always)]
+                            || {
+                                for _ in 0..episodes {
+                                    let state = slot.runner.fresh_state();
+                                    run_episode(
+                                        student, teacher, state, t_teacher, train, slot, &mut batch,
+                                    )?;
+                                }
+                                Ok(batch)
+                            },
+                        )
                     })
                     .collect()
             })
@@ -767,6 +777,7 @@ struct NetPlayers<'a> {
 }
 
 impl Players for NetPlayers<'_> {
+    #[inline(always)]
     fn monitor(&mut self, obs: &[u16], time: f32) -> Result<Decision, String> {
         let mut acts = MonitorActs::ZERO;
         self.monitor
@@ -775,6 +786,7 @@ impl Players for NetPlayers<'_> {
         decide(&acts.logits, acts.value, self.rng)
     }
 
+    #[inline(always)]
     fn student(&mut self, obs: &[u16], target: &[u16]) -> Result<Decision, String> {
         let g = self
             .student
@@ -833,6 +845,7 @@ struct EpisodeBatch {
 /// One task episode: the teacher proposes a code every `t_teacher` steps (or, when the
 /// teacher is not trained, a uniformly random code), the student samples its actions on it.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn run_episode(
     student: &StudentModel,
     teacher: &MazeTeacher,

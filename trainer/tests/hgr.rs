@@ -121,3 +121,14 @@ fn every_row_reports_the_latest_evaluation_on_unseen_seeds() {
         t.evaluate(cfg.eval_episodes, cfg.eval_seed_offset).unwrap()
     );
 }
+
+#[test]
+fn hgr_vector_builds_give_the_baseline_bits() {
+    let (widest, _) = run(small(8), 2);
+    hgr_trainer::simd::force_baseline(true);
+    let (baseline, _) = run(small(8), 2);
+    hgr_trainer::simd::force_baseline(false);
+    assert!(same_bits(widest.student(), baseline.student()));
+    assert!(same_bits(widest.teacher(), baseline.teacher()));
+    assert!(same_bits(widest.monitor(), baseline.monitor()));
+}
