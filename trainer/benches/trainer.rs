@@ -2,7 +2,10 @@
 //! bench`), throughputs in elements (environment steps) per second.
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use hgr_core::maze;
+use std::time::{Duration, Instant};
+
 use hgr_trainer::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
 
 /// Flat PPO on 9×9 Task 3 with the default settings (64 environments × 64 steps per
 /// iteration, 4 epochs of 4 minibatches) on two threads: one iteration = rollout + update.
@@ -22,5 +25,42 @@ fn flat_ppo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, flat_ppo);
+/// HGR pretraining (the monitor–student game) on 9×9 Task 3 with the default settings (64
+/// environments, 2 games each per iteration, PPO updates of monitor and student) on two
+/// threads. An iteration's step count varies with the games, so each measured iteration's
+/// time is scaled to a nominal 10,000 environment steps.
+fn hgr_pretrain(c: &mut Criterion) {
+    const NOMINAL: u64 = 10_000;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("thread pool");
+    let mut cfg = HgrConfig::new(
+        maze::Config::new(9, 9, 3).expect("valid maze"),
+        1,
+        u64::MAX / 2,
+    );
+    cfg.pretrain_steps = u64::MAX / 2;
+    let mut trainer = HgrTrainer::new(cfg).expect("valid config");
+    let mut group = c.benchmark_group("trainer");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(NOMINAL));
+    group.bench_function("hgr_pretrain_sps", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let before = trainer.global_step();
+                let start = Instant::now();
+                pool.install(|| trainer.iterate().expect("finite training"));
+                let elapsed = start.elapsed();
+                let steps = (trainer.global_step() - before).max(1);
+                total += elapsed.mul_f64(NOMINAL as f64 / steps as f64);
+            }
+            total
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, flat_ppo, hgr_pretrain);
 criterion_main!(benches);
