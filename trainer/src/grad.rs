@@ -180,27 +180,8 @@ pub mod kernels {
         }
     }
 
-    /// A dot product with eight interleaved partial sums, reduced pairwise.
-    #[inline(always)]
-    pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-        let mut acc = [0.0f32; 8];
-        let (ca, ra) = a.as_chunks::<8>();
-        let (cb, rb) = b.as_chunks::<8>();
-        for (x, y) in ca.iter().zip(cb) {
-            for k in 0..8 {
-                acc[k] += x[k] * y[k];
-            }
-        }
-        let mut tail = 0.0f32;
-        for (x, y) in ra.iter().zip(rb) {
-            tail += x * y;
-        }
-        // The barrier keeps LLVM's SLP vectoriser from pairing lanes for the final sums,
-        // which made it run the loop 2 lanes wide; with it the loop is one 4-wide (SSE) or
-        // 8-wide (AVX) operation per chunk. Same arithmetic, same order, same bits.
-        let acc = std::hint::black_box(acc);
-        ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7])) + tail
-    }
+    /// The core's dot product (eight interleaved partial sums, a fixed final order).
+    pub use hgr_core::nn::kernels::dot;
 
     /// `dx = dy ⊙ (1 − y²)`: back through `y = tanh(x)`, in place on `dy`.
     #[inline(always)]

@@ -560,29 +560,17 @@ impl HgrTrainer {
                     m_targets.push(ppo_target(m.decision.logp, adv[k], ret[k]));
                 }
                 // Student: each turn an episode.
-                let rewards: Vec<f32> = rec.student.iter().map(|s| s.reward).collect();
-                let values: Vec<f32> = rec.student.iter().map(|s| s.decision.value).collect();
-                let dones: Vec<bool> = rec.student.iter().map(|s| s.done).collect();
-                let n = rewards.len();
-                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
-                ppo::gae(
-                    &rewards,
-                    &values,
-                    &dones,
-                    0.0,
-                    self.cfg.student_ppo.gamma,
-                    self.cfg.student_ppo.gae_lambda,
-                    &mut adv,
-                    &mut ret,
+                push_episode_targets(
+                    &rec.student,
+                    |s| (s.reward, s.decision.value, s.done, s.decision.logp),
+                    &self.cfg.student_ppo,
+                    &mut s_targets,
                 );
-                for (k, s) in rec.student.iter().enumerate() {
-                    s_inputs.push(StudentInput {
-                        obs: s.obs,
-                        goal: Goal::Target(s.target),
-                        action: s.decision.action,
-                    });
-                    s_targets.push(ppo_target(s.decision.logp, adv[k], ret[k]));
-                }
+                s_inputs.extend(rec.student.iter().map(|s| StudentInput {
+                    obs: s.obs,
+                    goal: Goal::Target(s.target),
+                    action: s.decision.action,
+                }));
                 if self.cfg.imitation > 0.0 {
                     for im in &rec.imitation {
                         s_inputs.push(StudentInput {
@@ -679,38 +667,20 @@ impl HgrTrainer {
                 successes += b.successes;
                 reward += b.reward;
                 steps += b.student.len() as u64;
-                let (s_gamma, s_lambda) = (cfg.student_ppo.gamma, cfg.student_ppo.gae_lambda);
-                let rewards: Vec<f32> = b.student.iter().map(|s| s.reward).collect();
-                let values: Vec<f32> = b.student.iter().map(|s| s.value).collect();
-                let dones: Vec<bool> = b.student.iter().map(|s| s.done).collect();
-                let n = rewards.len();
-                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
-                ppo::gae(
-                    &rewards, &values, &dones, 0.0, s_gamma, s_lambda, &mut adv, &mut ret,
+                push_episode_targets(
+                    &b.student,
+                    |s| (s.reward, s.value, s.done, s.logp),
+                    &cfg.student_ppo,
+                    &mut s_targets,
                 );
-                for (k, s) in b.student.iter().enumerate() {
-                    s_inputs.push(s.input);
-                    s_targets.push(ppo_target(s.logp, adv[k], ret[k]));
-                }
-                let rewards: Vec<f32> = b.teacher.iter().map(|s| s.reward).collect();
-                let values: Vec<f32> = b.teacher.iter().map(|s| s.value).collect();
-                let dones: Vec<bool> = b.teacher.iter().map(|s| s.done).collect();
-                let n = rewards.len();
-                let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
-                ppo::gae(
-                    &rewards,
-                    &values,
-                    &dones,
-                    0.0,
-                    cfg.teacher_ppo.gamma,
-                    cfg.teacher_ppo.gae_lambda,
-                    &mut adv,
-                    &mut ret,
+                s_inputs.extend(b.student.iter().map(|s| s.input));
+                push_episode_targets(
+                    &b.teacher,
+                    |s| (s.reward, s.value, s.done, s.logp),
+                    &cfg.teacher_ppo,
+                    &mut t_targets,
                 );
-                for (k, s) in b.teacher.iter().enumerate() {
-                    t_inputs.push(s.input);
-                    t_targets.push(ppo_target(s.logp, adv[k], ret[k]));
-                }
+                t_inputs.extend(b.teacher.iter().map(|s| s.input));
             }
         }
         let (mut student_stats, mut teacher_stats) =
@@ -756,6 +726,43 @@ impl HgrTrainer {
             sps: steps as f64,
             eval_success_rate: f64::NAN,
         })
+    }
+}
+
+/// Appends the PPO targets of a sequence of whole episodes (GAE with `ppo`'s γ and λ; the
+/// sequence ends an episode, so nothing is bootstrapped). `parts` gives a step's reward,
+/// value, end-of-episode flag and behaviour log-probability.
+fn push_episode_targets<T>(
+    steps: &[T],
+    parts: impl Fn(&T) -> (f32, f32, bool, f32),
+    ppo: &PpoConfig,
+    out: &mut Vec<Target>,
+) {
+    let n = steps.len();
+    let (mut rewards, mut values, mut dones) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    for s in steps {
+        let (r, v, d, _) = parts(s);
+        rewards.push(r);
+        values.push(v);
+        dones.push(d);
+    }
+    let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
+    ppo::gae(
+        &rewards,
+        &values,
+        &dones,
+        0.0,
+        ppo.gamma,
+        ppo.gae_lambda,
+        &mut adv,
+        &mut ret,
+    );
+    for (k, s) in steps.iter().enumerate() {
+        out.push(ppo_target(parts(s).3, adv[k], ret[k]));
     }
 }
 
