@@ -25,5 +25,5 @@ pub mod maze_nets;
 pub mod metrics;
 pub mod optim;
 pub mod ppo;
-pub mod simd;
 pub mod run;
+pub mod simd;
