@@ -10,7 +10,7 @@
 //! - [`game`]: the monitor–student game of pretraining (Algorithm 1) as bookkeeping.
 //! - [`init`]: seeded weight initialisation.
 //! - [`simd`]: runtime dispatch of the hot loops to AVX2 / AVX-512 builds.
-//! - [`metrics`]: fixed metric names and the CSV log.
+//! - [`metrics`]: fixed metric names.
 //! - [`config`]: the run configuration as config files and checkpoints hold it.
 //! - [`run`]: the run loop, run directory, checkpoints and resumption behind `trainer train`.
 pub mod config;
