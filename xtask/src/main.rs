@@ -137,9 +137,50 @@ fn ci() -> Result<()> {
         }
     }
     cross_targets()?;
-    // Tests last, so that the closing lines of the log are the test runner's.
-    run("cargo", &["test", "--workspace"])?;
+    // Tests last, closing with one total over every test binary, so that the log's last
+    // line says how many tests ran (cargo's own last line is often a doc-test binary's
+    // "0 passed").
+    let (passed, failed) = run_tests(&["test", "--workspace"])?;
+    println!("ci: {passed} passed, {failed} failed");
+    if failed > 0 {
+        bail!("{failed} tests failed");
+    }
     Ok(())
+}
+
+/// Runs `cargo <args>` (a test command), echoing its output, and adds up the
+/// `test result: … N passed; M failed` lines of every test binary.
+fn run_tests(args: &[&str]) -> Result<(u64, u64)> {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    eprintln!("$ cargo {}", args.join(" "));
+    let mut child = Command::new("cargo")
+        .args(args)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .spawn()
+        .context("could not start `cargo`")?;
+    let stdout = child.stdout.take().context("no stdout from cargo test")?;
+    let (mut passed, mut failed) = (0u64, 0u64);
+    for line in BufReader::new(stdout).lines() {
+        let line = line.context("could not read cargo test's output")?;
+        println!("{line}");
+        if let Some(rest) = line.strip_prefix("test result: ") {
+            let count = |word: &str| -> u64 {
+                rest.split(';')
+                    .find_map(|part| part.trim().strip_suffix(word))
+                    .and_then(|n| n.trim().rsplit(' ').next()?.parse().ok())
+                    .unwrap_or(0)
+            };
+            passed += count(" passed");
+            failed += count(" failed");
+        }
+    }
+    let status = child.wait().context("cargo test did not finish")?;
+    if !status.success() {
+        bail!("`cargo {}` failed with {status}", args.join(" "));
+    }
+    Ok((passed, failed))
 }
 
 /// Runs the benchmarks (all, or those of the packages named with `-p`) and summarises the
