@@ -108,96 +108,9 @@ impl EnvFile {
     }
 }
 
-/// PPO and RMSProp settings (`[flat.ppo]`), field for field [`PpoConfig`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-#[allow(missing_docs)]
-pub struct PpoFile {
-    pub gamma: f32,
-    pub gae_lambda: f32,
-    pub clip: f32,
-    pub vf_coef: f32,
-    pub ent_coef: f32,
-    pub max_grad_norm: f32,
-    pub epochs: usize,
-    pub minibatches: usize,
-    pub norm_adv: bool,
-    pub lr: f32,
-    pub rms_alpha: f32,
-    pub rms_eps: f32,
-}
-
-impl Default for PpoFile {
-    fn default() -> Self {
-        PpoFile::from(&PpoConfig::default())
-    }
-}
-
-impl From<&PpoConfig> for PpoFile {
-    fn from(c: &PpoConfig) -> Self {
-        let PpoConfig {
-            gamma,
-            gae_lambda,
-            clip,
-            vf_coef,
-            ent_coef,
-            max_grad_norm,
-            epochs,
-            minibatches,
-            norm_adv,
-            lr,
-            rms_alpha,
-            rms_eps,
-        } = *c;
-        PpoFile {
-            gamma,
-            gae_lambda,
-            clip,
-            vf_coef,
-            ent_coef,
-            max_grad_norm,
-            epochs,
-            minibatches,
-            norm_adv,
-            lr,
-            rms_alpha,
-            rms_eps,
-        }
-    }
-}
-
-impl From<&PpoFile> for PpoConfig {
-    fn from(c: &PpoFile) -> Self {
-        let PpoFile {
-            gamma,
-            gae_lambda,
-            clip,
-            vf_coef,
-            ent_coef,
-            max_grad_norm,
-            epochs,
-            minibatches,
-            norm_adv,
-            lr,
-            rms_alpha,
-            rms_eps,
-        } = *c;
-        PpoConfig {
-            gamma,
-            gae_lambda,
-            clip,
-            vf_coef,
-            ent_coef,
-            max_grad_norm,
-            epochs,
-            minibatches,
-            norm_adv,
-            lr,
-            rms_alpha,
-            rms_eps,
-        }
-    }
-}
+/// PPO and RMSProp settings (`[flat.ppo]`, `[hgr.*_ppo]`): [`PpoConfig`] itself, whose
+/// serde form is every field with its default (`#[serde(default, deny_unknown_fields)]`).
+pub type PpoFile = PpoConfig;
 
 /// Flat PPO settings (`[flat]`): [`FlatConfig`] without the maze and the seed, which are
 /// the run's ([`RunConfig::env`], [`RunConfig::seed`]).
@@ -231,7 +144,7 @@ impl From<&FlatConfig> for FlatFile {
         FlatFile {
             num_envs,
             n_steps,
-            ppo: PpoFile::from(ppo),
+            ppo: ppo.clone(),
         }
     }
 }
@@ -244,88 +157,14 @@ impl FlatFile {
             num_envs: self.num_envs,
             n_steps: self.n_steps,
             seed,
-            ppo: PpoConfig::from(&self.ppo),
+            ppo: self.ppo.clone(),
         }
     }
 }
 
-/// The pretraining game (`[hgr.game]`), field for field [`GameConfig`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GameFile {
-    /// Rounds per game, K (paper: 4).
-    pub rounds: usize,
-    /// Most monitor moves per round, T_M (paper: 5).
-    pub t_monitor: usize,
-    /// Most student steps per round, T_S (paper: 7).
-    pub t_student: usize,
-    /// State relay (eq. 5); off with `auxiliary_penalty` off is HSP.
-    pub relay: bool,
-    /// Auxiliary penalty (eq. 4).
-    pub auxiliary_penalty: bool,
-    /// Consecutive student failures that trigger the penalty, n (paper: 4).
-    pub penalty_after: u32,
-    /// The penalty r, greater than 1 (paper: 2).
-    pub penalty: f32,
-    /// Discount of the monitor's return between rounds (paper: 0.7).
-    pub round_discount: f32,
-}
-
-impl Default for GameFile {
-    fn default() -> Self {
-        GameFile::from(&GameConfig::default())
-    }
-}
-
-impl From<&GameConfig> for GameFile {
-    fn from(c: &GameConfig) -> Self {
-        let GameConfig {
-            rounds,
-            t_monitor,
-            t_student,
-            relay,
-            auxiliary_penalty,
-            penalty_after,
-            penalty,
-            round_discount,
-        } = *c;
-        GameFile {
-            rounds,
-            t_monitor,
-            t_student,
-            relay,
-            auxiliary_penalty,
-            penalty_after,
-            penalty,
-            round_discount,
-        }
-    }
-}
-
-impl From<&GameFile> for GameConfig {
-    fn from(c: &GameFile) -> Self {
-        let GameFile {
-            rounds,
-            t_monitor,
-            t_student,
-            relay,
-            auxiliary_penalty,
-            penalty_after,
-            penalty,
-            round_discount,
-        } = *c;
-        GameConfig {
-            rounds,
-            t_monitor,
-            t_student,
-            relay,
-            auxiliary_penalty,
-            penalty_after,
-            penalty,
-            round_discount,
-        }
-    }
-}
+/// The pretraining game (`[hgr.game]`): [`GameConfig`] itself (serde form with defaults,
+/// unknown keys refused).
+pub type GameFile = GameConfig;
 
 /// HGR settings (`[hgr]`): [`HgrConfig`] without the maze, the seed and the step budget,
 /// which are the run's ([`RunConfig::env`], [`RunConfig::seed`], [`RunConfig::total_steps`]).
@@ -411,7 +250,7 @@ impl From<&HgrConfig> for HgrFile {
         HgrFile {
             num_envs,
             pretrain_steps: Some(pretrain_steps),
-            game: GameFile::from(game),
+            game: *game,
             games_per_iteration,
             imitation,
             pretrain,
@@ -422,9 +261,9 @@ impl From<&HgrConfig> for HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
-            monitor_ppo: PpoFile::from(monitor_ppo),
-            student_ppo: PpoFile::from(student_ppo),
-            teacher_ppo: PpoFile::from(teacher_ppo),
+            monitor_ppo: monitor_ppo.clone(),
+            student_ppo: student_ppo.clone(),
+            teacher_ppo: teacher_ppo.clone(),
         }
     }
 }
@@ -455,7 +294,7 @@ impl HgrFile {
             num_envs,
             pretrain_steps: pretrain_steps
                 .unwrap_or_else(|| HgrConfig::default_pretrain_steps(total_steps)),
-            game: GameConfig::from(game),
+            game: *game,
             games_per_iteration,
             imitation,
             pretrain,
@@ -466,9 +305,9 @@ impl HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
-            monitor_ppo: PpoConfig::from(monitor_ppo),
-            student_ppo: PpoConfig::from(student_ppo),
-            teacher_ppo: PpoConfig::from(teacher_ppo),
+            monitor_ppo: monitor_ppo.clone(),
+            student_ppo: student_ppo.clone(),
+            teacher_ppo: teacher_ppo.clone(),
             ..defaults
         }
     }

@@ -37,7 +37,8 @@ use hgr_core::rng::Pcg32;
 use crate::maze_nets::SparseObs;
 
 /// The game's settings (MazeBase defaults from the paper).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GameConfig {
     /// Rounds per game, K (paper: 4).
     pub rounds: usize,

@@ -25,7 +25,8 @@ pub const CHUNK: usize = 256;
 
 /// PPO and optimiser settings. Defaults are the paper's where it gives them (RMSProp lr
 /// 0.001, α 0.98, ε 1e-8; clipping 0.2) and common PPO practice elsewhere.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PpoConfig {
     /// Discount factor γ.
     pub gamma: f32,
