@@ -11,8 +11,10 @@
 //! - [`init`]: seeded weight initialisation.
 //! - [`simd`]: runtime dispatch of the hot loops to AVX2 / AVX-512 builds.
 //! - [`metrics`]: fixed metric names.
+//! - [`ant`]: the MuJoCo ant and AntGather (paper IV-B).
 //! - [`config`]: the run configuration as config files and checkpoints hold it.
 //! - [`run`]: the run loop, run directory, checkpoints and resumption behind `trainer train`.
+pub mod ant;
 pub mod config;
 pub mod export;
 pub mod flat;

@@ -1,4 +1,5 @@
 //! The one integration-test binary of `hgr-trainer`.
+mod ant;
 mod checkpoint;
 mod cli;
 mod flat;

@@ -1,6 +1,7 @@
 //! `cargo xtask`: hgr's one task runner.
 //!
-//! - `setup`: everything a fresh machine needs (rustup targets, system packages).
+//! - `setup`: everything a fresh machine needs (rustup targets, system packages, the MuJoCo
+//!   shared library).
 //! - `ci`: `setup`, then formatting, clippy, every test, and the no_std builds for the
 //!   embedded targets: exactly what `.ci/run` runs.
 //! - `bench`: the benchmarks, summarised into `target/bench/summary.json`.
@@ -21,7 +22,7 @@ const USAGE: &str = "\
 usage: cargo xtask <command>
 
 commands:
-  setup   install what a fresh machine needs (rustup targets, system packages)
+  setup   install what a fresh machine needs (rustup targets, system packages, MuJoCo)
   ci      setup, then fmt check, clippy -D warnings, all tests, embedded builds
   bench   run the benchmarks and write target/bench/summary.json
   demo    train HGR on MazeBase task 3 9x9 into target/demo/, replay the blob, evaluate it
@@ -103,6 +104,87 @@ fn setup() -> Result<()> {
         }
     }
     setup_qemu()?;
+    setup_mujoco()?;
+    Ok(())
+}
+
+/// The MuJoCo release `mujoco-rs` 7.0.0 binds.
+const MUJOCO_VERSION: &str = "3.17.0";
+
+/// Where the MuJoCo shared library lives: `target/mujoco/lib` in the workspace root, whatever
+/// `CARGO_TARGET_DIR` says, because `.cargo/config.toml` points `MUJOCO_DYNAMIC_LINK_DIR` at
+/// this fixed folder and the trainer's binaries carry it as their rpath.
+fn mujoco_lib_dir() -> PathBuf {
+    root().join("target").join("mujoco").join("lib")
+}
+
+/// Puts `libmujoco.so.3.17.0` (and the `libmujoco.so` link `mujoco-rs` links against) into
+/// [`mujoco_lib_dir`], taken from the `mujoco==3.17.0` Python wheel: pip downloads the wheel
+/// for this machine (no install) and the library is unzipped from it. Skipped when present.
+fn setup_mujoco() -> Result<()> {
+    let dir = mujoco_lib_dir();
+    let versioned = dir.join(format!("libmujoco.so.{MUJOCO_VERSION}"));
+    let link = dir.join("libmujoco.so");
+    if versioned.is_file() && link.is_file() {
+        eprintln!("mujoco {MUJOCO_VERSION}: installed in {}", dir.display());
+        return Ok(());
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("could not create {}", dir.display()))?;
+    if !versioned.is_file() {
+        let download = dir.join("wheel");
+        if download.exists() {
+            std::fs::remove_dir_all(&download)
+                .with_context(|| format!("could not clear {}", download.display()))?;
+        }
+        let download_str = download.to_str().context("target folder is not UTF-8")?;
+        let requirement = format!("mujoco=={MUJOCO_VERSION}");
+        run(
+            "python3",
+            &[
+                "-m",
+                "pip",
+                "download",
+                "--no-deps",
+                "--only-binary=:all:",
+                &requirement,
+                "-d",
+                download_str,
+            ],
+        )?;
+        let wheel = std::fs::read_dir(&download)
+            .with_context(|| format!("could not read {}", download.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .find(|p| p.extension().is_some_and(|e| e == "whl"))
+            .with_context(|| format!("pip left no wheel in {}", download.display()))?;
+        // Written under a temporary name and renamed, so an interrupted set-up never leaves a
+        // truncated library that a later run would take as installed.
+        let partial = dir.join("libmujoco.so.partial");
+        let member = format!("mujoco/libmujoco.so.{MUJOCO_VERSION}");
+        let script = "import sys, zipfile\n\
+                      data = zipfile.ZipFile(sys.argv[1]).read(sys.argv[2])\n\
+                      open(sys.argv[3], 'wb').write(data)\n";
+        run(
+            "python3",
+            &[
+                "-c",
+                script,
+                wheel.to_str().context("wheel path is not UTF-8")?,
+                &member,
+                partial.to_str().context("target folder is not UTF-8")?,
+            ],
+        )?;
+        std::fs::rename(&partial, &versioned)
+            .with_context(|| format!("could not move the library to {}", versioned.display()))?;
+        std::fs::remove_dir_all(&download)
+            .with_context(|| format!("could not remove {}", download.display()))?;
+    }
+    if link.symlink_metadata().is_ok() {
+        std::fs::remove_file(&link)
+            .with_context(|| format!("could not remove the stale {}", link.display()))?;
+    }
+    std::os::unix::fs::symlink(format!("libmujoco.so.{MUJOCO_VERSION}"), &link)
+        .with_context(|| format!("could not link {}", link.display()))?;
+    eprintln!("mujoco {MUJOCO_VERSION}: installed in {}", dir.display());
     Ok(())
 }
 
@@ -192,6 +274,8 @@ fn bench(args: &[String]) -> Result<()> {
         std::fs::remove_dir_all(&criterion_dir)
             .with_context(|| format!("could not clear {}", criterion_dir.display()))?;
     }
+    // The trainer's benchmarks link MuJoCo.
+    setup_mujoco()?;
     let mut cargo_args = vec!["bench"];
     if args.is_empty() {
         cargo_args.push("--workspace");
@@ -275,6 +359,8 @@ fn demo() -> Result<()> {
             .with_context(|| format!("could not remove the previous demo {}", dir.display()))?;
     }
     let out = dir.to_str().context("target folder is not UTF-8")?;
+    // The trainer links MuJoCo.
+    setup_mujoco()?;
     let t0 = std::time::Instant::now();
     run(
         "cargo",
