@@ -4,8 +4,12 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use hgr_core::maze;
 use std::time::{Duration, Instant};
 
+use hgr_core::rng::Pcg32;
+use hgr_trainer::ant::gather::{AntGather, OBS_GATHER};
+use hgr_trainer::ant::{Action, BIN_TORQUES, N_BINS, load_model};
 use hgr_trainer::flat::{FlatConfig, FlatTrainer};
 use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
+use mujoco_rs::prelude::MjData;
 
 /// Flat PPO on 9×9 Task 3 with the default settings (64 environments × 64 steps per
 /// iteration, 4 epochs of 4 minibatches) on two threads: one iteration = rollout + update.
@@ -62,5 +66,58 @@ fn hgr_pretrain(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, flat_ppo, hgr_pretrain);
+/// Steps per measured iteration of the AntGather pair: one episode.
+const ANT_STEPS: u64 = 1000;
+
+/// The same 1000 actions for both AntGather benchmarks.
+fn ant_actions() -> Vec<Action> {
+    let mut rng = Pcg32::new(3, 0);
+    (0..ANT_STEPS)
+        .map(|_| std::array::from_fn(|_| rng.below(N_BINS as u32) as usize))
+        .collect()
+}
+
+/// AntGather against a bare `mj_step` loop on the same model with the same controls, in the
+/// same run: `trainer.ant_env_sps` is a step plus the 145-value observation,
+/// `trainer.ant_raw_sps` only MuJoCo's step; `cargo xtask bench` reports their ratio as
+/// `trainer.ant_env_over_raw`.
+fn ant_env(c: &mut Criterion) {
+    let model = load_model().expect("the ant model loads");
+    let actions = ant_actions();
+    let mut group = c.benchmark_group("trainer");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(ANT_STEPS));
+
+    let mut env = AntGather::new(model.clone(), 1).expect("valid model");
+    let mut obs = vec![0.0f32; OBS_GATHER];
+    group.bench_function("ant_env_sps", |b| {
+        b.iter(|| {
+            env.reset(1);
+            for action in &actions {
+                if env.step(action).done {
+                    env.reset(1);
+                }
+                env.observe(&mut obs);
+            }
+            std::hint::black_box(&obs);
+        })
+    });
+
+    let mut data = MjData::new(model);
+    group.bench_function("ant_raw_sps", |b| {
+        b.iter(|| {
+            data.reset();
+            for action in &actions {
+                for (ctrl, &bin) in data.ctrl_mut().iter_mut().zip(action) {
+                    *ctrl = BIN_TORQUES[bin];
+                }
+                data.step();
+            }
+            std::hint::black_box(data.qpos());
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, flat_ppo, hgr_pretrain, ant_env);
 criterion_main!(benches);

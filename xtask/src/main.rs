@@ -292,6 +292,15 @@ fn bench(args: &[String]) -> Result<()> {
             criterion_dir.display()
         );
     }
+    // AntGather's cost over bare MuJoCo on the same model in the same run (issue 7's target
+    // is at most 1.10): the time per step of the environment over that of `mj_step` alone.
+    if let (Some(env), Some(raw)) = (
+        summary.get("trainer.ant_env_sps"),
+        summary.get("trainer.ant_raw_sps"),
+    ) {
+        let ratio = raw / env;
+        summary.insert("trainer.ant_env_over_raw".to_string(), ratio);
+    }
     let out_dir = target_dir().join("bench");
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("could not create {}", out_dir.display()))?;
