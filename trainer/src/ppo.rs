@@ -229,16 +229,12 @@ pub fn gae(
     advantages: &mut [f32],
     returns: &mut [f32],
 ) {
-    let n = rewards.len();
-    let mut last = 0.0f32;
-    for t in (0..n).rev() {
-        let next_value = if t + 1 < n { values[t + 1] } else { bootstrap };
-        let not_done = if done[t] { 0.0 } else { 1.0 };
-        let delta = rewards[t] + gamma * next_value * not_done - values[t];
-        last = delta + gamma * lambda * not_done * last;
-        advantages[t] = last;
-        returns[t] = last + values[t];
-    }
+    // γ·[not done] as the per-step discount: the same products in the same order as the
+    // textbook recursion (γ·1 = γ exactly, and a zero discount cuts value and trace).
+    let discounts: Vec<f32> = done.iter().map(|&d| if d { 0.0 } else { gamma }).collect();
+    gae_discounted(
+        rewards, values, &discounts, bootstrap, lambda, advantages, returns,
+    );
 }
 
 /// GAE with a discount of its own for every transition: `discounts[t]` multiplies the value
