@@ -3,7 +3,7 @@
 //! a run killed with SIGKILL and resumed ends with the same bits as one that never stopped,
 //! for flat PPO and for HGR.
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -265,26 +265,20 @@ fn without_sps(csv: &str) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
-    let tmp = tempfile::tempdir().unwrap();
-    fs::write(tmp.path().join("c.toml"), CONFIG).unwrap();
-    let base = ["train", "--config", "c.toml", "--seed", "5"];
-
-    let out = trainer(
-        tmp.path(),
-        &[&base[..], &["--threads", "1", "--out", "whole"]].concat(),
-    );
+/// Trains `base` to the end into `whole` (one thread), and again into `killed` (two threads),
+/// killed with SIGKILL once its first checkpoint exists; returns that checkpoint's path.
+fn whole_and_killed_runs(dir: &Path, base: &[&str]) -> PathBuf {
+    let out = trainer(dir, &[base, &["--threads", "1", "--out", "whole"]].concat());
     assert!(out.status.success(), "{}", stderr(&out));
 
     let mut child = Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args([&base[..], &["--threads", "2", "--out", "killed"]].concat())
-        .current_dir(tmp.path())
+        .args([base, &["--threads", "2", "--out", "killed"]].concat())
+        .current_dir(dir)
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let ckpt = tmp.path().join("killed").join(RunDir::CHECKPOINT);
+    let ckpt = dir.join("killed").join(RunDir::CHECKPOINT);
     let deadline = Instant::now() + Duration::from_secs(20);
     while !ckpt.exists() {
         assert!(Instant::now() < deadline, "no checkpoint appeared");
@@ -296,6 +290,23 @@ fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     );
     child.kill().unwrap(); // SIGKILL on Unix
     child.wait().unwrap();
+    ckpt
+}
+
+/// Resumes `killed` on one thread, which must say it is resuming.
+fn resume_killed_run(dir: &Path) {
+    let out = trainer(dir, &["train", "--resume", "killed", "--threads", "1"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+}
+
+#[test]
+fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("c.toml"), CONFIG).unwrap();
+    let base = ["train", "--config", "c.toml", "--seed", "5"];
+
+    let ckpt = whole_and_killed_runs(tmp.path(), &base);
 
     // It really stopped mid-run: its last checkpoint is short of the end.
     let cfg_text = fs::read_to_string(tmp.path().join("killed").join(RunDir::CONFIG)).unwrap();
@@ -310,12 +321,7 @@ fn run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     csv.push_str("999999999,0,0,0,0,0,0,1,0.5,1,0.5\n999999999,0,0");
     fs::write(&csv_path, csv).unwrap();
 
-    let out = trainer(
-        tmp.path(),
-        &["train", "--resume", "killed", "--threads", "1"],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+    resume_killed_run(tmp.path());
 
     let read = |run: &str, name: &str| fs::read(tmp.path().join(run).join(name)).unwrap();
     assert_eq!(
@@ -365,31 +371,7 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     // No --algo: HGR is the default.
     let base = ["train", "--config", "c.toml", "--seed", "5"];
 
-    let out = trainer(
-        tmp.path(),
-        &[&base[..], &["--threads", "1", "--out", "whole"]].concat(),
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-
-    let mut child = Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args([&base[..], &["--threads", "2", "--out", "killed"]].concat())
-        .current_dir(tmp.path())
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let ckpt = tmp.path().join("killed").join(RunDir::CHECKPOINT);
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !ckpt.exists() {
-        assert!(Instant::now() < deadline, "no checkpoint appeared");
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    assert!(
-        child.try_wait().unwrap().is_none(),
-        "the run ended before the kill"
-    );
-    child.kill().unwrap(); // SIGKILL on Unix
-    child.wait().unwrap();
+    let ckpt = whole_and_killed_runs(tmp.path(), &base);
 
     let cfg_text = fs::read_to_string(tmp.path().join("killed").join(RunDir::CONFIG)).unwrap();
     let cfg = RunConfig::parse(&cfg_text, true).unwrap();
@@ -404,12 +386,7 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
         "the blob is written at the end"
     );
 
-    let out = trainer(
-        tmp.path(),
-        &["train", "--resume", "killed", "--threads", "1"],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("resuming"), "{}", stderr(&out));
+    resume_killed_run(tmp.path());
 
     let read = |run: &str, name: &str| fs::read(tmp.path().join(run).join(name)).unwrap();
     assert_eq!(
