@@ -86,9 +86,7 @@ impl Env {
 
     /// A fresh layout from this environment's stream.
     fn reset(&mut self) {
-        let seed = (u64::from(self.rng.next_u32()) << 32) | u64::from(self.rng.next_u32());
-        // Training layouts have the top bit set; evaluation seeds never do.
-        self.state = State::generate(self.state.config(), seed | crate::hgr::TRAINING_SEED_BIT);
+        self.state = State::generate_training(self.state.config(), &mut self.rng);
         self.episode_reward = 0.0;
     }
 
@@ -434,12 +432,7 @@ impl FlatTrainer {
             ck.env.maze().map_err(|e| format!("checkpoint: {e}"))?,
             ck.seed,
         );
-        if saved != cfg {
-            return Err(format!(
-                "checkpoint belongs to another run: it was saved with {saved:?}, the run's \
-                 config is {cfg:?}"
-            ));
-        }
+        crate::run::check_same_run(&saved, &cfg)?;
         let mut t = FlatTrainer::new(cfg)?;
         {
             let mut tensors = t.net.tensors_mut();

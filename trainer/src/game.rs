@@ -272,9 +272,7 @@ impl GameRunner {
         if let Some(state) = self.fixed_start {
             return state;
         }
-        let seed = (u64::from(self.rng.next_u32()) << 32) | u64::from(self.rng.next_u32());
-        // Training layouts have the top bit set; evaluation seeds never do.
-        State::generate(self.maze, seed | crate::hgr::TRAINING_SEED_BIT)
+        State::generate_training(self.maze, &mut self.rng)
     }
 
     /// Plays one game from a fresh state, appending to `out`.

@@ -37,8 +37,7 @@ use crate::metrics::Row;
 use crate::optim::RmsProp;
 use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
 
-/// Set in every layout seed training draws, never in an evaluation seed.
-pub const TRAINING_SEED_BIT: u64 = 1 << 63;
+pub use hgr_core::maze::TRAINING_SEED_BIT;
 
 /// Environments per parallel task (fixed, so sums do not depend on the thread count).
 const ENV_GROUP: usize = 4;
@@ -1037,12 +1036,7 @@ impl HgrTrainer {
             ck.seed,
             ck.total_steps,
         );
-        if saved != cfg {
-            return Err(format!(
-                "checkpoint belongs to another run: it was saved with {saved:?}, the run's \
-                 config is {cfg:?}"
-            ));
-        }
+        crate::run::check_same_run(&saved, &cfg)?;
         let mut t = HgrTrainer::new(cfg)?;
         load_tensors(&mut *t.monitor, &ck.monitor, "monitor")?;
         load_tensors(&mut t.student, &ck.student, "student")?;

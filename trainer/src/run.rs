@@ -62,6 +62,18 @@ pub trait Algorithm {
     fn export_blob(&self) -> Result<Option<Vec<u8>>>;
 }
 
+/// Refuses to restore a checkpoint whose saved config is not the run's.
+pub fn check_same_run<C: PartialEq + std::fmt::Debug>(saved: &C, cfg: &C) -> Result<(), String> {
+    if saved == cfg {
+        Ok(())
+    } else {
+        Err(format!(
+            "checkpoint belongs to another run: it was saved with {saved:?}, the run's config \
+             is {cfg:?}"
+        ))
+    }
+}
+
 /// Magic bytes at the start of every checkpoint.
 pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// The envelope's format version.

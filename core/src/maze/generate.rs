@@ -77,12 +77,26 @@ fn draw_other_cell(rng: &mut Pcg32, x0: u8, cols: u8, h: u8, (sx, sy): (u8, u8))
     (x0 + x, y)
 }
 
+/// The bit that separates training layouts from evaluation layouts: training draws every
+/// layout seed with it set ([`State::generate_training`]), evaluation (`hgr-run eval`, the
+/// trainer's `eval/success_rate`) only uses seeds without it, so it never meets a layout
+/// training saw.
+pub const TRAINING_SEED_BIT: u64 = 1 << 63;
+
 impl State {
     /// The layout of `seed`: [`State::generate_with`] on stream [`LAYOUT_STREAM`] of the seed
     /// ([`Pcg32::for_stream`]).
     #[must_use]
     pub fn generate(config: Config, seed: u64) -> State {
         State::generate_with(config, &mut Pcg32::for_stream(seed, LAYOUT_STREAM))
+    }
+
+    /// A training layout: [`State::generate`] for a 64-bit seed drawn from `rng` (two
+    /// `next_u32`, high word first) with [`TRAINING_SEED_BIT`] set.
+    #[must_use]
+    pub fn generate_training(config: Config, rng: &mut Pcg32) -> State {
+        let seed = (u64::from(rng.next_u32()) << 32) | u64::from(rng.next_u32());
+        State::generate(config, seed | TRAINING_SEED_BIT)
     }
 
     /// A random start state of `config`'s task, drawn from `rng`, solvable within the step

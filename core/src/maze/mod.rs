@@ -53,7 +53,7 @@ mod generate;
 mod obs;
 
 pub use bytes::{STATE_BYTES, STATE_FORMAT};
-pub use generate::{LAYOUT_ATTEMPTS, LAYOUT_STREAM};
+pub use generate::{LAYOUT_ATTEMPTS, LAYOUT_STREAM, TRAINING_SEED_BIT};
 pub use obs::{ActiveIndices, MAX_ACTIVE};
 
 /// Smallest allowed width or height.

@@ -15,14 +15,12 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use hgr_core::maze::TRAINING_SEED_BIT;
 use hgr_runtime::{Agent, Env};
 
 /// Storage for any blob this CLI replays: MazeBase up to 12×12 (1008 inputs), AntGather,
 /// hidden 64, K 8, up to 64 logits. A larger blob is refused with a capacity error.
 type CliAgent = Agent<1008, 64, 8, 64>;
-
-/// Training draws its layouts from seeds with this bit set; evaluation must stay below it.
-const TRAINING_SEED_BIT: u64 = 1 << 63;
 
 #[derive(Debug, Parser)]
 #[command(
