@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use hgr_core::rng::Pcg32;
 use hgr_trainer::ant::gather::{AntGather, OBS_GATHER};
+use hgr_trainer::ant::hgr::{AntHgrConfig, AntHgrSettings, AntHgrTrainer};
 use hgr_trainer::ant::{Action, BIN_TORQUES, N_BINS, load_model};
 use hgr_trainer::flat::{FlatConfig, FlatTrainer};
 use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
@@ -94,7 +95,7 @@ fn ant_env(c: &mut Criterion) {
         b.iter(|| {
             env.reset(1);
             for action in &actions {
-                if env.step(action).done {
+                if env.step(action).expect("valid bins").done {
                     env.reset(1);
                 }
                 env.observe(&mut obs);
@@ -119,5 +120,50 @@ fn ant_env(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, flat_ppo, hgr_pretrain, ant_env);
+/// HGR training on AntGather with the paper's settings (16 environments, T_M 50, T_S 70,
+/// T_Tea 50) on two threads, PPO updates included: each measured iteration is one
+/// pretraining iteration (the game on the plain ant) and one fine-tuning iteration (16
+/// AntGather episodes) of two trainers, its time scaled to a nominal 10,000 environment
+/// steps. Evaluation (after a trainer's first iteration) happens in the warm-up.
+fn ant_train(c: &mut Criterion) {
+    const NOMINAL: u64 = 10_000;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("thread pool");
+    let mut settings = AntHgrSettings {
+        eval_every: u64::MAX,
+        eval_episodes: 1,
+        ..AntHgrSettings::default()
+    };
+    settings.pretrain_steps = Some(u64::MAX / 2);
+    let mut pretrain = AntHgrTrainer::new(AntHgrConfig::new(settings.clone(), 1, u64::MAX / 2))
+        .expect("valid config");
+    settings.pretrain = false;
+    let mut finetune =
+        AntHgrTrainer::new(AntHgrConfig::new(settings, 1, u64::MAX / 2)).expect("valid config");
+    let mut group = c.benchmark_group("trainer");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(NOMINAL));
+    group.bench_function("ant_train_sps", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let before = pretrain.global_step() + finetune.global_step();
+                let start = Instant::now();
+                pool.install(|| {
+                    pretrain.iterate().expect("finite training");
+                    finetune.iterate().expect("finite training");
+                });
+                let elapsed = start.elapsed();
+                let steps = (pretrain.global_step() + finetune.global_step() - before).max(1);
+                total += elapsed.mul_f64(NOMINAL as f64 / steps as f64);
+            }
+            total
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, flat_ppo, hgr_pretrain, ant_env, ant_train);
 criterion_main!(benches);

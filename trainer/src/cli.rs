@@ -8,12 +8,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
-use hgr_trainer::config::{Algo, RunConfig};
+use hgr_trainer::ant::hgr::AntHgrTrainer;
+use hgr_trainer::config::{Algo, EnvName, RunConfig};
 use hgr_trainer::flat::FlatTrainer;
 use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
-use hgr_trainer::run::{self, RunDir, RunOptions};
+use hgr_trainer::run::{self, Curve, RunDir, RunOptions};
 
-/// Train HGR agents on MazeBase and export their weight blobs.
+/// Train HGR agents on MazeBase and AntGather and export their weight blobs.
 #[derive(Debug, Parser)]
 #[command(name = "trainer", version, about)]
 pub(crate) struct Cli {
@@ -35,14 +36,17 @@ enum Command {
 
 #[derive(Debug, Args)]
 struct TrainArgs {
-    /// Environment. Only `maze` (MazeBase Key-Door) exists. [default: maze]
+    /// Environment: `maze` (MazeBase Key-Door) or `ant` (AntGather on MuJoCo, HGR only,
+    /// with the paper's T_M 50, T_S 70, T_Tea 50, 20 teacher actions per episode; its other
+    /// settings are the config file's `[ant]` section). [default: maze]
     #[arg(long, value_name = "ENV")]
     env: Option<String>,
     /// MazeBase task: 1 (reach the goal), 2 (open the door), 3 (goal behind the door).
-    /// [default: 3]
+    /// Not for --env ant. [default: 3]
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
     task: Option<u64>,
-    /// Maze width and height, 5 to 12 (the paper uses 7 and 9). [default: 9]
+    /// Maze width and height, 5 to 12 (the paper uses 7 and 9). Not for --env ant.
+    /// [default: 9]
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
     size: Option<u64>,
     /// Run seed; every layout, weight and draw derives from it. [default: 1]
@@ -83,7 +87,7 @@ struct TrainArgs {
     #[arg(long)]
     no_finetune: bool,
     /// Run folder; it must not hold a run already.
-    /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}]
+    /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}, or runs/hgr-ant-seed{S}]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Continue the run in DIR from its last checkpoint, with its saved config (only
@@ -143,18 +147,24 @@ fn train(args: TrainArgs) -> Result<()> {
         }
         b.build().context("could not start the worker threads")?
     };
+    let ant = cfg.env.name == EnvName::Ant;
     let opts = RunOptions {
         total_steps: cfg.total_steps,
         checkpoint_every: cfg.checkpoint_every,
         plot_every: cfg.plot_every,
-        title: format!(
-            "{} on MazeBase task {} {}x{}, seed {}",
-            cfg.algo.name(),
-            cfg.env.task,
-            cfg.env.width,
-            cfg.env.height,
-            cfg.seed
-        ),
+        title: if ant {
+            format!("{} on AntGather, seed {}", cfg.algo.name(), cfg.seed)
+        } else {
+            format!(
+                "{} on MazeBase task {} {}x{}, seed {}",
+                cfg.algo.name(),
+                cfg.env.task,
+                cfg.env.width,
+                cfg.env.height,
+                cfg.seed
+            )
+        },
+        curve: if ant { Curve::REWARD } else { Curve::SUCCESS },
         progress: true,
     };
     let checkpoint = if resuming {
@@ -164,6 +174,16 @@ fn train(args: TrainArgs) -> Result<()> {
     };
     let ck_path = dir.path(RunDir::CHECKPOINT);
     match cfg.algo {
+        Algo::Hgr if ant => {
+            let hgr = cfg.ant_config().map_err(|e| anyhow!(e))?;
+            let mut alg = match &checkpoint {
+                Some(bytes) => AntHgrTrainer::restore(hgr, bytes)
+                    .map_err(|e| anyhow!("{}: {e}", ck_path.display()))?,
+                None => AntHgrTrainer::new(hgr).map_err(|e| anyhow!(e))?,
+            };
+            announce(&dir, &cfg, resuming, run::Algorithm::global_step(&alg));
+            pool.install(|| run::train(&mut alg, &dir, &opts))?;
+        }
         Algo::Flat => {
             let flat = cfg.flat_config().map_err(|e| anyhow!(e))?;
             let mut alg = match &checkpoint {
@@ -218,8 +238,23 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         }
         None => RunConfig::default(),
     };
-    if let Some(env) = args.env.as_ref().filter(|e| *e != "maze") {
-        bail!("--env {env}: unknown environment (the only one is `maze`)");
+    if let Some(env) = &args.env {
+        cfg.env.name = match env.as_str() {
+            "maze" => EnvName::Maze,
+            "ant" => EnvName::Ant,
+            _ => bail!("--env {env}: unknown environment (expected maze or ant)"),
+        };
+    }
+    let ant = cfg.env.name == EnvName::Ant;
+    if ant {
+        for (flag, given) in [
+            ("--task", args.task.is_some()),
+            ("--size", args.size.is_some()),
+        ] {
+            if given {
+                bail!("{flag}: a MazeBase option, but the environment is ant");
+            }
+        }
     }
     if let Some(algo) = &args.algo {
         cfg.algo = match algo.as_str() {
@@ -257,6 +292,12 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         ("--no-pretrain", args.no_pretrain),
         ("--no-finetune", args.no_finetune),
     ];
+    if ant && cfg.algo != Algo::Hgr {
+        bail!(
+            "--env ant: AntGather is trained with HGR only, but the run's algorithm is {}",
+            cfg.algo.name()
+        );
+    }
     if cfg.algo != Algo::Hgr
         && let Some((flag, _)) = hgr_flags.iter().find(|(_, given)| *given)
     {
@@ -272,15 +313,30 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
                 cfg.total_steps
             );
         }
-        cfg.hgr.pretrain_steps = Some(n);
+        if ant {
+            cfg.ant.pretrain_steps = Some(n);
+        } else {
+            cfg.hgr.pretrain_steps = Some(n);
+        }
     }
-    cfg.hgr.game.relay &= !args.no_relay;
-    cfg.hgr.game.auxiliary_penalty &= !args.no_penalty;
-    cfg.hgr.pretrain &= !args.no_pretrain;
-    cfg.hgr.finetune &= !args.no_finetune;
+    // The switches are the same on both environments; they set the run's section.
+    if ant {
+        cfg.ant.game.relay &= !args.no_relay;
+        cfg.ant.game.auxiliary_penalty &= !args.no_penalty;
+        cfg.ant.pretrain &= !args.no_pretrain;
+        cfg.ant.finetune &= !args.no_finetune;
+    } else {
+        cfg.hgr.game.relay &= !args.no_relay;
+        cfg.hgr.game.auxiliary_penalty &= !args.no_penalty;
+        cfg.hgr.pretrain &= !args.no_pretrain;
+        cfg.hgr.finetune &= !args.no_finetune;
+    }
     // config.json records the pretraining budget as a number, not as "40% of the steps".
     if cfg.hgr.pretrain_steps.is_none() {
         cfg.hgr.pretrain_steps = Some(HgrConfig::default_pretrain_steps(cfg.total_steps));
+    }
+    if cfg.ant.pretrain_steps.is_none() {
+        cfg.ant.pretrain_steps = Some(HgrConfig::default_pretrain_steps(cfg.total_steps));
     }
     cfg.validate().map_err(|e| match &args.config {
         Some(p) => anyhow!("--config {}: invalid config value: {e}", p.display()),

@@ -16,6 +16,7 @@
 use hgr_core::maze;
 use serde::{Deserialize, Serialize};
 
+use crate::ant::hgr::{AntHgrConfig, AntHgrSettings};
 use crate::flat::FlatConfig;
 use crate::game::GameConfig;
 use crate::hgr::HgrConfig;
@@ -47,13 +48,16 @@ impl Algo {
 pub enum EnvName {
     /// MazeBase Key-Door (Tasks 1–3).
     Maze,
+    /// AntGather on MuJoCo (HGR only; its settings are the `[ant]` section).
+    Ant,
 }
 
 /// The environment section (`[env]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvFile {
-    /// Environment kind (only `maze`).
+    /// Environment kind: `maze` or `ant`. The other keys are MazeBase's (an AntGather run
+    /// keeps their defaults).
     pub name: EnvName,
     /// MazeBase task: 1, 2 or 3.
     pub task: u8,
@@ -333,6 +337,8 @@ pub struct RunConfig {
     pub hgr: HgrFile,
     /// Flat PPO settings (used when `algo = "flat"`).
     pub flat: FlatFile,
+    /// HGR on AntGather (used when `env.name = "ant"`).
+    pub ant: AntHgrSettings,
 }
 
 impl Default for RunConfig {
@@ -346,6 +352,7 @@ impl Default for RunConfig {
             env: EnvFile::default(),
             hgr: HgrFile::default(),
             flat: FlatFile::default(),
+            ant: AntHgrSettings::default(),
         }
     }
 }
@@ -431,6 +438,19 @@ impl RunConfig {
         at_least_one("checkpoint_every", self.checkpoint_every)?;
         at_least_one("plot_every", self.plot_every)?;
         self.maze()?;
+        // The AntGather section is checked whichever environment the run uses.
+        AntHgrConfig::new(self.ant.clone(), self.seed, self.total_steps)
+            .validate()
+            .map_err(|e| format!("ant.{e}"))?;
+        if self.env.name == EnvName::Ant {
+            if self.algo != Algo::Hgr {
+                return Err(format!(
+                    "algo {}: AntGather is trained with HGR only (algo = \"hgr\")",
+                    self.algo.name()
+                ));
+            }
+            self.ant_config()?;
+        }
         match self.algo {
             Algo::Hgr => {
                 self.hgr_config()?;
@@ -448,9 +468,20 @@ impl RunConfig {
         Ok(())
     }
 
+    /// The AntGather HGR trainer's config, validated (messages name keys such as
+    /// `ant.game.t_student`).
+    pub fn ant_config(&self) -> Result<AntHgrConfig, String> {
+        let cfg = AntHgrConfig::new(self.ant.clone(), self.seed, self.total_steps);
+        cfg.validate().map_err(|e| format!("ant.{e}"))?;
+        Ok(cfg)
+    }
+
     /// The run directory's default name, from the config and seed:
-    /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`.
+    /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`, or `{algo}-ant-seed{S}` on AntGather.
     pub fn run_name(&self) -> String {
+        if self.env.name == EnvName::Ant {
+            return format!("{}-ant-seed{}", self.algo.name(), self.seed);
+        }
         format!(
             "{}-maze-task{}-{}x{}-seed{}",
             self.algo.name(),

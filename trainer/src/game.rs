@@ -74,20 +74,26 @@ impl Default for GameConfig {
 }
 
 impl GameConfig {
-    /// Checks every value, naming the first bad one.
+    /// Checks every value, naming the first bad one (MazeBase: turns of at most 64).
     pub fn validate(&self) -> Result<(), String> {
+        self.validate_up_to(64)
+    }
+
+    /// [`GameConfig::validate`] with turns (T_M, T_S) of at most `max_turn` steps (the ant's
+    /// are longer than MazeBase's).
+    pub fn validate_up_to(&self, max_turn: usize) -> Result<(), String> {
         if self.rounds == 0 {
             return Err("rounds (K) must be at least 1".into());
         }
-        if self.t_monitor == 0 || self.t_monitor > 64 {
+        if self.t_monitor == 0 || self.t_monitor > max_turn {
             return Err(format!(
-                "t_monitor must be in 1..=64, got {}",
+                "t_monitor must be in 1..={max_turn}, got {}",
                 self.t_monitor
             ));
         }
-        if self.t_student == 0 || self.t_student > 64 {
+        if self.t_student == 0 || self.t_student > max_turn {
             return Err(format!(
-                "t_student must be in 1..=64, got {}",
+                "t_student must be in 1..={max_turn}, got {}",
                 self.t_student
             ));
         }
@@ -422,4 +428,54 @@ fn action(index: u8) -> Result<Action, String> {
 
 fn sparse(obs: &ActiveIndices) -> Result<SparseObs, String> {
     SparseObs::from_buffer(obs)
+}
+
+/// The game's bookkeeping between rounds, for games on environments other than MazeBase
+/// (the ant's, `crate::ant::hgr`): the auxiliary penalty's count of consecutive failures
+/// (eq. 4, kept across games) and the relay's count of successes in a row (eq. 5, per game),
+/// with the same rules as [`GameRunner::play_from`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RoundBook {
+    /// Consecutive student failures (the penalty's n counts these).
+    pub failures: u32,
+    successes_in_a_row: usize,
+}
+
+impl RoundBook {
+    /// A book carrying `failures` from earlier games (a checkpoint's count).
+    pub fn new(failures: u32) -> Self {
+        RoundBook {
+            failures,
+            successes_in_a_row: 0,
+        }
+    }
+
+    /// A new game starts from a fresh state.
+    pub fn start_game(&mut self) {
+        self.successes_in_a_row = 0;
+    }
+
+    /// Closes a round: the monitor's reward R'_M (eq. 4), whether the penalty fired, and
+    /// whether the next round starts from the student's final state (eq. 5).
+    pub fn close_round(&mut self, cfg: &GameConfig, success: bool) -> (f32, bool, bool) {
+        let mut monitor_reward = if success { 0.0 } else { 1.0 };
+        let mut penalised = false;
+        if success {
+            self.failures = 0;
+            self.successes_in_a_row += 1;
+        } else {
+            self.failures += 1;
+            self.successes_in_a_row = 0;
+            if cfg.auxiliary_penalty && self.failures >= cfg.penalty_after {
+                monitor_reward -= cfg.penalty;
+                penalised = true;
+                self.failures = 0;
+            }
+        }
+        let relay = cfg.relay && success && self.successes_in_a_row < cfg.rounds;
+        if self.successes_in_a_row >= cfg.rounds {
+            self.successes_in_a_row = 0;
+        }
+        (monitor_reward, penalised, relay)
+    }
 }

@@ -305,7 +305,11 @@ impl MetricsLog {
     /// Opens `path` so that it holds the header and exactly the rows with `global_step ≤
     /// keep_until` (all rows a checkpoint at that step had reported), rewriting it
     /// atomically if rows must go; returns the kept rows' curve points.
-    fn open(path: &Path, keep_until: u64) -> Result<(MetricsLog, Vec<CurvePoint>)> {
+    fn open(
+        path: &Path,
+        keep_until: u64,
+        series: [&str; 2],
+    ) -> Result<(MetricsLog, Vec<CurvePoint>)> {
         let text = match fs::read_to_string(path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
@@ -320,11 +324,7 @@ impl MetricsLog {
             let cols: Vec<String> = header.trim_end().split(',').map(str::to_owned).collect();
             kept.push_str(header);
             let at = |name: &str| cols.iter().position(|c| c == name);
-            let (step_at, success_at, eval_at) = (
-                at("global_step"),
-                at("charts/success_rate"),
-                at("eval/success_rate"),
-            );
+            let (step_at, success_at, eval_at) = (at("global_step"), at(series[0]), at(series[1]));
             for line in lines {
                 // A row without its newline was cut off by the kill.
                 if !line.ends_with('\n') {
@@ -397,9 +397,36 @@ fn value(row: &Row, name: &str) -> Option<f64> {
 /// A plotted metric: its name, its colour and how to read it from a point.
 type Series = (&'static str, &'static str, fn(&CurvePoint) -> Option<f64>);
 
-/// The learning curve as a self-contained SVG: `charts/success_rate` and, where the run
-/// evaluates, `eval/success_rate` against environment steps.
-fn plot_svg(title: &str, points: &[CurvePoint]) -> String {
+/// What `curve.svg` draws: a training and an evaluation metric against environment steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Curve {
+    /// The y axis' label.
+    pub y_label: &'static str,
+    /// The training metric (the first series) and the evaluation metric.
+    pub series: [&'static str; 2],
+    /// The y axis is [0, 1] (rates); otherwise it spans the values drawn.
+    pub unit_range: bool,
+}
+
+impl Curve {
+    /// MazeBase: `charts/success_rate` and `eval/success_rate` on [0, 1].
+    pub const SUCCESS: Curve = Curve {
+        y_label: "success rate",
+        series: ["charts/success_rate", "eval/success_rate"],
+        unit_range: true,
+    };
+    /// AntGather: `charts/episode_reward` and `eval/episode_reward`.
+    pub const REWARD: Curve = Curve {
+        y_label: "episode reward",
+        series: ["charts/episode_reward", "eval/episode_reward"],
+        unit_range: false,
+    };
+}
+
+/// The learning curve as a self-contained SVG: the curve's training metric and, where the
+/// run evaluates, its evaluation metric against environment steps (non-finite values, such
+/// as a metric a stage does not report, are left out).
+fn plot_svg(title: &str, curve: &Curve, points: &[CurvePoint]) -> String {
     const W: f64 = 720.0;
     const H: f64 = 420.0;
     const L: f64 = 64.0;
@@ -408,7 +435,22 @@ fn plot_svg(title: &str, points: &[CurvePoint]) -> String {
     const B: f64 = 48.0;
     let max_step = points.iter().map(|p| p.step).fold(1.0, f64::max);
     let x = |s: f64| L + (W - L - R) * s / max_step;
-    let y = |v: f64| T + (H - T - B) * (1.0 - v.clamp(0.0, 1.0));
+    let (lo, hi) = if curve.unit_range {
+        (0.0, 1.0)
+    } else {
+        let finite = points
+            .iter()
+            .flat_map(|p| [p.success, p.eval])
+            .flatten()
+            .filter(|v| v.is_finite());
+        let (lo, hi) = finite.fold((0.0f64, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+        if hi - lo < 1e-9 {
+            (lo, lo + 1.0)
+        } else {
+            (lo, hi)
+        }
+    };
+    let y = |v: f64| T + (H - T - B) * (1.0 - ((v - lo) / (hi - lo)).clamp(0.0, 1.0));
     let mut svg = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" \
          viewBox=\"0 0 {W} {H}\" font-family=\"sans-serif\" font-size=\"12\">\n\
@@ -417,7 +459,8 @@ fn plot_svg(title: &str, points: &[CurvePoint]) -> String {
         escape(title)
     );
     for i in 0..=5 {
-        let v = f64::from(i) / 5.0;
+        let frac = f64::from(i) / 5.0;
+        let v = lo + (hi - lo) * frac;
         svg += &format!(
             "<line x1=\"{L}\" x2=\"{}\" y1=\"{y:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/>\
              <text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{v:.1}</text>\n",
@@ -426,7 +469,7 @@ fn plot_svg(title: &str, points: &[CurvePoint]) -> String {
             y(v) + 4.0,
             y = y(v)
         );
-        let s = max_step * v;
+        let s = max_step * frac;
         svg += &format!(
             "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n",
             x(s),
@@ -437,21 +480,26 @@ fn plot_svg(title: &str, points: &[CurvePoint]) -> String {
     svg += &format!(
         "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">environment steps</text>\n\
          <text x=\"16\" y=\"{:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {:.1})\">\
-         success rate</text>\n",
+         {}</text>\n",
         (L + W - R) / 2.0,
         H - 12.0,
         (T + H - B) / 2.0,
-        (T + H - B) / 2.0
+        (T + H - B) / 2.0,
+        curve.y_label
     );
     let series: [Series; 2] = [
-        ("charts/success_rate", "#1f77b4", |p| p.success),
-        ("eval/success_rate", "#d62728", |p| p.eval),
+        (curve.series[0], "#1f77b4", |p| p.success),
+        (curve.series[1], "#d62728", |p| p.eval),
     ];
     let mut legend_y = T + 8.0;
     for (name, colour, get) in series {
         let pts: Vec<String> = points
             .iter()
-            .filter_map(|p| get(p).map(|v| format!("{:.1},{:.1}", x(p.step), y(v))))
+            .filter_map(|p| {
+                get(p)
+                    .filter(|v| v.is_finite())
+                    .map(|v| format!("{:.1},{:.1}", x(p.step), y(v)))
+            })
             .collect();
         if pts.is_empty() {
             continue;
@@ -505,6 +553,8 @@ pub struct RunOptions {
     pub plot_every: u64,
     /// The plot's title.
     pub title: String,
+    /// What the plot draws.
+    pub curve: Curve,
     /// Show a progress bar on stderr (it stays hidden when stderr is not a terminal).
     pub progress: bool,
 }
@@ -526,7 +576,8 @@ pub struct RunSummary {
 /// (0 for a new run, the checkpoint's for a resumed one).
 pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Result<RunSummary> {
     let start_step = alg.global_step();
-    let (mut log, mut points) = MetricsLog::open(&dir.path(RunDir::METRICS), start_step)?;
+    let (mut log, mut points) =
+        MetricsLog::open(&dir.path(RunDir::METRICS), start_step, opts.curve.series)?;
     let mut epoch = points.len() as u64;
     let bar = if opts.progress {
         ProgressBar::with_draw_target(Some(opts.total_steps), ProgressDrawTarget::stderr())
@@ -562,35 +613,39 @@ pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Resu
         log.write(&row)?;
         let success = value(&row, "charts/success_rate");
         summary.last_success_rate = success;
+        let [train_name, eval_name] = opts.curve.series;
+        let shown = value(&row, train_name);
         points.push(CurvePoint {
             step: alg.global_step() as f64,
-            success,
-            eval: value(&row, "eval/success_rate"),
+            success: shown,
+            eval: value(&row, eval_name),
         });
         let sps = value(&row, "charts/SPS").unwrap_or(0.0);
         bar.set_position(alg.global_step().min(opts.total_steps));
-        let eval = value(&row, "eval/success_rate")
+        let eval = value(&row, eval_name)
             .map(|e| format!("  eval {e:.3}"))
             .unwrap_or_default();
         bar.set_message(format!(
-            "SPS {sps:.0}  success {:.3}{eval}",
-            success.unwrap_or(0.0)
+            "SPS {sps:.0}  {} {:.3}{eval}",
+            opts.curve.y_label,
+            shown.unwrap_or(0.0)
         ));
         let finished = alg.global_step() >= opts.total_steps;
         if epoch.is_multiple_of(opts.plot_every) || finished {
             write_atomic(
                 &dir.path(RunDir::PLOT),
-                plot_svg(&opts.title, &points).as_bytes(),
+                plot_svg(&opts.title, &opts.curve, &points).as_bytes(),
             )?;
         }
         if epoch.is_multiple_of(opts.checkpoint_every) || finished {
             write_atomic(&dir.path(RunDir::CHECKPOINT), &alg.checkpoint()?)?;
             if bar.is_hidden() {
                 say(format!(
-                    "epoch {epoch}: step {} of {}, success rate {:.3}{eval}, checkpoint written",
+                    "epoch {epoch}: step {} of {}, {} {:.3}{eval}, checkpoint written",
                     alg.global_step(),
                     opts.total_steps,
-                    success.unwrap_or(0.0)
+                    opts.curve.y_label,
+                    shown.unwrap_or(0.0)
                 ));
             }
         }
@@ -600,7 +655,7 @@ pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Resu
     if summary.epochs == 0 {
         write_atomic(
             &dir.path(RunDir::PLOT),
-            plot_svg(&opts.title, &points).as_bytes(),
+            plot_svg(&opts.title, &opts.curve, &points).as_bytes(),
         )?;
         if !dir.path(RunDir::CHECKPOINT).exists() {
             write_atomic(&dir.path(RunDir::CHECKPOINT), &alg.checkpoint()?)?;
@@ -661,7 +716,7 @@ mod tests {
                 eval: None,
             },
         ];
-        let svg = plot_svg("t", &pts);
+        let svg = plot_svg("t", &Curve::SUCCESS, &pts);
         assert!(svg.contains("charts/success_rate"));
         assert!(!svg.contains("eval/success_rate"));
         assert!(svg.ends_with("</svg>\n"));

@@ -7,8 +7,8 @@ use hgr_trainer::ant::gather::{
     place_objects, sensors,
 };
 use hgr_trainer::ant::{
-    Action, Ant, BIN_TORQUES, DEATH_REWARD, EPSILON, N_BINS, N_CFRC, OBS_ANT, OBS_CFRC, OBS_QPOS,
-    OBS_QVEL, OBS_TORSO_POS, OBS_TORSO_ROT, bin_torque, distance, load_model,
+    Action, Ant, BIN_TORQUES, BadBin, DEATH_REWARD, EPSILON, N_BINS, N_CFRC, OBS_ANT, OBS_CFRC,
+    OBS_QPOS, OBS_QVEL, OBS_TORSO_POS, OBS_TORSO_ROT, bin_torque, distance, load_model,
 };
 
 /// All motors off.
@@ -56,7 +56,7 @@ fn observation_is_125_plus_20_in_the_documented_layout() {
     let mut env = AntGather::new(model, 5).unwrap();
     let mut rng = Pcg32::new(5, 0);
     for _ in 0..20 {
-        env.step(&random_action(&mut rng));
+        env.step(&random_action(&mut rng)).unwrap();
     }
     let obs = observation(&env);
     assert!(obs.iter().all(|v| v.is_finite()));
@@ -224,17 +224,17 @@ fn apple_gives_plus_one_bomb_minus_one_and_both_are_removed() {
     let [x, y, _] = env.ant().torso_pos();
     let far = apple(x + 5.0, y);
     env.set_objects(vec![apple(x + 0.5, y), far]);
-    let step = env.step(&IDLE);
+    let step = env.step(&IDLE).unwrap();
     assert_eq!(step.reward, 1.0);
     assert!(!step.done && !step.died);
     assert_eq!(env.objects(), &[far]);
     let [x, y, _] = env.ant().torso_pos();
     env.set_objects(vec![bomb(x, y - 0.5), far]);
-    let step = env.step(&IDLE);
+    let step = env.step(&IDLE).unwrap();
     assert_eq!(step.reward, -1.0);
     assert_eq!(env.objects(), &[far]);
     // Nothing left within reach: no reward.
-    assert_eq!(env.step(&IDLE).reward, 0.0);
+    assert_eq!(env.step(&IDLE).unwrap().reward, 0.0);
 }
 
 #[test]
@@ -246,7 +246,7 @@ fn death_gives_minus_ten_and_ends_the_episode() {
     let mut state = env.ant().state();
     state.qpos[2] = 1.5;
     env.ant_mut().restore(&state);
-    let step = env.step(&IDLE);
+    let step = env.step(&IDLE).unwrap();
     assert_eq!(step.reward, DEATH_REWARD);
     assert!(step.died && step.done && env.done());
     // Too low: the torso below z = 0.2.
@@ -255,7 +255,7 @@ fn death_gives_minus_ten_and_ends_the_episode() {
     let mut state = env.ant().state();
     state.qpos[2] = 0.1;
     env.ant_mut().restore(&state);
-    let step = env.step(&IDLE);
+    let step = env.step(&IDLE).unwrap();
     assert!(step.died && step.done);
     assert_eq!(step.reward, DEATH_REWARD);
 }
@@ -266,7 +266,7 @@ fn idle_ant_lives_the_whole_episode_and_stops_at_1000_steps() {
     let mut env = AntGather::new(model, 4).unwrap();
     env.set_objects(vec![]);
     for t in 1..=EPISODE_STEPS {
-        let step = env.step(&IDLE);
+        let step = env.step(&IDLE).unwrap();
         assert!(!step.died, "died at step {t}");
         assert_eq!(step.done, t == EPISODE_STEPS, "step {t}");
     }
@@ -279,7 +279,7 @@ fn reset_is_deterministic_per_seed() {
         let mut rng = Pcg32::new(9, 9);
         let mut trace = observation(env);
         for _ in 0..30 {
-            let step = env.step(&random_action(&mut rng));
+            let step = env.step(&random_action(&mut rng)).unwrap();
             trace.push(step.reward);
             trace.extend(observation(env));
         }
@@ -308,12 +308,12 @@ fn reset_is_deterministic_per_seed() {
 fn action_bins_map_to_the_five_torques() {
     assert_eq!(BIN_TORQUES, [-150.0, -75.0, 0.0, 75.0, 150.0]);
     for (bin, &torque) in BIN_TORQUES.iter().enumerate() {
-        assert_eq!(bin_torque(bin), torque);
+        assert_eq!(bin_torque(bin), Ok(torque));
     }
     let model = load_model().unwrap();
     let mut ant = Ant::new(model, 1).unwrap();
     let action = [0, 1, 2, 3, 4, 4, 0, 2];
-    ant.step(&action);
+    ant.step(&action).unwrap();
     assert_eq!(
         ant.data().ctrl(),
         &[-150.0, -75.0, 0.0, 75.0, 150.0, 150.0, -150.0, 0.0]
@@ -321,9 +321,17 @@ fn action_bins_map_to_the_five_torques() {
 }
 
 #[test]
-#[should_panic(expected = "action bin 5 out of range")]
-fn action_bin_out_of_range_panics() {
-    let _ = bin_torque(5);
+fn action_bin_out_of_range_is_an_error_that_changes_nothing() {
+    assert_eq!(bin_torque(5), Err(BadBin { head: 0, bin: 5 }));
+    let model = load_model().unwrap();
+    let mut env = AntGather::new(model, 3).unwrap();
+    let before = observation(&env);
+    let err = env.step(&[2, 2, 2, 7, 2, 2, 2, 2]).unwrap_err();
+    assert_eq!(err, BadBin { head: 3, bin: 7 });
+    assert!(err.to_string().contains("bin 7 of head 3"), "{err}");
+    assert_eq!(env.steps(), 0);
+    assert_eq!(observation(&env), before);
+    assert!(env.ant().data().ctrl().iter().all(|&c| c == 0.0));
 }
 
 #[test]
@@ -331,7 +339,7 @@ fn contact_forces_are_nonzero_while_standing() {
     let model = load_model().unwrap();
     let mut env = AntGather::new(model, 6).unwrap();
     for _ in 0..50 {
-        assert!(!env.step(&IDLE).died);
+        assert!(!env.step(&IDLE).unwrap().died);
     }
     let obs = observation(&env);
     let contact = &obs[OBS_CFRC..OBS_TORSO_ROT];

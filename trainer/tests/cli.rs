@@ -57,7 +57,22 @@ fn bad_options_are_rejected_by_name() {
         (&["train", "--task", "0"], "--task 0"),
         (&["train", "--threads", "0"], "--threads 0"),
         (&["train", "--steps", "0"], "--steps 0"),
-        (&["train", "--env", "ant"], "--env ant"),
+        (&["train", "--env", "mars"], "--env mars"),
+        (&["train", "--env", "ant", "--task", "2"], "--task"),
+        (&["train", "--env", "ant", "--size", "7"], "--size"),
+        (&["train", "--env", "ant", "--algo", "flat"], "--env ant"),
+        (
+            &[
+                "train",
+                "--env",
+                "ant",
+                "--steps",
+                "10",
+                "--pretrain-steps",
+                "11",
+            ],
+            "--pretrain-steps 11",
+        ),
         (&["train", "--algo", "sac"], "--algo sac"),
         (&["train", "--seed", "abc"], "--seed"),
         (&["train", "--size", "-3"], "--size"),
@@ -105,8 +120,35 @@ fn bad_config_values_are_rejected_by_key() {
         ("c.toml", "[env]\nstep_limit = 2\n", &["env.step_limit 2"]),
         (
             "c.toml",
-            "[env]\nname = \"ant\"\n",
-            &["unknown variant", "ant"],
+            "[env]\nname = \"mars\"\n",
+            &["unknown variant", "mars"],
+        ),
+        // The AntGather section, by key (checked whichever environment runs).
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[ant]\nteacher_decisions = 10\n",
+            &["ant.teacher_decisions 10"],
+        ),
+        (
+            "c.toml",
+            "[ant.game]\nt_student = 0\n",
+            &["ant.game.t_student"],
+        ),
+        (
+            "c.toml",
+            "[ant.student_ppo]\nlr = -1\n",
+            &["ant.student_ppo.lr"],
+        ),
+        ("c.toml", "[ant]\nnum_envs = 0\n", &["ant.num_envs"]),
+        (
+            "c.toml",
+            "[ant]\nn_envs = 3\n",
+            &["unknown field", "n_envs"],
+        ),
+        (
+            "c.toml",
+            "algo = \"flat\"\n[env]\nname = \"ant\"\n",
+            &["algo flat", "HGR only"],
         ),
         ("c.toml", "algo = \"sac\"\n", &["unknown variant", "sac"]),
         ("c.toml", "total_steps = 0\n", &["total_steps"]),
@@ -425,4 +467,94 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
             task: Some(3)
         }
     );
+}
+
+/// HGR on AntGather with 2 environments: pretraining for the first 2000 steps (games of up
+/// to 480 steps each), then fine-tuning epochs of two 1000-step episodes, a checkpoint
+/// every epoch, a one-episode evaluation every 2.
+const ANT_CONFIG: &str = "\
+total_steps = 7000
+checkpoint_every = 1
+[ant]
+num_envs = 2
+pretrain_steps = 2000
+eval_every = 2
+eval_episodes = 1
+";
+
+#[test]
+fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("c.toml"), ANT_CONFIG).unwrap();
+    let base = ["train", "--env", "ant", "--config", "c.toml", "--seed", "3"];
+
+    let ckpt = whole_and_killed_runs(tmp.path(), &base);
+
+    let cfg_text = fs::read_to_string(tmp.path().join("killed").join(RunDir::CONFIG)).unwrap();
+    let cfg = RunConfig::parse(&cfg_text, true).unwrap();
+    assert_eq!(cfg.ant.pretrain_steps, Some(2000));
+    assert_eq!(cfg.ant.game.t_monitor, 50);
+    let at_kill = hgr_trainer::ant::hgr::AntHgrTrainer::restore(
+        cfg.ant_config().unwrap(),
+        &fs::read(&ckpt).unwrap(),
+    )
+    .unwrap();
+    assert!(Algorithm::global_step(&at_kill) < cfg.total_steps);
+
+    resume_killed_run(tmp.path());
+
+    let read = |run: &str, name: &str| fs::read(tmp.path().join(run).join(name)).unwrap();
+    assert_eq!(
+        read("whole", RunDir::CHECKPOINT),
+        read("killed", RunDir::CHECKPOINT),
+        "final checkpoints (networks, optimisers, streams, counters) differ"
+    );
+    assert_eq!(read("whole", RunDir::BLOB), read("killed", RunDir::BLOB));
+    let csv = |run: &str| String::from_utf8(read(run, RunDir::METRICS)).unwrap();
+    assert_eq!(without_sps(&csv("whole")), without_sps(&csv("killed")));
+    let header = csv("whole").lines().next().unwrap().to_owned();
+    for name in [
+        "charts/episode_reward",
+        "charts/death_rate",
+        "eval/episode_reward",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == name),
+            "{name} not in {header}"
+        );
+    }
+    let col = |name: &str| header.split(',').position(|c| c == name).unwrap();
+    let rows: Vec<Vec<String>> = csv("whole")
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    // Both stages ran; fine-tuning rows carry a finite per-epoch reward, every row an
+    // evaluation.
+    assert!(rows.iter().any(|r| r[col("stage")] == "0"));
+    assert!(rows.iter().any(|r| r[col("stage")] == "1"));
+    for r in &rows {
+        assert!(
+            r[col("eval/episode_reward")]
+                .parse::<f64>()
+                .unwrap()
+                .is_finite()
+        );
+        if r[col("stage")] == "1" {
+            let reward: f64 = r[col("charts/episode_reward")].parse().unwrap();
+            assert!(reward.is_finite());
+        }
+    }
+    let svg = String::from_utf8(read("whole", RunDir::PLOT)).unwrap();
+    assert!(svg.contains("charts/episode_reward") && svg.contains("<polyline"));
+    // The blob is the runtime's AntGather agent.
+    let spec = hgr_runtime::inspect(&read("whole", RunDir::BLOB)).unwrap();
+    assert_eq!(
+        spec.env(),
+        hgr_runtime::Env::AntGather {
+            student_obs: 125,
+            teacher_obs: 145
+        }
+    );
+    assert_eq!(spec.t_teacher(), 50);
 }

@@ -12,7 +12,7 @@ use anyhow::Result;
 use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::MjModel;
 
-use super::{Action, Ant, DEATH_REWARD, OBS_ANT};
+use super::{Action, Ant, BadBin, DEATH_REWARD, OBS_ANT};
 
 /// Apples per episode.
 pub const N_APPLES: usize = 8;
@@ -157,12 +157,10 @@ impl AntGather {
         self.done = false;
     }
 
-    /// Applies `action` for one step, catches objects and checks for death.
-    ///
-    /// # Panics
-    /// If a bin is out of range.
-    pub fn step(&mut self, action: &Action) -> GatherStep {
-        let ant_step = self.ant.step(action);
+    /// Applies `action` for one step, catches objects and checks for death. A bin out of
+    /// range is an error, and then nothing has changed.
+    pub fn step(&mut self, action: &Action) -> Result<GatherStep, BadBin> {
+        let ant_step = self.ant.step(action)?;
         self.steps += 1;
         let [x, y, _] = self.ant.torso_pos();
         let mut reward = 0.0;
@@ -181,11 +179,11 @@ impl AntGather {
             reward += DEATH_REWARD;
         }
         self.done = ant_step.died || self.steps >= EPISODE_STEPS;
-        GatherStep {
+        Ok(GatherStep {
             reward,
             done: self.done,
             died: ant_step.died,
-        }
+        })
     }
 
     /// Writes the 145-value observation into `out[..OBS_GATHER]`.

@@ -15,6 +15,8 @@ use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::*;
 
 pub mod gather;
+pub mod hgr;
+pub mod nets;
 
 /// The ant and arena, as MJCF.
 pub const ANT_XML: &str = include_str!("../../assets/ant_gather.xml");
@@ -61,14 +63,36 @@ pub const EPSILON: f32 = 0.25;
 /// One action: a bin (`0..N_BINS`) per head.
 pub type Action = [usize; N_HEADS];
 
-/// The motor torque of one action bin.
-///
-/// # Panics
-/// If `bin >= N_BINS`.
+/// An action bin outside `0..N_BINS`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BadBin {
+    /// The head (motor) it was given for.
+    pub head: usize,
+    /// The bin given.
+    pub bin: usize,
+}
+
+impl std::fmt::Display for BadBin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "action bin {} of head {} is out of range 0..{N_BINS}",
+            self.bin, self.head
+        )
+    }
+}
+
+impl std::error::Error for BadBin {}
+
+/// The motor torque of one action bin, or [`BadBin`] (head 0) if `bin >= N_BINS`.
+pub fn bin_torque(bin: usize) -> Result<f64, BadBin> {
+    BIN_TORQUES.get(bin).copied().ok_or(BadBin { head: 0, bin })
+}
+
+/// The action of one bin per head from the heads' `u8` choices.
 #[must_use]
-pub fn bin_torque(bin: usize) -> f64 {
-    assert!(bin < N_BINS, "action bin {bin} out of range 0..{N_BINS}");
-    BIN_TORQUES[bin]
+pub fn action_of(bins: &[u8; N_HEADS]) -> Action {
+    core::array::from_fn(|k| usize::from(bins[k]))
 }
 
 /// D for self-play on the ant: the distance between the torsos' x-y positions of two
@@ -176,14 +200,14 @@ impl Ant {
         self.data.rne_post_constraint();
     }
 
-    /// Applies `action` for one 0.02 s step.
-    ///
-    /// # Panics
-    /// If a bin is out of range.
-    pub fn step(&mut self, action: &Action) -> AntStep {
-        for (ctrl, &bin) in self.data.ctrl_mut().iter_mut().zip(action) {
-            *ctrl = bin_torque(bin);
+    /// Applies `action` for one 0.02 s step. A bin out of range is an error, and then
+    /// nothing has changed.
+    pub fn step(&mut self, action: &Action) -> Result<AntStep, BadBin> {
+        let mut torques = [0.0; N_HEADS];
+        for (head, (t, &bin)) in torques.iter_mut().zip(action).enumerate() {
+            *t = bin_torque(bin).map_err(|_| BadBin { head, bin })?;
         }
+        self.data.ctrl_mut().copy_from_slice(&torques);
         let bad_before = self.bad_state_warnings();
         self.data.step();
         // After an RK4 step the derived quantities (xpos, xmat, contacts) belong to the last
@@ -198,7 +222,7 @@ impl Ant {
             && self.data.qvel().iter().all(|v| v.is_finite());
         let z = self.torso_pos()[2];
         let died = blew_up || !finite || !(TORSO_Z_RANGE.0..=TORSO_Z_RANGE.1).contains(&z);
-        AntStep { died }
+        Ok(AntStep { died })
     }
 
     /// How often MuJoCo has found a bad position, velocity or acceleration.

@@ -1,0 +1,309 @@
+//! The networks as trained on AntGather, and their per-sample PPO gradients.
+//!
+//! Observations are dense: the student, φ and the monitor see the ant's 125 values, the
+//! teacher all 145 (the ant's plus the 10 + 10 sensor bins). Actions are 8 heads × 5 torque
+//! bins. The target encoder is the difference form (eq. 7): `g = φ(s*) − φ(s)` toward a
+//! target state in pretraining, and `g = z − φ(s)` on a teacher code `z` in fine-tuning
+//! (the runtime's deployment semantics, `runtime/src/control.rs`), so the student's loss
+//! reaches φ through both terms.
+use hgr_core::heads::HeadLayout;
+use hgr_core::policy::{
+    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+};
+use hgr_core::rng::Pcg32;
+
+use super::gather::OBS_GATHER;
+use super::{N_BINS, N_HEADS, OBS_ANT};
+use crate::grad::{self, Tensors};
+use crate::init;
+use crate::loss::{self, LossCoefs, LossStats, Target};
+use crate::ppo::PpoModel;
+
+/// Hidden width of every network (paper: 64).
+pub const HIDDEN: usize = 64;
+/// Goal-code size K (HSP's 8).
+pub const CODE: usize = 8;
+/// Logits of the 8 × 5 action heads.
+pub const LOGITS: usize = N_HEADS * N_BINS;
+
+/// The ant's 125-value observation (the student's, φ's and the monitor's input).
+pub type AntObs = [f32; OBS_ANT];
+/// The 145-value AntGather observation (the teacher's input).
+pub type GatherObs = [f32; OBS_GATHER];
+/// One action as the heads give it: a bin per motor.
+pub type Bins = [u8; N_HEADS];
+
+/// The monitor: two tanh layers over the ant's observation and the time fraction, the
+/// 8 × 5 heads (no STOP on the ant: the monitor always makes its T_M moves).
+pub type AntMonitor = Monitor<{ OBS_ANT + 1 }, HIDDEN, LOGITS>;
+/// φ on the ant's observation.
+pub type AntPhi = Phi<OBS_ANT, HIDDEN, CODE>;
+/// The student π_S(s | g).
+pub type AntStudent = Student<OBS_ANT, HIDDEN, CODE, LOGITS>;
+/// The teacher π_T over the full observation.
+pub type AntTeacher = Teacher<OBS_GATHER, HIDDEN, CODE>;
+
+/// The 8 × 5 head layout.
+pub fn action_layout() -> HeadLayout {
+    match HeadLayout::new(N_HEADS, N_BINS) {
+        Ok(l) => l,
+        Err(_) => unreachable!("8 × 5 is a valid layout"),
+    }
+}
+
+/// One monitor sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntMonitorInput {
+    /// The state.
+    pub obs: AntObs,
+    /// Fraction of T_M used before acting.
+    pub time: f32,
+    /// The bins chosen.
+    pub action: Bins,
+}
+
+/// A freshly initialised monitor.
+pub fn new_monitor(rng: &mut Pcg32) -> Box<AntMonitor> {
+    let mut net = Box::new(AntMonitor::ZERO);
+    init::uniform(&mut net.l1, OBS_ANT + 1, 1.0, rng);
+    init::uniform(&mut net.l2, HIDDEN, 1.0, rng);
+    init::uniform(&mut net.pi, HIDDEN, 0.01, rng);
+    init::uniform(&mut net.v, HIDDEN, 1.0, rng);
+    net
+}
+
+impl PpoModel for AntMonitor {
+    type Input = AntMonitorInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(AntMonitor::ZERO)
+    }
+
+    #[inline(always)]
+    fn sample_grad(
+        &self,
+        input: &AntMonitorInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let obs = Obs::Dense(&input.obs);
+        let mut acts = MonitorActs::ZERO;
+        self.forward(obs, input.time, &mut acts)?;
+        let mut d_logits = [0.0f32; LOGITS];
+        let d_value = loss::categorical(
+            &acts.logits,
+            action_layout(),
+            &input.action,
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_logits,
+            stats,
+        );
+        grad::monitor_backward(self, obs, input.time, &acts, &d_logits, d_value, grad);
+        Ok(())
+    }
+}
+
+/// The student with φ (trained together: the difference code runs through φ).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AntStudentModel {
+    /// φ.
+    pub phi: Box<AntPhi>,
+    /// π_S.
+    pub student: Box<AntStudent>,
+}
+
+impl Tensors for AntStudentModel {
+    fn tensors(&self) -> Vec<&[f32]> {
+        let mut v = self.phi.tensors();
+        v.extend(self.student.tensors());
+        v
+    }
+    fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        let mut v = self.phi.tensors_mut();
+        v.extend(self.student.tensors_mut());
+        v
+    }
+}
+
+/// What the student is conditioned on, besides φ(s) of its own state.
+///
+/// Samples hold their target inline (no allocation per sample); a code-goal sample carries
+/// the unused room, which costs less than a box per target.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AntGoal {
+    /// A target state: `g = φ(s*) − φ(s)` (pretraining).
+    Target(AntObs),
+    /// A teacher code `z` in φ's space: `g = z − φ(s)` (fine-tuning, deployment).
+    Code([f32; CODE]),
+}
+
+/// One student sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntStudentInput {
+    /// State.
+    pub obs: AntObs,
+    /// Goal.
+    pub goal: AntGoal,
+    /// Bins taken (or imitated).
+    pub action: Bins,
+}
+
+impl AntStudentModel {
+    /// A freshly initialised student and φ.
+    pub fn new(rng: &mut Pcg32) -> Self {
+        let mut phi = Box::new(AntPhi::ZERO);
+        init::uniform(&mut phi.l1, OBS_ANT, 1.0, rng);
+        init::uniform(&mut phi.l2, HIDDEN, 1.0, rng);
+        let mut student = Box::new(AntStudent::ZERO);
+        init::uniform(&mut student.w1, OBS_ANT, 1.0, rng);
+        init::uniform(&mut student.w2, HIDDEN, 1.0, rng);
+        init::uniform(&mut student.wg, CODE, 1.0, rng);
+        init::uniform(&mut student.pi, HIDDEN, 0.01, rng);
+        init::uniform(&mut student.v, HIDDEN, 1.0, rng);
+        AntStudentModel { phi, student }
+    }
+
+    /// The code `g` for state `obs` and `goal` (difference form).
+    pub fn code(&self, obs: &AntObs, goal: &AntGoal) -> Result<[f32; CODE], hgr_core::Error> {
+        let mut g = match goal {
+            AntGoal::Target(t) => self.phi.embed(Obs::Dense(t))?,
+            AntGoal::Code(z) => *z,
+        };
+        let now = self.phi.embed(Obs::Dense(obs))?;
+        for (gi, ni) in g.iter_mut().zip(now) {
+            *gi -= ni;
+        }
+        Ok(g)
+    }
+}
+
+impl PpoModel for AntStudentModel {
+    type Input = AntStudentInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(AntStudentModel {
+            phi: Box::new(AntPhi::ZERO),
+            student: Box::new(AntStudent::ZERO),
+        })
+    }
+
+    #[inline(always)]
+    fn sample_grad(
+        &self,
+        input: &AntStudentInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let obs = Obs::Dense(&input.obs);
+        let mut now_acts = PhiActs::ZERO;
+        self.phi.forward(obs, &mut now_acts)?;
+        let mut target_acts = PhiActs::ZERO;
+        let mut g = match &input.goal {
+            AntGoal::Target(t) => {
+                self.phi.forward(Obs::Dense(t), &mut target_acts)?;
+                target_acts.code
+            }
+            AntGoal::Code(z) => *z,
+        };
+        for (gi, ni) in g.iter_mut().zip(now_acts.code) {
+            *gi -= ni;
+        }
+        let mut acts = StudentActs::ZERO;
+        self.student.forward(obs, &g, &mut acts)?;
+        let mut d_logits = [0.0f32; LOGITS];
+        let d_value = loss::categorical(
+            &acts.logits,
+            action_layout(),
+            &input.action,
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_logits,
+            stats,
+        );
+        let dg = grad::student_backward(
+            &self.student,
+            obs,
+            &g,
+            &acts,
+            &d_logits,
+            d_value,
+            &mut grad.student,
+        );
+        if let AntGoal::Target(t) = &input.goal {
+            grad::phi_backward(&self.phi, Obs::Dense(t), &target_acts, &dg, &mut grad.phi);
+        }
+        let neg: [f32; CODE] = core::array::from_fn(|k| -dg[k]);
+        grad::phi_backward(&self.phi, obs, &now_acts, &neg, &mut grad.phi);
+        Ok(())
+    }
+}
+
+/// A freshly initialised teacher (log-std 0).
+pub fn new_teacher(rng: &mut Pcg32) -> Box<AntTeacher> {
+    let mut t = Box::new(AntTeacher::ZERO);
+    init::uniform(&mut t.l1, OBS_GATHER, 2f32.sqrt(), rng);
+    init::uniform(&mut t.l2, HIDDEN, 2f32.sqrt(), rng);
+    init::uniform(&mut t.mean, HIDDEN, 0.01, rng);
+    init::uniform(&mut t.v, HIDDEN, 1.0, rng);
+    t
+}
+
+/// One teacher sample: the full observation and the raw (unmapped) Gaussian action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntTeacherInput {
+    /// State.
+    pub obs: GatherObs,
+    /// Raw action `a` (the code is `clip(0.3·a, −1, 1)·5`).
+    pub action: [f32; CODE],
+}
+
+impl PpoModel for AntTeacher {
+    type Input = AntTeacherInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(AntTeacher::ZERO)
+    }
+
+    #[inline(always)]
+    fn sample_grad(
+        &self,
+        input: &AntTeacherInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let obs = Obs::Dense(&input.obs);
+        let mut acts = TeacherActs::ZERO;
+        self.forward(obs, &mut acts)?;
+        let mut d_mean = [0.0f32; CODE];
+        let mut d_log_std = [0.0f32; CODE];
+        let d_value = loss::gaussian(
+            &acts.mean,
+            &self.log_std,
+            &input.action,
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_mean,
+            &mut d_log_std,
+            stats,
+        );
+        grad::teacher_backward(self, obs, &acts, &d_mean, &d_log_std, d_value, grad);
+        Ok(())
+    }
+}

@@ -1,0 +1,189 @@
+//! HGR on AntGather: the exported blob in the runtime gives the trainer's own greedy
+//! actions, the weights do not depend on the thread count, a checkpoint resumes bit for
+//! bit, the difference-encoder student's backward pass matches finite differences, and
+//! the game keeps its bookkeeping on the ant.
+use hgr_core::policy::Obs;
+use hgr_core::rng::Pcg32;
+use hgr_trainer::ant::gather::{AntGather, OBS_GATHER};
+use hgr_trainer::ant::hgr::{AntHgrConfig, AntHgrSettings, AntHgrTrainer, Stage};
+use hgr_trainer::ant::nets::{AntGoal, AntStudentInput, AntStudentModel, CODE, action_layout};
+use hgr_trainer::ant::{OBS_ANT, action_of, load_model};
+use hgr_trainer::grad::Tensors;
+use hgr_trainer::loss::{self, LossStats, Target};
+use hgr_trainer::ppo::{PpoConfig, PpoModel};
+
+use crate::util::{check_all, randomise};
+
+/// Two environments, a pretraining budget of one iteration, one evaluation episode.
+fn small(seed: u64) -> AntHgrConfig {
+    let settings = AntHgrSettings {
+        num_envs: 3,
+        pretrain_steps: Some(1),
+        eval_episodes: 1,
+        ..AntHgrSettings::default()
+    };
+    AntHgrConfig::new(settings, seed, 1_000_000)
+}
+
+/// One pretraining and one fine-tuning iteration on `threads` threads.
+fn two_iterations(cfg: AntHgrConfig, threads: usize) -> AntHgrTrainer {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let mut t = AntHgrTrainer::new(cfg).unwrap();
+    pool.install(|| {
+        assert_eq!(t.stage(), Stage::Pretrain);
+        let s = t.iterate().unwrap();
+        assert!(s.success_rate.is_finite() && s.episode_reward.is_nan());
+        assert_eq!(t.stage(), Stage::Finetune);
+        let s = t.iterate().unwrap();
+        assert!(s.episode_reward.is_finite() && s.success_rate.is_nan());
+        assert!(s.eval_episode_reward.is_finite());
+    });
+    t
+}
+
+fn bits<T: Tensors + ?Sized>(net: &T) -> Vec<u32> {
+    net.tensors()
+        .iter()
+        .flat_map(|t| t.iter().map(|v| v.to_bits()))
+        .collect()
+}
+
+#[test]
+fn ant_hgr_weights_do_not_depend_on_the_thread_count() {
+    let one = two_iterations(small(4), 1);
+    let two = two_iterations(small(4), 2);
+    assert_eq!(bits(one.monitor()), bits(two.monitor()));
+    assert_eq!(bits(one.student()), bits(two.student()));
+    assert_eq!(bits(one.teacher()), bits(two.teacher()));
+    assert_eq!(one.global_step(), two.global_step());
+    // Training moved every network away from its initial weights.
+    let fresh = AntHgrTrainer::new(small(4)).unwrap();
+    assert_ne!(bits(one.monitor()), bits(fresh.monitor()));
+    assert_ne!(bits(one.student()), bits(fresh.student()));
+    assert_ne!(bits(one.teacher()), bits(fresh.teacher()));
+}
+
+#[test]
+fn ant_hgr_checkpoint_resumes_bit_for_bit() {
+    let whole = two_iterations(small(6), 2);
+    let mut first = AntHgrTrainer::new(small(6)).unwrap();
+    first.iterate().unwrap();
+    let bytes = first.checkpoint().unwrap();
+    let mut resumed = AntHgrTrainer::restore(small(6), &bytes).unwrap();
+    resumed.iterate().unwrap();
+    assert_eq!(whole.checkpoint().unwrap(), resumed.checkpoint().unwrap());
+    // Another run's checkpoint is refused, naming why.
+    let err = AntHgrTrainer::restore(small(7), &bytes).unwrap_err();
+    assert!(err.contains("another run"), "{err}");
+}
+
+#[test]
+fn exported_ant_blob_in_the_runtime_gives_the_trainers_greedy_actions() {
+    let trainer = two_iterations(small(9), 2);
+    let blob = trainer.export_blob().unwrap();
+    let mut agent = hgr_runtime::AntGatherAgent::boxed();
+    let spec = *agent.load(&blob).unwrap();
+    assert_eq!(spec, trainer.spec().unwrap());
+    assert_eq!(spec.t_teacher(), 50);
+    assert_eq!(spec.bin_values(), &[-150.0, -75.0, 0.0, 75.0, 150.0]);
+    let mut controller = hgr_runtime::Controller::new(&*agent).unwrap();
+    let mut env = AntGather::new(load_model().unwrap(), 12).unwrap();
+    let mut obs = [0.0f32; OBS_GATHER];
+    let mut z = [0.0f32; CODE];
+    let (mut runtime_bins, mut torques) = ([0u8; 8], [0.0f32; 8]);
+    let mut distinct = std::collections::BTreeSet::new();
+    for step in 0..300 {
+        if env.done() {
+            break;
+        }
+        env.observe(&mut obs);
+        let ours = trainer.greedy_action(&obs, step, &mut z).unwrap();
+        let d = controller
+            .act_continuous(&obs, &mut runtime_bins, &mut torques)
+            .unwrap();
+        assert_eq!(d.teacher_acted, step % 50 == 0);
+        assert_eq!(ours, runtime_bins, "step {step}");
+        for (k, &b) in ours.iter().enumerate() {
+            assert_eq!(
+                f64::from(torques[k]),
+                hgr_trainer::ant::BIN_TORQUES[usize::from(b)]
+            );
+        }
+        assert_eq!(
+            controller.code(),
+            &z[..],
+            "step {step}: teacher codes differ"
+        );
+        distinct.insert(ours);
+        env.step(&action_of(&ours)).unwrap();
+    }
+    assert!(distinct.len() > 1, "the agent never changed its action");
+}
+
+#[test]
+fn ant_student_difference_backward_matches_finite_differences() {
+    // The student on g = φ(s*) − φ(s) (and g = z − φ(s)): the imitation loss's gradient
+    // reaches φ through both terms.
+    let mut rng = Pcg32::new(8, 1);
+    let mut net = AntStudentModel::new(&mut rng);
+    randomise(&mut net, &mut rng, 0.15);
+    let obs: [f32; OBS_ANT] = core::array::from_fn(|_| rng.next_f32() * 2.0 - 1.0);
+    let target: [f32; OBS_ANT] = core::array::from_fn(|_| rng.next_f32() * 2.0 - 1.0);
+    let code: [f32; CODE] = core::array::from_fn(|_| rng.next_f32() * 4.0 - 2.0);
+    let action = [0u8, 1, 2, 3, 4, 0, 2, 4];
+    let t = Target {
+        w_ppo: 0.0,
+        w_bc: 1.0,
+        ..Target::default()
+    };
+    let coefs = PpoConfig::default().coefs();
+    for goal in [AntGoal::Target(target), AntGoal::Code(code)] {
+        let input = AntStudentInput { obs, goal, action };
+        let mut grad = net.zeroed();
+        let mut stats = LossStats::default();
+        net.sample_grad(&input, &t, &coefs, 1.0, &mut grad, &mut stats)
+            .unwrap();
+        check_all(&net, &*grad, |n: &AntStudentModel| {
+            let g = n.code(&obs, &goal).unwrap();
+            let mut acts = hgr_core::policy::StudentActs::ZERO;
+            n.student.forward(Obs::Dense(&obs), &g, &mut acts).unwrap();
+            -f64::from(loss::categorical_log_prob(
+                &acts.logits,
+                action_layout(),
+                &action,
+            ))
+        });
+    }
+}
+
+#[test]
+fn ant_config_refuses_bad_values_by_key() {
+    let bad = |f: fn(&mut AntHgrSettings), needle: &str| {
+        let mut s = AntHgrSettings::default();
+        f(&mut s);
+        let err = AntHgrConfig::new(s, 1, 1000).validate().unwrap_err();
+        assert!(err.contains(needle), "{needle:?} not in {err:?}");
+    };
+    bad(|s| s.teacher_decisions = 19, "teacher_decisions 19");
+    bad(|s| s.t_teacher = 0, "t_teacher");
+    bad(|s| s.game.t_student = 0, "game.t_student");
+    bad(|s| s.game.penalty = 1.0, "game.penalty");
+    bad(|s| s.num_envs = 0, "num_envs");
+    bad(|s| s.pretrain_steps = Some(1001), "pretrain_steps");
+    bad(|s| s.teacher_ppo.clip = -1.0, "teacher_ppo.clip");
+    bad(|s| s.imitation = f32::NAN, "imitation");
+    bad(|s| s.eval_seed_offset = u64::MAX, "eval_seed_offset");
+    // The paper's values are the defaults.
+    let d = AntHgrSettings::default();
+    assert_eq!(
+        (d.game.t_monitor, d.game.t_student, d.game.rounds),
+        (50, 70, 4)
+    );
+    assert_eq!((d.t_teacher, d.teacher_decisions), (50, 20));
+    assert!(d.game.relay && d.game.auxiliary_penalty && d.pretrain && d.finetune);
+    assert_eq!(d.imitation, 0.03);
+    assert_eq!(d.monitor_ppo.ent_coef, 0.01);
+}
