@@ -364,3 +364,63 @@ fn plain_ant_distance_is_the_torso_xy_distance() {
     assert!((distance(&a, &b) - 0.5).abs() < 1e-6);
     assert!(distance(&a, &b) > EPSILON);
 }
+
+#[test]
+fn ant_step_gives_the_bits_of_mj_step_then_forward() {
+    // The environment skips the position and velocity stages of the forward pass that
+    // `mj_step` would repeat; the state, contacts and forces must still be those of
+    // `mj_step` followed by `mj_forward` and `mj_rnePostConstraint`, bit for bit.
+    use mujoco_rs::prelude::MjData;
+    let model = load_model().unwrap();
+    let mut ant = Ant::new(model.clone(), 21).unwrap();
+    let mut reference = MjData::new(model);
+    let start = ant.state();
+    reference.qpos_mut().copy_from_slice(&start.qpos);
+    reference.qvel_mut().copy_from_slice(&start.qvel);
+    reference.forward();
+    reference.rne_post_constraint();
+    let mut rng = Pcg32::new(21, 3);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let mut steps = 0;
+    for _ in 0..400 {
+        let action = random_action(&mut rng);
+        let died = ant.step(&action).unwrap().died;
+        for (c, &b) in reference.ctrl_mut().iter_mut().zip(&action) {
+            *c = BIN_TORQUES[b];
+        }
+        reference.step();
+        reference.forward();
+        reference.rne_post_constraint();
+        let data = ant.data();
+        assert_eq!(
+            bits(data.qpos()),
+            bits(reference.qpos()),
+            "qpos, step {steps}"
+        );
+        assert_eq!(
+            bits(data.qvel()),
+            bits(reference.qvel()),
+            "qvel, step {steps}"
+        );
+        assert_eq!(
+            bits(data.qacc()),
+            bits(reference.qacc()),
+            "qacc, step {steps}"
+        );
+        assert_eq!(
+            bits(data.cfrc_ext().as_flattened()),
+            bits(reference.cfrc_ext().as_flattened()),
+            "cfrc_ext, step {steps}"
+        );
+        assert_eq!(
+            bits(data.xpos().as_flattened()),
+            bits(reference.xpos().as_flattened()),
+            "xpos, step {steps}"
+        );
+        steps += 1;
+        if died {
+            break;
+        }
+    }
+    assert!(steps >= 20, "the ant died after {steps} steps");
+}

@@ -209,11 +209,27 @@ impl Ant {
         }
         self.data.ctrl_mut().copy_from_slice(&torques);
         let bad_before = self.bad_state_warnings();
-        self.data.step();
+        // `mj_step` with RK4, minus work already done: it is checkPos, checkVel, a full
+        // forward pass, checkAcc and the Runge-Kutta stages. The state has not moved since
+        // the forward pass after the previous step (or `restore`), so its position and
+        // velocity stages (kinematics, collisions, inertia, constraint set-up) still hold;
+        // only the controls changed, and they enter in the acceleration stage. Unless a
+        // check reset the data (then everything is recomputed), the same bits as `mj_step`
+        // come out (tested against it).
+        self.data.check_pos();
+        self.data.check_vel();
+        if self.bad_state_warnings() == bad_before {
+            self.data.forward_skip(MjtStage::mjSTAGE_VEL, false);
+        } else {
+            self.data.forward();
+        }
+        self.data.check_acc();
+        self.data.runge_kutta(4);
         // After an RK4 step the derived quantities (xpos, xmat, contacts) belong to the last
         // Runge-Kutta stage, not to the new qpos; one forward pass makes the observation
-        // consistent (rllab does the same). cfrc_ext is only filled by the RNE
-        // post-constraint pass, which neither mj_step nor mj_forward runs.
+        // consistent (rllab does the same), and the next step starts from it. cfrc_ext is
+        // only filled by the RNE post-constraint pass, which neither mj_step nor mj_forward
+        // runs.
         self.data.forward();
         self.data.rne_post_constraint();
         // MuJoCo resets the data itself when the state blows up, and only counts a warning.
