@@ -78,10 +78,12 @@ fn ant_actions() -> Vec<Action> {
         .collect()
 }
 
-/// AntGather against a bare `mj_step` loop on the same model with the same controls, in the
-/// same run: `trainer.ant_env_sps` is a step plus the 145-value observation,
-/// `trainer.ant_raw_sps` only MuJoCo's step; `cargo xtask bench` reports their ratio as
-/// `trainer.ant_env_over_raw`.
+/// AntGather against a bare `mj_step` loop on the same model with the same controls along
+/// the same trajectory, in the same run: `trainer.ant_env_sps` is a step plus the 145-value
+/// observation, `trainer.ant_raw_sps` only MuJoCo's step, from the same start state and
+/// restarted wherever the environment resets (its deaths; the environment's step is
+/// bit-identical to `mj_step`, so both loops simulate the same states). `cargo xtask
+/// bench` reports their ratio as `trainer.ant_env_over_raw`.
 fn ant_env(c: &mut Criterion) {
     let model = load_model().expect("the ant model loads");
     let actions = ant_actions();
@@ -90,6 +92,15 @@ fn ant_env(c: &mut Criterion) {
     group.throughput(Throughput::Elements(ANT_STEPS));
 
     let mut env = AntGather::new(model.clone(), 1).expect("valid model");
+    let start = env.ant().state();
+    // Where the environment's episodes end, for the bare loop to restart there too.
+    let mut resets = vec![false; actions.len()];
+    for (k, action) in actions.iter().enumerate() {
+        if env.step(action).expect("valid bins").done {
+            env.reset(1);
+            resets[k] = true;
+        }
+    }
     let mut obs = vec![0.0f32; OBS_GATHER];
     group.bench_function("ant_env_sps", |b| {
         b.iter(|| {
@@ -105,14 +116,22 @@ fn ant_env(c: &mut Criterion) {
     });
 
     let mut data = MjData::new(model);
+    let restart = |data: &mut MjData<_>| {
+        data.reset();
+        data.qpos_mut().copy_from_slice(&start.qpos);
+        data.qvel_mut().copy_from_slice(&start.qvel);
+    };
     group.bench_function("ant_raw_sps", |b| {
         b.iter(|| {
-            data.reset();
-            for action in &actions {
+            restart(&mut data);
+            for (action, &reset) in actions.iter().zip(&resets) {
                 for (ctrl, &bin) in data.ctrl_mut().iter_mut().zip(action) {
                     *ctrl = BIN_TORQUES[bin];
                 }
                 data.step();
+                if reset {
+                    restart(&mut data);
+                }
             }
             std::hint::black_box(data.qpos());
         })
