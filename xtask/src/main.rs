@@ -112,8 +112,10 @@ fn setup() -> Result<()> {
 const MUJOCO_VERSION: &str = "3.17.0";
 
 /// Where the MuJoCo shared library lives: `target/mujoco/lib` in the workspace root, whatever
-/// `CARGO_TARGET_DIR` says, because `.cargo/config.toml` points `MUJOCO_DYNAMIC_LINK_DIR` at
-/// this fixed folder and the trainer's binaries carry it as their rpath.
+/// `CARGO_TARGET_DIR` says, because `.cargo/config.toml` points `HGR_MUJOCO_LIB_DIR` at this
+/// fixed folder (the trainer's build script adds it to the link search path; mujoco-rs links
+/// the stand-in `trainer/mujoco-link/libmujoco.so`, which names `libmujoco.so.3.17.0`) and
+/// the trainer's binaries carry it as their rpath.
 fn mujoco_lib_dir() -> PathBuf {
     root().join("target").join("mujoco").join("lib")
 }
