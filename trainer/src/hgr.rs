@@ -245,6 +245,10 @@ pub struct HgrStats {
     /// `eval/success_rate`: the latest evaluation of the deployed agent on unseen seeds
     /// ([`HgrTrainer::evaluate`]), carried forward between evaluations.
     pub eval_success_rate: f64,
+    /// `eval/reach_rate` and `eval/oracle_success_rate`: the student measured with a
+    /// planner in the teacher's place ([`crate::oracle`]), on the same seeds and at the same
+    /// times as `eval/success_rate`.
+    pub oracle: crate::oracle::OracleReport,
 }
 
 impl HgrStats {
@@ -278,6 +282,8 @@ impl HgrStats {
             ("game/penalty_rate", self.penalty_rate),
             ("game/relay_rate", self.relay_rate),
             ("eval/success_rate", self.eval_success_rate),
+            ("eval/reach_rate", self.oracle.reach_rate),
+            ("eval/oracle_success_rate", self.oracle.oracle_success_rate),
         ]);
         row
     }
@@ -306,8 +312,16 @@ pub struct HgrTrainer {
     rng: Pcg32,
     iteration: u64,
     global_step: u64,
-    /// The latest `eval/success_rate` (none before the first iteration).
-    last_eval: Option<f64>,
+    /// The latest evaluation (none before the first iteration).
+    last_eval: Option<EvalFigures>,
+}
+
+/// The figures of one evaluation, reported again until the next.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+struct EvalFigures {
+    success_rate: f64,
+    reach_rate: f64,
+    oracle_success_rate: f64,
 }
 
 /// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
@@ -453,6 +467,29 @@ impl HgrTrainer {
         Ok(hgr_runtime::maze::evaluate(&*agent, None, seeds)?.success_rate())
     }
 
+    /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach
+    /// targets T_M optimal steps ahead within T_S steps, and task episodes with the
+    /// planner's codes every T_Tea steps, on the layouts of seeds `seed_offset ..` (like
+    /// [`HgrTrainer::evaluate`]).
+    pub fn diagnose(
+        &self,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<crate::oracle::OracleReport, hgr_core::Error> {
+        let maze = self
+            .cfg
+            .maze
+            .with_step_limit(self.cfg.episode_steps() as u16)?;
+        let settings = crate::oracle::OracleSettings {
+            horizon: self.cfg.game.t_monitor,
+            t_student: self.cfg.game.t_student,
+            t_teacher: self.cfg.t_teacher,
+        };
+        let start = seed_offset & !TRAINING_SEED_BIT;
+        let end = start.saturating_add(episodes).min(TRAINING_SEED_BIT);
+        crate::oracle::diagnose(&self.student, maze, settings, start..end)
+    }
+
     /// Iterations run so far.
     pub fn iteration(&self) -> u64 {
         self.iteration
@@ -478,9 +515,21 @@ impl HgrTrainer {
             let rate = self
                 .evaluate(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
                 .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))?;
-            self.last_eval = Some(rate);
+            let oracle = self
+                .diagnose(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
+                .map_err(|e| TrainError::Game(format!("oracle diagnostics failed: {e}")))?;
+            self.last_eval = Some(EvalFigures {
+                success_rate: rate,
+                reach_rate: oracle.reach_rate,
+                oracle_success_rate: oracle.oracle_success_rate,
+            });
         }
-        stats.eval_success_rate = self.last_eval.unwrap_or(f64::NAN);
+        let last = self.last_eval;
+        stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
+        stats.oracle = crate::oracle::OracleReport {
+            reach_rate: last.map_or(f64::NAN, |e| e.reach_rate),
+            oracle_success_rate: last.map_or(f64::NAN, |e| e.oracle_success_rate),
+        };
         Ok(stats)
     }
 
@@ -624,6 +673,7 @@ impl HgrTrainer {
             episode_reward: 0.0,
             sps: steps as f64,
             eval_success_rate: f64::NAN,
+            oracle: crate::oracle::OracleReport::NONE,
         })
     }
 
@@ -724,6 +774,7 @@ impl HgrTrainer {
             episode_reward: per(reward),
             sps: steps as f64,
             eval_success_rate: f64::NAN,
+            oracle: crate::oracle::OracleReport::NONE,
         })
     }
 }
@@ -945,8 +996,8 @@ struct HgrCheckpoint {
     slots: Vec<SlotCheckpoint>,
     iteration: u64,
     global_step: u64,
-    /// The latest `eval/success_rate`, reported again until the next evaluation.
-    last_eval: Option<f64>,
+    /// The latest evaluation, reported again until the next.
+    last_eval: Option<EvalFigures>,
 }
 
 /// One environment slot between iterations.
@@ -1081,12 +1132,18 @@ impl HgrTrainer {
                 ck.iteration, ck.global_step
             ));
         }
-        if let Some(rate) = ck.last_eval
-            && !(0.0..=1.0).contains(&rate)
-        {
-            return Err(format!(
-                "checkpoint evaluation success rate {rate} is not in [0, 1]"
-            ));
+        if let Some(e) = ck.last_eval {
+            for (name, rate) in [
+                ("success rate", e.success_rate),
+                ("reach rate", e.reach_rate),
+                ("oracle success rate", e.oracle_success_rate),
+            ] {
+                if !(0.0..=1.0).contains(&rate) {
+                    return Err(format!(
+                        "checkpoint evaluation {name} {rate} is not in [0, 1]"
+                    ));
+                }
+            }
         }
         if ck.last_eval.is_none() != (ck.iteration == 0) {
             return Err("checkpoint has iterations without an evaluation, or the reverse".into());

@@ -26,6 +26,7 @@ pub mod loss;
 pub mod maze_nets;
 pub mod metrics;
 pub mod optim;
+pub mod oracle;
 pub mod ppo;
 pub mod run;
 pub mod simd;

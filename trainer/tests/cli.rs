@@ -398,7 +398,10 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     let csv = |run: &str| String::from_utf8(read(run, RunDir::METRICS)).unwrap();
     assert_eq!(without_sps(&csv("whole")), without_sps(&csv("killed")));
     let header = csv("whole").lines().next().unwrap().to_owned();
-    assert!(header.ends_with(",eval/success_rate"), "{header}");
+    assert!(
+        header.ends_with(",eval/success_rate,eval/reach_rate,eval/oracle_success_rate"),
+        "{header}"
+    );
     // Both stages ran, and every row has an evaluation.
     let stage_col = header.split(',').position(|c| c == "stage").unwrap();
     let stages: Vec<String> = csv("whole")
@@ -409,11 +412,8 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     assert!(stages.contains(&"0".into()) && stages.contains(&"1".into()));
     assert!(csv("whole").lines().skip(1).all(|l| {
         l.rsplit(',')
-            .next()
-            .unwrap()
-            .parse::<f64>()
-            .unwrap()
-            .is_finite()
+            .take(3)
+            .all(|v| v.parse::<f64>().unwrap().is_finite())
     }));
     // The blob is the runtime's: it loads and names the run's maze.
     let spec = hgr_runtime::inspect(&read("whole", RunDir::BLOB)).unwrap();

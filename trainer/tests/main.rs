@@ -7,5 +7,6 @@ mod gae;
 mod game;
 mod gradcheck;
 mod hgr;
+mod oracle;
 mod ppo;
 mod util;

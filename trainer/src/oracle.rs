@@ -1,0 +1,237 @@
+//! Oracle diagnostics on MazeBase: how good is the pretrained student, apart from the
+//! teacher?
+//!
+//! An HGR run can fail in fine-tuning for two different reasons: the student cannot reach
+//! the subgoals it is given, or the teacher does not learn to give good ones. These figures
+//! separate the two by replacing the teacher with a planner that knows the map:
+//!
+//! - [`solve`] is a breadth-first search over (agent cell, key held, door closed): the
+//!   shortest action sequence that completes the task.
+//! - **Reach rate**: from every state along that shortest solution, the state `horizon`
+//!   optimal steps further on is the target; the student, greedy, conditioned on φ(target),
+//!   gets `t_student` steps to match it exactly (the pretraining game's success test). This
+//!   is the game's skill measured on targets that matter for the task, instead of the
+//!   monitor's.
+//! - **Oracle success rate**: task episodes in which, every `t_teacher` steps, the planner
+//!   replans from the current state and hands the student φ of the state `t_teacher` optimal
+//!   steps ahead. The student's task success with these codes is what a perfect teacher of
+//!   "subgoal states" could get out of this student.
+//!
+//! Both run the trainer's own student (the same core inference the blob runs) on the given
+//! seeds; nothing here trains.
+use std::collections::VecDeque;
+
+use hgr_core::heads;
+use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::policy::{Obs, StudentActs};
+
+use crate::maze_nets::StudentModel;
+
+/// The moves a plan may use (`stop` never helps).
+const MOVES: [Action; 5] = [
+    Action::Up,
+    Action::Down,
+    Action::Left,
+    Action::Right,
+    Action::Pick,
+];
+
+/// The search node of a state: agent cell, key held, door closed. Everything else about a
+/// state is fixed by its layout (the key is on the map exactly when it is not held).
+fn node(s: &State) -> usize {
+    let (x, y) = s.agent();
+    ((x * s.height() + y) * 2 + usize::from(s.holding_key())) * 2
+        + usize::from(s.closed_door().is_some())
+}
+
+/// One move for planning: the step limit and completion do not stop the search.
+fn advance(s: &State, a: Action) -> (State, bool) {
+    let mut n = *s;
+    n.restart();
+    // A restarted state is never done, so `step` cannot fail.
+    let completed = n.step(a).map(|t| t.completed).unwrap_or(false);
+    n.restart();
+    (n, completed)
+}
+
+/// The shortest action sequence that completes the task from `state`, ignoring its step
+/// limit; `None` when no sequence does. Ties go to the first action in `up, down, left,
+/// right, pick` order, so the plan is deterministic.
+pub fn solve(state: &State) -> Option<Vec<Action>> {
+    let nodes = maze::MAX_CELLS * 4;
+    // For every visited node: the node it was reached from and the action.
+    let mut parent: Vec<Option<(usize, Action)>> = vec![None; nodes];
+    let mut seen = vec![false; nodes];
+    let mut queue = VecDeque::new();
+    let start = node(state);
+    seen[start] = true;
+    queue.push_back(*state);
+    while let Some(cur) = queue.pop_front() {
+        let here = node(&cur);
+        for a in MOVES {
+            let (next, completed) = advance(&cur, a);
+            if completed {
+                let mut plan = vec![a];
+                let mut at = here;
+                while let Some((from, a)) = parent[at] {
+                    plan.push(a);
+                    at = from;
+                }
+                plan.reverse();
+                return Some(plan);
+            }
+            let id = node(&next);
+            if !seen[id] {
+                seen[id] = true;
+                parent[id] = Some((here, a));
+                queue.push_back(next);
+            }
+        }
+    }
+    None
+}
+
+/// What [`diagnose`] measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OracleReport {
+    /// Fraction of planner targets `horizon` steps ahead the student matched.
+    pub reach_rate: f64,
+    /// Fraction of task episodes completed with the planner's codes.
+    pub oracle_success_rate: f64,
+}
+
+impl OracleReport {
+    /// No measurement yet (NaN, as in the metrics before the first evaluation).
+    pub const NONE: OracleReport = OracleReport {
+        reach_rate: f64::NAN,
+        oracle_success_rate: f64::NAN,
+    };
+}
+
+/// The settings of [`diagnose`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OracleSettings {
+    /// How far ahead (optimal steps) the reach targets are (T_M).
+    pub horizon: usize,
+    /// The student's steps per reach target (T_S).
+    pub t_student: usize,
+    /// Steps per planner code in task episodes (T_Tea).
+    pub t_teacher: usize,
+}
+
+/// Runs both diagnostics for the layouts of `seeds` (the task and the step limit are
+/// `maze`'s). Errors only if the student's inference does (a non-finite weight).
+pub fn diagnose(
+    student: &StudentModel,
+    maze: maze::Config,
+    settings: OracleSettings,
+    seeds: std::ops::Range<u64>,
+) -> Result<OracleReport, hgr_core::Error> {
+    let mut d = Driver {
+        student,
+        obs: ActiveIndices::new(),
+        target: ActiveIndices::new(),
+        acts: StudentActs::ZERO,
+    };
+    let (mut targets, mut reached, mut episodes, mut completed) = (0u64, 0u64, 0u64, 0u64);
+    for seed in seeds {
+        let start = State::generate(maze, seed);
+        let Some(plan) = solve(&start) else { continue };
+        // The states along the solution, then one target per state.
+        let mut path = vec![start];
+        for &a in &plan {
+            let (next, _) = advance(path.last().unwrap_or(&start), a);
+            path.push(next);
+        }
+        let h = settings.horizon.max(1);
+        for i in 0..path.len().saturating_sub(h) {
+            targets += 1;
+            reached += u64::from(d.reach(&path[i], &path[i + h], settings.t_student)?);
+        }
+        episodes += 1;
+        completed += u64::from(d.episode(start, settings.t_teacher.max(1))?);
+    }
+    let frac = |k: u64, n: u64| if n == 0 { 0.0 } else { k as f64 / n as f64 };
+    Ok(OracleReport {
+        reach_rate: frac(reached, targets),
+        oracle_success_rate: frac(completed, episodes),
+    })
+}
+
+/// The student with its scratch buffers.
+struct Driver<'a> {
+    student: &'a StudentModel,
+    obs: ActiveIndices,
+    target: ActiveIndices,
+    acts: StudentActs<{ crate::maze_nets::HIDDEN }, { maze::N_ACTIONS }>,
+}
+
+impl Driver<'_> {
+    fn code(&mut self, target: &State) -> Result<[f32; crate::maze_nets::CODE], hgr_core::Error> {
+        target.observe_active(&mut self.target);
+        self.student.phi.embed(Obs::Sparse(self.target.as_slice()))
+    }
+
+    fn act(
+        &mut self,
+        s: &State,
+        code: &[f32; crate::maze_nets::CODE],
+    ) -> Result<Action, hgr_core::Error> {
+        s.observe_active(&mut self.obs);
+        self.student
+            .student
+            .forward(Obs::Sparse(self.obs.as_slice()), code, &mut self.acts)?;
+        let a = heads::greedy(&self.acts.logits)?;
+        Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
+    }
+
+    /// Whether the greedy student matches `target` from `from` within `steps` steps
+    /// (`stop` is a failure, as in the game).
+    fn reach(
+        &mut self,
+        from: &State,
+        target: &State,
+        steps: usize,
+    ) -> Result<bool, hgr_core::Error> {
+        if from.matches(target) {
+            return Ok(true);
+        }
+        let code = self.code(target)?;
+        let mut s = *from;
+        for _ in 0..steps {
+            let a = self.act(&s, &code)?;
+            if a == Action::Stop {
+                return Ok(false);
+            }
+            s = advance(&s, a).0;
+            if s.matches(target) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// One task episode with the planner's codes; whether it completed the task.
+    fn episode(&mut self, mut s: State, t_teacher: usize) -> Result<bool, hgr_core::Error> {
+        while !s.is_done() {
+            let Some(plan) = solve(&s) else {
+                return Ok(false);
+            };
+            let mut target = s;
+            for &a in plan.iter().take(t_teacher) {
+                target = advance(&target, a).0;
+            }
+            let code = self.code(&target)?;
+            for _ in 0..t_teacher {
+                if s.is_done() {
+                    break;
+                }
+                let a = self.act(&s, &code)?;
+                if s.step(a)?.completed {
+                    return Ok(true);
+                }
+            }
+        }
+        Ok(false)
+    }
+}

@@ -1,0 +1,109 @@
+//! The planner of the oracle diagnostics, and the diagnostics on a learning run.
+use std::collections::{HashSet, VecDeque};
+
+use hgr_core::maze::{self, Action, State, Task};
+use hgr_trainer::hgr::{HgrConfig, HgrTrainer, Stage};
+use hgr_trainer::oracle::solve;
+
+/// Runs `plan` from `s`; whether its last step (and only it) completes the task.
+fn completes(s: &State, plan: &[Action]) -> bool {
+    let mut s = *s;
+    for (i, &a) in plan.iter().enumerate() {
+        s.restart();
+        if s.step(a).unwrap().completed != (i + 1 == plan.len()) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The length of the shortest solution by a plain BFS over whole states (hashing every
+/// field but the step counter), independent of the planner's node numbering.
+fn shortest_len(s: &State) -> Option<usize> {
+    let mut start = *s;
+    start.restart();
+    let mut seen = HashSet::from([start]);
+    let mut queue = VecDeque::from([(start, 0usize)]);
+    while let Some((cur, d)) = queue.pop_front() {
+        for a in Action::ALL {
+            let mut n = cur;
+            let t = n.step(a).unwrap();
+            if t.completed {
+                return Some(d + 1);
+            }
+            n.restart();
+            if a != Action::Stop && seen.insert(n) {
+                queue.push_back((n, d + 1));
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn the_plan_of_a_drawn_map_is_the_shortest() {
+    let map = concat!(
+        " . . # . G\n",
+        " . . # . .\n",
+        " . . D . .\n",
+        " . K # . .\n",
+        "@. . # . .\n",
+    );
+    let s = State::parse(map, Task::DoorGoal, 40).unwrap();
+    let plan = solve(&s).unwrap();
+    // right, up, pick, up, right, right (opens the door), right, up, up.
+    assert_eq!(plan.len(), 9, "{plan:?}");
+    assert_eq!(plan[2], Action::Pick);
+    assert!(completes(&s, &plan));
+}
+
+#[test]
+fn a_map_without_a_solution_has_no_plan() {
+    // The key lies behind the closed door.
+    let map = concat!(
+        " . . # . G\n",
+        " . . # . .\n",
+        " . . D . .\n",
+        " . . # . K\n",
+        "@. . # . .\n",
+    );
+    let s = State::parse(map, Task::DoorGoal, 40).unwrap();
+    assert_eq!(solve(&s), None);
+}
+
+#[test]
+fn plans_match_a_plain_bfs_on_generated_layouts() {
+    for (size, task) in [(5, 1), (7, 2), (7, 3), (9, 3), (12, 3)] {
+        let cfg = maze::Config::new(size, size, task).unwrap();
+        for seed in 0..40 {
+            let s = State::generate(cfg, seed);
+            let plan = solve(&s).unwrap();
+            assert!(completes(&s, &plan), "{size} task {task} seed {seed}");
+            assert_eq!(
+                Some(plan.len()),
+                shortest_len(&s),
+                "{size} task {task} seed {seed}"
+            );
+        }
+    }
+}
+
+#[test]
+fn pretraining_raises_the_students_reach_rate() {
+    let mut cfg = HgrConfig::new(maze::Config::new(7, 7, 1).unwrap(), 3, 600_000);
+    cfg.pretrain_steps = 300_000;
+    cfg.eval_every = 1_000;
+    let mut t = HgrTrainer::new(cfg).unwrap();
+    let before = t.diagnose(200, 0).unwrap();
+    while t.stage() == Stage::Pretrain {
+        t.iterate().unwrap();
+    }
+    let after = t.diagnose(200, 0).unwrap();
+    assert!(
+        after.reach_rate > before.reach_rate + 0.3,
+        "reach rate {} -> {}",
+        before.reach_rate,
+        after.reach_rate
+    );
+    assert!((0.0..=1.0).contains(&after.oracle_success_rate));
+}
