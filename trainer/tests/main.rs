@@ -8,5 +8,6 @@ mod gae;
 mod game;
 mod gradcheck;
 mod hgr;
+mod oracle;
 mod ppo;
 mod util;
