@@ -292,7 +292,8 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         ("--no-pretrain", args.no_pretrain),
         ("--no-finetune", args.no_finetune),
     ];
-    if ant && cfg.algo != Algo::Hgr {
+    // Set by the file, the pairing is the file's error (`algo flat: ...`, from validate).
+    if ant && args.env.is_some() && cfg.algo != Algo::Hgr {
         bail!(
             "--env ant: AntGather is trained with HGR only, but the run's algorithm is {}",
             cfg.algo.name()

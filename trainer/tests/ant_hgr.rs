@@ -187,3 +187,65 @@ fn ant_config_refuses_bad_values_by_key() {
     assert_eq!(d.imitation, 0.03);
     assert_eq!(d.monitor_ppo.ent_coef, 0.01);
 }
+
+#[test]
+fn ant_switches_pick_the_stages_and_the_game_rules() {
+    // Without pretraining the first iteration fine-tunes; without fine-tuning nothing is
+    // trained after pretraining (the student is driven by random codes).
+    let mut cfg = small(2);
+    cfg.settings.pretrain = false;
+    let mut t = AntHgrTrainer::new(cfg).unwrap();
+    assert_eq!(t.stage(), Stage::Finetune);
+    let before = (bits(t.student()), bits(t.teacher()));
+    t.iterate().unwrap();
+    assert_ne!(before, (bits(t.student()), bits(t.teacher())));
+
+    let mut cfg = small(2);
+    cfg.settings.finetune = false;
+    let mut t = AntHgrTrainer::new(cfg).unwrap();
+    t.iterate().unwrap();
+    assert_eq!(t.stage(), Stage::Finetune);
+    let before = (bits(t.student()), bits(t.teacher()));
+    let s = t.iterate().unwrap();
+    assert!(s.episode_reward.is_finite());
+    assert_eq!(before, (bits(t.student()), bits(t.teacher())));
+
+    // HSP: relay and penalty off. Every round starts fresh and none is penalised.
+    let mut cfg = small(2);
+    cfg.settings.num_envs = 4;
+    cfg.settings.games_per_iteration = 2;
+    cfg.settings.game.relay = false;
+    cfg.settings.game.auxiliary_penalty = false;
+    let s = AntHgrTrainer::new(cfg).unwrap().iterate().unwrap();
+    assert_eq!((s.relay_rate, s.penalty_rate), (0.0, 0.0));
+}
+
+#[test]
+fn round_book_keeps_the_penalty_and_relay_rules() {
+    use hgr_trainer::game::{GameConfig, RoundBook};
+    let cfg = GameConfig::default();
+    let mut book = RoundBook::default();
+    book.start_game();
+    // n = 4 consecutive failures: the fourth is penalised (R'_M = 1 − 2) and the count
+    // restarts; a failure never relays.
+    for k in 1..=4 {
+        let (reward, penalised, relay) = book.close_round(&cfg, false);
+        assert_eq!((penalised, relay), (k == 4, false), "failure {k}");
+        assert_eq!(reward, if k == 4 { -1.0 } else { 1.0 });
+    }
+    assert_eq!(book.failures, 0);
+    // A success resets the count and relays, until K = 4 in a row: the fourth starts fresh.
+    book.close_round(&cfg, false);
+    let relays: Vec<bool> = (0..5).map(|_| book.close_round(&cfg, true).2).collect();
+    assert_eq!(relays, [true, true, true, false, true]);
+    assert_eq!(book.failures, 0);
+    // Off switches: no penalty, no relay.
+    let off = GameConfig {
+        relay: false,
+        auxiliary_penalty: false,
+        ..cfg
+    };
+    let mut book = RoundBook::new(3);
+    assert_eq!(book.close_round(&off, false), (1.0, false, false));
+    assert_eq!(book.close_round(&off, true), (0.0, false, false));
+}
