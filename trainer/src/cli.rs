@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
 use hgr_trainer::config::{Algo, RunConfig};
-use hgr_trainer::flat::FlatTrainer;
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
-use hgr_trainer::run::{self, RunDir, RunOptions};
+use hgr_trainer::hgr::HgrConfig;
+use hgr_trainer::run::RunDir;
+use hgr_trainer::variants::Variant;
 
 /// Train HGR agents on MazeBase and export their weight blobs.
 #[derive(Debug, Parser)]
@@ -31,6 +31,41 @@ enum Command {
     /// deployed agent, for algorithms that have one). Option values override the config
     /// file, which overrides the defaults.
     Train(TrainArgs),
+    /// Run one of the paper's experiments: every row × seed as a run folder under
+    /// DIR/runs/, several at once, then the tables (Markdown), curves (SVG) and per-run
+    /// CSVs in DIR. Rerunning skips finished runs and resumes stopped ones.
+    ///
+    /// NAME: compare (Tables IV-VI, Fig. 5), ablation (Tables VII-IX, Figs. 6-7), sweep
+    /// (Tables I-III, Fig. 4), each also as NAME-task1..3 or table1..table9 for one table;
+    /// ant-sweep, ant-compare, ant-ablation (Tables X-XII) need HGR on AntGather.
+    Experiment(ExperimentArgs),
+}
+
+#[derive(Debug, Args)]
+struct ExperimentArgs {
+    /// The experiment (see above).
+    name: String,
+    /// Seeds 1..=N per row. [default: 3]
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    seeds: u64,
+    /// Environment steps per run. [default: 2000000]
+    #[arg(long, value_name = "N", default_value_t = 2_000_000)]
+    steps: u64,
+    /// Map size. [default: 9]
+    #[arg(long, value_name = "N", default_value_t = 9)]
+    size: usize,
+    /// Runs at once. [default: the number of cores]
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Threads per run. [default: cores / jobs, at least 1]
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Config file under every run's own settings (as for `train`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Output folder (runs in DIR/runs/; give two experiments the same DIR to share runs).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -60,8 +95,12 @@ struct TrainArgs {
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Algorithm: `hgr` (monitor–student pretraining, then teacher fine-tuning; writes
-    /// agent.blob and evaluates it on unseen seeds as eval/success_rate) or `flat` (flat
-    /// PPO, the no-hierarchy reference; no blob). [default: hgr]
+    /// agent.blob and evaluates it on unseen seeds as eval/success_rate); HGR's switches by
+    /// name: `hsp` (relay and penalty off), `hgr-penalty-only`, `hgr-relay-only`,
+    /// `hgr-no-finetune`, `hgr-no-pretrain`; the baselines `hrac` (HSP pretraining, subgoals
+    /// projected onto the k-step adjacent region, [hrac] section) and `snn4hrl` (skills with
+    /// a mutual-information bonus, then a manager, [snn4hrl] section); `flat` (flat PPO, the
+    /// no-hierarchy reference). Only hgr variants write agent.blob. [default: hgr]
     #[arg(long, value_name = "ALGO")]
     algo: Option<String>,
     /// HGR: environment steps of pretraining (the monitor–student game) before
@@ -104,7 +143,60 @@ struct TrainArgs {
 pub(crate) fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train(args) => train(args),
+        Command::Experiment(args) => experiment(args),
     }
+}
+
+fn experiment(args: ExperimentArgs) -> Result<()> {
+    use hgr_trainer::experiment;
+    let exp = experiment::by_name(&args.name)?;
+    if args.seeds == 0 || args.steps == 0 {
+        bail!("--seeds and --steps must be at least 1");
+    }
+    if !(5..=12).contains(&args.size) {
+        bail!("--size {}: must be in 5..=12", args.size);
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = args.jobs.unwrap_or(cores).max(1);
+    let threads = args.threads.unwrap_or((cores / jobs).max(1)).max(1);
+    let base = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--config {}: could not read it", path.display()))?;
+            let json = path.extension().is_some_and(|e| e == "json");
+            RunConfig::parse(&text, json)
+                .map_err(|e| anyhow!("--config {}: {e}", path.display()))?
+        }
+        None => RunConfig::default(),
+    };
+    let settings = experiment::Settings {
+        seeds: args.seeds,
+        steps: args.steps,
+        size: args.size,
+        jobs,
+        threads,
+        base,
+    };
+    let runs = exp.runs(&settings)?;
+    std::fs::create_dir_all(args.out.join("runs"))
+        .with_context(|| format!("could not create {}", args.out.display()))?;
+    eprintln!(
+        "experiment {}: {} runs of {} steps, {jobs} at once with {threads} threads each, in {}",
+        exp.name,
+        runs.len(),
+        args.steps,
+        args.out.display()
+    );
+    let t0 = std::time::Instant::now();
+    experiment::execute(&runs, &args.out.join("runs"), jobs, threads)?;
+    let md = experiment::report(&exp, &settings, &args.out)?;
+    println!("{md}");
+    eprintln!(
+        "experiment {} done in {:.0} s",
+        exp.name,
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 fn train(args: TrainArgs) -> Result<()> {
@@ -143,48 +235,17 @@ fn train(args: TrainArgs) -> Result<()> {
         }
         b.build().context("could not start the worker threads")?
     };
-    let opts = RunOptions {
-        total_steps: cfg.total_steps,
-        checkpoint_every: cfg.checkpoint_every,
-        plot_every: cfg.plot_every,
-        title: format!(
-            "{} on MazeBase task {} {}x{}, seed {}",
-            cfg.algo.name(),
-            cfg.env.task,
-            cfg.env.width,
-            cfg.env.height,
-            cfg.seed
-        ),
-        progress: true,
-    };
+    let opts = hgr_trainer::launch::options(&cfg, true);
     let checkpoint = if resuming {
         dir.read_checkpoint()?
     } else {
         None
     };
-    let ck_path = dir.path(RunDir::CHECKPOINT);
-    match cfg.algo {
-        Algo::Flat => {
-            let flat = cfg.flat_config().map_err(|e| anyhow!(e))?;
-            let mut alg = match &checkpoint {
-                Some(bytes) => FlatTrainer::restore(flat, bytes)
-                    .map_err(|e| anyhow!("{}: {e}", ck_path.display()))?,
-                None => FlatTrainer::new(flat).map_err(|e| anyhow!(e))?,
-            };
-            announce(&dir, &cfg, resuming, run::Algorithm::global_step(&alg));
-            pool.install(|| run::train(&mut alg, &dir, &opts))?;
-        }
-        Algo::Hgr => {
-            let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
-            let mut alg = match &checkpoint {
-                Some(bytes) => HgrTrainer::restore(hgr, bytes)
-                    .map_err(|e| anyhow!("{}: {e}", ck_path.display()))?,
-                None => HgrTrainer::new(hgr).map_err(|e| anyhow!(e))?,
-            };
-            announce(&dir, &cfg, resuming, run::Algorithm::global_step(&alg));
-            pool.install(|| run::train(&mut alg, &dir, &opts))?;
-        }
-    }
+    pool.install(|| {
+        hgr_trainer::launch::train(&cfg, &dir, checkpoint.as_deref(), &opts, |step| {
+            announce(&dir, &cfg, resuming, step)
+        })
+    })?;
     Ok(())
 }
 
@@ -222,11 +283,13 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         bail!("--env {env}: unknown environment (the only one is `maze`)");
     }
     if let Some(algo) = &args.algo {
-        cfg.algo = match algo.as_str() {
-            "flat" => Algo::Flat,
-            "hgr" => Algo::Hgr,
-            _ => bail!("--algo {algo}: unknown algorithm (expected flat or hgr)"),
+        let Some(v) = Variant::from_name(algo) else {
+            bail!(
+                "--algo {algo}: unknown algorithm (expected one of {})",
+                Variant::names()
+            );
         };
+        v.apply(&mut cfg);
     }
     if let Some(task) = args.task {
         if !(1..=3).contains(&task) {
@@ -257,7 +320,7 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         ("--no-pretrain", args.no_pretrain),
         ("--no-finetune", args.no_finetune),
     ];
-    if cfg.algo != Algo::Hgr
+    if !matches!(cfg.algo, Algo::Hgr | Algo::Hrac)
         && let Some((flag, _)) = hgr_flags.iter().find(|(_, given)| *given)
     {
         bail!(

@@ -29,6 +29,12 @@ pub enum Algo {
     Hgr,
     /// Flat PPO on the task (the no-hierarchy reference).
     Flat,
+    /// HRAC: HGR's machinery with the teacher's codes projected onto the k-step adjacent
+    /// region ([`crate::hrac`]; settings in `[hgr]` and `[hrac]`).
+    Hrac,
+    /// SNN4HRL: skills with a mutual-information bonus, then a manager
+    /// ([`crate::snn4hrl`]; settings in `[snn4hrl]`).
+    Snn4hrl,
 }
 
 impl Algo {
@@ -37,6 +43,8 @@ impl Algo {
         match self {
             Algo::Hgr => "hgr",
             Algo::Flat => "flat",
+            Algo::Hrac => "hrac",
+            Algo::Snn4hrl => "snn4hrl",
         }
     }
 }
@@ -333,6 +341,10 @@ pub struct RunConfig {
     pub hgr: HgrFile,
     /// Flat PPO settings (used when `algo = "flat"`).
     pub flat: FlatFile,
+    /// HRAC's region (used when `algo = "hrac"`, with `[hgr]`).
+    pub hrac: crate::hrac::HracSettings,
+    /// SNN4HRL settings (used when `algo = "snn4hrl"`).
+    pub snn4hrl: crate::snn4hrl::SnnSettings,
 }
 
 impl Default for RunConfig {
@@ -346,6 +358,8 @@ impl Default for RunConfig {
             env: EnvFile::default(),
             hgr: HgrFile::default(),
             flat: FlatFile::default(),
+            hrac: Default::default(),
+            snn4hrl: Default::default(),
         }
     }
 }
@@ -416,6 +430,28 @@ impl RunConfig {
         Ok(cfg)
     }
 
+    /// The HRAC trainer's config, validated (HGR's from `[hgr]`, the region from `[hrac]`).
+    pub fn hrac_config(&self) -> Result<crate::hrac::HracConfig, String> {
+        let hgr = self.hgr_config()?;
+        self.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
+        Ok(crate::hrac::HracConfig {
+            hgr,
+            hrac: self.hrac.clone(),
+        })
+    }
+
+    /// The SNN4HRL trainer's config, validated (keys under `snn4hrl.`).
+    pub fn snn_config(&self) -> Result<crate::snn4hrl::SnnConfig, String> {
+        let cfg = crate::snn4hrl::SnnConfig {
+            maze: self.maze()?,
+            seed: self.seed,
+            total_steps: self.total_steps,
+            snn: self.snn4hrl.clone(),
+        };
+        cfg.validate().map_err(|e| format!("snn4hrl.{e}"))?;
+        Ok(cfg)
+    }
+
     /// Checks every value, naming the first bad one by its key. Both algorithms' sections
     /// are checked whichever the run uses, so no bad value sits unnoticed in `config.json`;
     /// the other algorithm's episode-length rules apply only to the algorithm in use.
@@ -432,6 +468,12 @@ impl RunConfig {
         at_least_one("plot_every", self.plot_every)?;
         self.maze()?;
         match self.algo {
+            Algo::Hrac => {
+                self.hrac_config()?;
+            }
+            Algo::Snn4hrl => {
+                self.snn_config()?;
+            }
             Algo::Hgr => {
                 self.hgr_config()?;
                 self.flat_config()?;
@@ -449,11 +491,12 @@ impl RunConfig {
     }
 
     /// The run directory's default name, from the config and seed:
-    /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`.
+    /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`, where an HGR run with switches off is named
+    /// by its variant ([`crate::variants::Variant::of`]: `hsp`, `hgr-relay-only`, ...).
     pub fn run_name(&self) -> String {
         format!(
             "{}-maze-task{}-{}x{}-seed{}",
-            self.algo.name(),
+            crate::variants::Variant::of(self).map_or(self.algo.name(), |v| v.name()),
             self.env.task,
             self.env.width,
             self.env.height,

@@ -42,6 +42,22 @@ pub use hgr_core::maze::TRAINING_SEED_BIT;
 /// Environments per parallel task (fixed, so sums do not depend on the thread count).
 const ENV_GROUP: usize = 4;
 
+/// The function inside a [`CodeMap`].
+pub type CodeFn = dyn Fn(&[f32; CODE], &[f32; CODE]) -> [f32; CODE] + Send + Sync;
+
+/// A map applied to every code the teacher proposes in fine-tuning, before the student acts
+/// on it: `map(proposed, φ(s_t))`. HRAC ([`crate::hrac`]) projects the proposal onto the
+/// k-step adjacent region of the current state with it. The teacher still learns from its
+/// raw action: the map is part of its environment.
+#[derive(Clone)]
+pub struct CodeMap(pub std::sync::Arc<CodeFn>);
+
+impl std::fmt::Debug for CodeMap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("CodeMap(..)")
+    }
+}
+
 /// Every setting of an HGR run on MazeBase. Defaults are the paper's where it gives them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HgrConfig {
@@ -308,6 +324,8 @@ pub struct HgrTrainer {
     global_step: u64,
     /// The latest `eval/success_rate` (none before the first iteration).
     last_eval: Option<f64>,
+    /// The teacher's code map in fine-tuning (none: the code is used as proposed).
+    code_map: Option<CodeMap>,
 }
 
 /// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
@@ -364,6 +382,7 @@ impl HgrTrainer {
             iteration: 0,
             global_step: 0,
             last_eval: None,
+            code_map: None,
             cfg,
         })
     }
@@ -390,6 +409,12 @@ impl HgrTrainer {
         } else {
             Stage::Finetune
         }
+    }
+
+    /// Sets the map every teacher code goes through in fine-tuning ([`CodeMap`]). It is
+    /// not part of the checkpoint: whoever sets it sets it again after a restore.
+    pub fn set_code_map(&mut self, map: Option<CodeMap>) {
+        self.code_map = map;
     }
 
     /// The student with φ.
@@ -633,6 +658,7 @@ impl HgrTrainer {
         let (t_teacher, train) = (cfg.t_teacher, cfg.finetune);
         let student = &self.student;
         let teacher = &*self.teacher;
+        let code_map = self.code_map.as_ref();
         let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
             .slots
             .par_chunks_mut(ENV_GROUP)
@@ -647,7 +673,8 @@ impl HgrTrainer {
                                 for _ in 0..episodes {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
-                                        student, teacher, state, t_teacher, train, slot, &mut batch,
+                                        student, teacher, state, t_teacher, train, code_map, slot,
+                                        &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -858,6 +885,7 @@ fn run_episode(
     mut state: State,
     t_teacher: usize,
     train_teacher: bool,
+    code_map: Option<&CodeMap>,
     slot: &mut Slot,
     batch: &mut EpisodeBatch,
 ) -> Result<(), TrainError> {
@@ -871,7 +899,12 @@ fn run_episode(
         let (raw, code) = if train_teacher {
             teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            (raw, code_from_action(&raw))
+            let mut code = code_from_action(&raw);
+            if let Some(map) = code_map {
+                let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
+                code = (map.0)(&code, &current);
+            }
+            (raw, code)
         } else {
             let code: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (code, code)

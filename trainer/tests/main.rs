@@ -2,6 +2,7 @@
 mod ant;
 mod checkpoint;
 mod cli;
+mod experiment;
 mod flat;
 mod gae;
 mod game;
@@ -9,3 +10,4 @@ mod gradcheck;
 mod hgr;
 mod ppo;
 mod util;
+mod variants;

@@ -1,0 +1,466 @@
+//! `trainer experiment NAME`: the paper's tables, one command each.
+//!
+//! An experiment is a list of tables; a table is a MazeBase task and a list of rows (an
+//! algorithm or setting, [`crate::variants`]); every row runs once per seed. Runs live in
+//! `DIR/runs/{row}-task{T}-{N}x{N}-seed{S}/` (ordinary run folders, see [`crate::run`]),
+//! so two experiments given the same `DIR` share the runs they have in common (HGR and HSP
+//! appear in both the comparison and the ablation).
+//!
+//! - **Parallel**: `jobs` runs at once, each on its own rayon pool of `threads` threads
+//!   (the weights do not depend on the thread count, so the split changes nothing but time).
+//! - **Resumable**: a run folder with a `done` marker is skipped; one with a config (a run
+//!   that was stopped) continues from its checkpoint; anything else starts. A folder whose
+//!   config is not the run's is an error, never overwritten.
+//! - **Outputs**, per table: `{table}.md` (the paper's columns, [`crate::table`]),
+//!   `{table}.svg` (mean ± std curves), and `{table}.csv` (every run's task epochs); the
+//!   tables together in `DIR/{experiment}.md`.
+//!
+//! The AntGather tables (X–XII) are listed, but AntGather is not wired to HGR on this build:
+//! asking for them is an error that says so.
+use std::collections::VecDeque;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+
+use crate::config::RunConfig;
+use crate::run::{self, RunDir};
+use crate::table::{self, RunCurve};
+use crate::variants::Variant;
+
+/// The file that marks a finished run.
+pub const DONE: &str = "done";
+
+/// One row of a table: its label and how to make its config from the base.
+#[derive(Debug, Clone)]
+pub struct RowSpec {
+    /// The label in the table (the paper's).
+    pub label: String,
+    /// The run-folder prefix.
+    pub key: String,
+    /// The algorithm.
+    pub variant: Variant,
+    /// T_M and T_S, if this row sets them (the sweep).
+    pub t_monitor_student: Option<(usize, usize)>,
+}
+
+impl RowSpec {
+    fn of(v: Variant) -> RowSpec {
+        RowSpec {
+            label: v.label().into(),
+            key: v.name().into(),
+            variant: v,
+            t_monitor_student: None,
+        }
+    }
+
+    fn sweep(tm: usize, ts: usize) -> RowSpec {
+        RowSpec {
+            label: format!("HGR(T_M = {tm}, T_S = {ts})"),
+            key: format!("hgr-tm{tm}-ts{ts}"),
+            variant: Variant::Hgr,
+            t_monitor_student: Some((tm, ts)),
+        }
+    }
+}
+
+/// One table: a task and its rows.
+#[derive(Debug, Clone)]
+pub struct TableSpec {
+    /// File stem (`table4`).
+    pub id: String,
+    /// Title (the paper's caption).
+    pub title: String,
+    /// MazeBase task.
+    pub task: u8,
+    /// Rows.
+    pub rows: Vec<RowSpec>,
+}
+
+/// An experiment: its tables.
+#[derive(Debug, Clone)]
+pub struct Experiment {
+    /// Its name.
+    pub name: String,
+    /// Its tables.
+    pub tables: Vec<TableSpec>,
+}
+
+/// The experiments by name, with the paper's tables and figures they regenerate.
+pub const EXPERIMENTS: [(&str, &str); 6] = [
+    (
+        "compare",
+        "Tables IV–VI, Fig. 5: HGR, HRAC, HSP, SNN4HRL on MazeBase Tasks 1–3",
+    ),
+    (
+        "ablation",
+        "Tables VII–IX, Figs. 6–7: mechanisms and stages on MazeBase Tasks 1–3",
+    ),
+    (
+        "sweep",
+        "Tables I–III, Fig. 4: T_M/T_S on MazeBase Tasks 1–3",
+    ),
+    ("ant-sweep", "Table X, Fig. 9: T_M/T_S on AntGather"),
+    (
+        "ant-compare",
+        "Table XI, Fig. 10: the algorithms on AntGather",
+    ),
+    (
+        "ant-ablation",
+        "Table XII, Figs. 11–12: mechanisms and stages on AntGather",
+    ),
+];
+
+const ROMAN: [&str; 13] = [
+    "", "I", "II", "III", "IV", "V", "VI", "VII", "VIII", "IX", "X", "XI", "XII",
+];
+
+fn maze_tables(kind: &str, tasks: &[u8]) -> Vec<TableSpec> {
+    tasks
+        .iter()
+        .map(|&task| {
+            let (first, caption, rows) = match kind {
+                "compare" => (
+                    4,
+                    "Reward comparison",
+                    [Variant::Snn4hrl, Variant::Hsp, Variant::Hrac, Variant::Hgr]
+                        .map(RowSpec::of)
+                        .to_vec(),
+                ),
+                "ablation" => (
+                    7,
+                    "Reward comparison of ablation experiment",
+                    [
+                        Variant::Hsp,
+                        Variant::PenaltyOnly,
+                        Variant::RelayOnly,
+                        Variant::NoFinetune,
+                        Variant::NoPretrain,
+                        Variant::Hgr,
+                    ]
+                    .map(RowSpec::of)
+                    .to_vec(),
+                ),
+                _ => (
+                    1,
+                    "Reward comparison with different T_M and T_S",
+                    vec![
+                        RowSpec::sweep(3, 5),
+                        RowSpec::sweep(5, 7),
+                        RowSpec::sweep(7, 9),
+                        RowSpec::sweep(9, 11),
+                    ],
+                ),
+            };
+            let n = first + usize::from(task) - 1;
+            TableSpec {
+                id: format!("table{n}"),
+                title: format!("Table {}: {caption} in Task {task} of MazeBase", ROMAN[n]),
+                task,
+                rows,
+            }
+        })
+        .collect()
+}
+
+/// The experiment called `name`: `compare`, `ablation`, `sweep` (all three tasks), the same
+/// with `-task1` .. `-task3` (one table), or `table1` .. `table12`.
+pub fn by_name(name: &str) -> Result<Experiment> {
+    let ant = |what: &str| {
+        anyhow!(
+            "experiment {name} ({what}) needs HGR on AntGather, which this build does not have \
+             yet: the AntGather environment exists (trainer/src/ant/), the HGR trainer on it \
+             does not. The MazeBase experiments are compare, ablation and sweep."
+        )
+    };
+    let (kind, tasks): (&str, Vec<u8>) = match name {
+        "compare" | "ablation" | "sweep" => (name, vec![1, 2, 3]),
+        "ant-sweep" | "table10" => return Err(ant("Table X")),
+        "ant-compare" | "table11" => return Err(ant("Table XI")),
+        "ant-ablation" | "table12" => return Err(ant("Table XII")),
+        _ => {
+            if let Some(n) = name
+                .strip_prefix("table")
+                .and_then(|n| n.parse::<u8>().ok())
+                && (1..=9).contains(&n)
+            {
+                let kind = ["sweep", "compare", "ablation"][usize::from((n - 1) / 3)];
+                (kind, vec![(n - 1) % 3 + 1])
+            } else if let Some((kind, t)) = name.rsplit_once("-task")
+                && matches!(kind, "compare" | "ablation" | "sweep")
+                && let Ok(t @ 1..=3) = t.parse::<u8>()
+            {
+                (kind, vec![t])
+            } else {
+                let list: Vec<String> = EXPERIMENTS
+                    .iter()
+                    .map(|(n, what)| format!("  {n}: {what}"))
+                    .collect();
+                bail!(
+                    "unknown experiment {name}; the experiments are:\n{}\n(and compare-task1, \
+                     table4, ... for one table)",
+                    list.join("\n")
+                );
+            }
+        }
+    };
+    Ok(Experiment {
+        name: name.into(),
+        tables: maze_tables(kind, &tasks),
+    })
+}
+
+/// One run of an experiment.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    /// The folder under `DIR/runs/`.
+    pub folder: String,
+    /// Its config.
+    pub config: RunConfig,
+}
+
+/// What [`execute`] did with a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// It was finished already.
+    Skipped,
+    /// It continued from a stopped run's folder.
+    Resumed,
+    /// It started anew.
+    Started,
+}
+
+/// How the runs of an experiment are made and executed.
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// Seeds `1..=seeds`.
+    pub seeds: u64,
+    /// Environment steps per run.
+    pub steps: u64,
+    /// Map size.
+    pub size: usize,
+    /// Runs at once.
+    pub jobs: usize,
+    /// Threads per run.
+    pub threads: usize,
+    /// Base config (a `--config` file), under every run's own settings.
+    pub base: RunConfig,
+}
+
+impl Experiment {
+    /// Every run of every table, once (tables share runs with the same folder).
+    pub fn runs(&self, s: &Settings) -> Result<Vec<RunSpec>> {
+        let mut out: Vec<RunSpec> = Vec::new();
+        for t in &self.tables {
+            for row in &t.rows {
+                for seed in 1..=s.seeds {
+                    let spec = run_spec(t, row, seed, s)?;
+                    if !out.iter().any(|r| r.folder == spec.folder) {
+                        out.push(spec);
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn folder(t: &TableSpec, row: &RowSpec, seed: u64, size: usize) -> String {
+    format!("{}-task{}-{size}x{size}-seed{seed}", row.key, t.task)
+}
+
+fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<RunSpec> {
+    let mut cfg = s.base.clone();
+    row.variant.apply(&mut cfg);
+    cfg.seed = seed;
+    cfg.total_steps = s.steps;
+    cfg.env.task = t.task;
+    cfg.env.width = s.size;
+    cfg.env.height = s.size;
+    cfg.hgr.pretrain_steps = Some(crate::hgr::HgrConfig::default_pretrain_steps(s.steps));
+    if let Some((tm, ts)) = row.t_monitor_student {
+        cfg.hgr.game.t_monitor = tm;
+        cfg.hgr.game.t_student = ts;
+    }
+    cfg.validate()
+        .map_err(|e| anyhow!("{} task {}: invalid config: {e}", row.label, t.task))?;
+    Ok(RunSpec {
+        folder: folder(t, row, seed, s.size),
+        config: cfg,
+    })
+}
+
+/// Runs one run in `root` (skip, resume or start; module doc).
+pub fn execute_one(spec: &RunSpec, root: &Path, threads: usize) -> Result<Status> {
+    let path = root.join(&spec.folder);
+    let done = path.join(DONE);
+    let status;
+    let (dir, checkpoint) = if path.join(RunDir::CONFIG).is_file() {
+        let dir = RunDir::open(&path)?;
+        let saved = RunConfig::parse(&dir.read_config()?, true)
+            .map_err(|e| anyhow!("{}: {e}", dir.path(RunDir::CONFIG).display()))?;
+        if saved != spec.config {
+            bail!(
+                "{} holds a run with another config (other --steps, --size or --config?); \
+                 choose another --out or remove it",
+                path.display()
+            );
+        }
+        if done.is_file() {
+            return Ok(Status::Skipped);
+        }
+        status = Status::Resumed;
+        let ck = dir.read_checkpoint()?;
+        (dir, ck)
+    } else {
+        let dir = RunDir::create(&path)?;
+        dir.write_config(&spec.config.to_json())?;
+        status = Status::Started;
+        (dir, None)
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("could not start the worker threads")?;
+    let opts = crate::launch::options(&spec.config, false);
+    pool.install(|| crate::launch::train(&spec.config, &dir, checkpoint.as_deref(), &opts, |_| {}))
+        .with_context(|| format!("run {}", spec.folder))?;
+    run::write_atomic(&done, b"finished\n")?;
+    Ok(status)
+}
+
+/// Runs every run not finished yet, `jobs` at a time; the statuses in `runs`' order. The
+/// first failure stops new runs from starting and is returned once the running ones end.
+pub fn execute(runs: &[RunSpec], root: &Path, jobs: usize, threads: usize) -> Result<Vec<Status>> {
+    let queue: Mutex<VecDeque<usize>> = Mutex::new((0..runs.len()).collect());
+    let results: Mutex<Vec<Option<Result<Status>>>> =
+        Mutex::new((0..runs.len()).map(|_| None).collect());
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                loop {
+                    if failed.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                    let Some(i) = queue.lock().map(|mut q| q.pop_front()).unwrap_or(None) else {
+                        break;
+                    };
+                    let t0 = Instant::now();
+                    let r = execute_one(&runs[i], root, threads);
+                    match &r {
+                        Ok(Status::Skipped) => {
+                            eprintln!("{}: finished already, skipped", runs[i].folder)
+                        }
+                        Ok(s) => eprintln!(
+                            "{}: {} and finished in {:.0} s",
+                            runs[i].folder,
+                            if *s == Status::Resumed {
+                                "resumed"
+                            } else {
+                                "started"
+                            },
+                            t0.elapsed().as_secs_f64()
+                        ),
+                        Err(e) => {
+                            eprintln!("{}: failed: {e:#}", runs[i].folder);
+                            failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                        }
+                    }
+                    if let Ok(mut res) = results.lock() {
+                        res[i] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    let results = results
+        .into_inner()
+        .map_err(|_| anyhow!("a run thread panicked"))?;
+    results
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.unwrap_or_else(|| {
+                Err(anyhow!(
+                    "{}: not run (an earlier run failed)",
+                    runs[i].folder
+                ))
+            })
+        })
+        .collect()
+}
+
+/// Writes every table's Markdown, CSV and plot from the finished runs, and the experiment's
+/// Markdown; returns that Markdown.
+pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
+    let runs_root = out.join("runs");
+    let mut all = format!(
+        "## Experiment {}: {} seeds, {} environment steps per run, {}x{} maps\n\n",
+        exp.name, s.seeds, s.steps, s.size, s.size
+    );
+    for t in &exp.tables {
+        let mut rows = Vec::new();
+        let mut csv = String::from("algorithm,seed,global_step,reward\n");
+        for row in &t.rows {
+            let mut curves = Vec::new();
+            for seed in 1..=s.seeds {
+                let dir = runs_root.join(folder(t, row, seed, s.size));
+                let c = RunCurve::read(&dir.join(RunDir::METRICS))?;
+                for (step, r) in &c.epochs {
+                    let _ = writeln!(csv, "{},{seed},{step},{r}", row.key);
+                }
+                curves.push(c);
+            }
+            rows.push(table::Row {
+                label: row.label.clone(),
+                runs: curves,
+            });
+        }
+        let md = table::markdown(&t.title, &rows);
+        let write = |ext: &str, text: &str| -> Result<PathBuf> {
+            let p = out.join(format!("{}.{ext}", t.id));
+            run::write_atomic(&p, text.as_bytes())?;
+            Ok(p)
+        };
+        write("md", &md)?;
+        write("csv", &csv)?;
+        let svg = write("svg", &table::plot(&t.title, &rows, s.steps as f64))?;
+        let _ = writeln!(
+            all,
+            "{md}\nCurves: `{}`.\n",
+            svg.file_name()
+                .map(|n| n.to_string_lossy())
+                .unwrap_or_default()
+        );
+    }
+    run::write_atomic(&out.join(format!("{}.md", exp.name)), all.as_bytes())?;
+    Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_map_to_the_papers_tables() {
+        let c = by_name("compare").unwrap();
+        assert_eq!(
+            c.tables.iter().map(|t| t.id.as_str()).collect::<Vec<_>>(),
+            ["table4", "table5", "table6"]
+        );
+        assert_eq!(by_name("table8").unwrap().tables[0].task, 2);
+        assert_eq!(by_name("table8").unwrap().tables[0].rows.len(), 6);
+        assert_eq!(by_name("sweep-task3").unwrap().tables[0].id, "table3");
+        let e = by_name("ant-compare").unwrap_err().to_string();
+        assert!(e.contains("AntGather"), "{e}");
+        assert!(
+            by_name("nonsense")
+                .unwrap_err()
+                .to_string()
+                .contains("compare")
+        );
+    }
+}

@@ -1,0 +1,574 @@
+//! HRAC on MazeBase: the teacher's subgoals restricted to the k-step adjacent region of the
+//! current state (Zhang et al., "Generating adjacency-constrained subgoals in hierarchical
+//! reinforcement learning"), on the same student, teacher and self-play pretraining as HSP.
+//!
+//! # What is built
+//! - **Pretraining**: HSP's asymmetric self-play (HGR's game with relay and penalty off, the
+//!   `[hgr]` section's switches as set), so the only difference from HSP is the constraint.
+//! - **Adjacent region**: in code space, where the teacher acts. On MazeBase the student is
+//!   conditioned on `g = φ(s*)` (target-only encoder), so a subgoal is reachable in k steps
+//!   when its code lies near `φ(s_t)`. The region is the ball `‖g − φ(s_t)‖ ≤ r` intersected
+//!   with the box of valid codes `[−5, 5]^K` (the teacher's mapping `clip(0.3·a, −1, 1)·5`
+//!   cannot leave it). Both are convex, so the region is.
+//! - **Radius**: estimated once, when fine-tuning starts, from pretraining data: the pretrained
+//!   monitor (the policy that proposed the pretraining targets) plays `samples` k-step turns
+//!   from fresh training layouts, and r is the `quantile` of `‖φ(s_k) − φ(s_0)‖` over them.
+//!   `radius` in the config fixes r instead.
+//! - **Projection**: every code the teacher proposes is replaced by its Euclidean projection
+//!   onto the region, `argmin_x ‖x − p‖² s.t. ‖x − c‖ ≤ r, lo ≤ x ≤ hi`, a small
+//!   second-order-cone program solved with `clarabel` ([`project_clarabel`]). [`project`]
+//!   returns the closed-form answer where one exists (the point already inside; the ball's
+//!   radial projection when it lies in the box; the box's clamp when it lies in the ball;
+//!   each is then the projection onto the intersection) and calls the solver otherwise, which
+//!   keeps the solver off the hot path without changing any answer (a test checks that both
+//!   agree). If the ball misses the box (possible only if φ(s_t) lies far outside it) the
+//!   region is empty and the box point nearest the centre is used.
+//! - **Teacher learning**: PPO on its raw Gaussian action as in HGR; the projection is part
+//!   of the teacher's environment (its log-probabilities are of the raw action).
+//! - **Evaluation**: `eval/success_rate` is the greedy teacher + student on unseen seeds *with*
+//!   the projection (the runtime's blob cannot carry it, so no `agent.blob` is written).
+//!
+//! # Where this differs from the original HRAC, and why
+//! - The original learns an **adjacency network** (a siamese embedding trained on
+//!   k-step reachability of states visited so far, with a contrastive loss) and adds a
+//!   **hinge penalty** `max(‖ψ(g) − ψ(s)‖ − ε_k, 0)` to the high-level loss, so the
+//!   constraint is soft and learned. Here the embedding is the pretrained φ itself and the
+//!   constraint is hard (a projection). φ is already trained by pretraining to place
+//!   states the student reaches from one another close together in code space, which is
+//!   what the adjacency network is trained for; a second network would need its own
+//!   reachability data and training loop that MazeBase's tiny budget does not pay for. A hard
+//!   projection makes "the subgoal is adjacent" true by construction, instead of a penalty
+//!   whose weight is a tuning knob; the issue asks for exactly this convex form.
+//! - The original works on HIRO's off-policy TD3 with relabelled goals in the state space;
+//!   here the teacher is the same on-policy PPO teacher as HGR and HSP, acting in code space,
+//!   so that the comparison isolates the adjacency constraint.
+//! - ε_k (the radius) is a quantile of k-step code distances under the pretrained monitor,
+//!   not a threshold on a learned distance.
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT,
+    SolverStatus, SupportedConeT,
+};
+use hgr_core::heads;
+use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::policy::{MonitorActs, Obs};
+use hgr_core::rng::Pcg32;
+use serde::{Deserialize, Serialize};
+
+use crate::hgr::{CodeMap, HgrConfig, HgrTrainer, Stage, TRAINING_SEED_BIT};
+use crate::maze_nets::{CODE, MazeMonitor, MazePhi};
+use crate::metrics::Row;
+use crate::ppo::TrainError;
+
+/// The box of valid codes: the teacher's mapping `clip(0.3·a, −1, 1)·5` lands in
+/// `[−5, 5]^K`.
+pub const CODE_BOUND: f64 = 5.0;
+
+/// HRAC settings (`[hrac]` in a config file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HracSettings {
+    /// k of the k-step adjacent region (default T_Tea = 5: one teacher macro-step).
+    pub k: usize,
+    /// Quantile of k-step code distances that sets the radius (default 0.9).
+    pub quantile: f64,
+    /// Monitor turns sampled to estimate the radius.
+    pub samples: usize,
+    /// A fixed radius instead of the estimate.
+    pub radius: Option<f32>,
+}
+
+impl Default for HracSettings {
+    fn default() -> Self {
+        HracSettings {
+            k: 5,
+            quantile: 0.9,
+            samples: 512,
+            radius: None,
+        }
+    }
+}
+
+impl HracSettings {
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.k == 0 || self.k > 64 {
+            return Err(format!("k must be in 1..=64, got {}", self.k));
+        }
+        if !(self.quantile > 0.0 && self.quantile <= 1.0) {
+            return Err(format!("quantile must be in (0, 1], got {}", self.quantile));
+        }
+        if self.samples == 0 {
+            return Err("samples must be at least 1".into());
+        }
+        if let Some(r) = self.radius
+            && !(r.is_finite() && r > 0.0)
+        {
+            return Err(format!("radius must be positive and finite, got {r}"));
+        }
+        Ok(())
+    }
+}
+
+/// An HRAC run's settings: HGR's (pretraining, teacher, student) plus the region's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HracConfig {
+    /// The HGR machinery (HRAC's defaults turn relay and penalty off: HSP's pretraining).
+    pub hgr: HgrConfig,
+    /// The region.
+    pub hrac: HracSettings,
+}
+
+/// The Euclidean projection of `p` onto `{x : ‖x − c‖ ≤ r, lo ≤ x ≤ hi}` by `clarabel`, as
+/// the second-order-cone program `min ½‖x‖² − pᵀx` s.t. `(r, x − c) ∈ SOC`, `x ≤ hi`,
+/// `−x ≤ −lo`. An error if the solver does not report a solution (for example an empty
+/// region).
+pub fn project_clarabel(
+    p: &[f64],
+    c: &[f64],
+    r: f64,
+    lo: f64,
+    hi: f64,
+) -> Result<Vec<f64>, String> {
+    let n = p.len();
+    assert_eq!(c.len(), n, "point and centre have the same dimension");
+    let identity = CscMatrix::<f64>::identity(n);
+    let q: Vec<f64> = p.iter().map(|v| -v).collect();
+    // Rows: x ≤ hi (n), −x ≤ −lo (n), then the cone (r; x − c) = b − A x with
+    // A = [0; −I], b = [r; −c].
+    let mut dense = vec![vec![0.0; n]; 3 * n + 1];
+    for i in 0..n {
+        dense[i][i] = 1.0;
+        dense[n + i][i] = -1.0;
+        dense[2 * n + 1 + i][i] = -1.0;
+    }
+    let a = CscMatrix::from(&dense);
+    let mut b = vec![hi; n];
+    b.extend(std::iter::repeat_n(-lo, n));
+    b.push(r);
+    b.extend(c.iter().map(|v| -v));
+    let cones: [SupportedConeT<f64>; 2] = [NonnegativeConeT(2 * n), SecondOrderConeT(n + 1)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-10)
+        .build()
+        .map_err(|e| format!("clarabel settings: {e}"))?;
+    let mut solver = DefaultSolver::new(&identity, &q, &a, &b, &cones, settings)
+        .map_err(|e| format!("clarabel: {e:?}"))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
+        s => Err(format!("clarabel did not solve the projection: {s:?}")),
+    }
+}
+
+/// The projection of `p` onto the region (closed form where one exists, [`project_clarabel`]
+/// otherwise; module doc). When the region is empty, or the solver fails, the box point
+/// nearest the centre.
+pub fn project(p: &[f64], c: &[f64], r: f64, lo: f64, hi: f64) -> Vec<f64> {
+    let dist = |x: &[f64]| {
+        x.iter()
+            .zip(c)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let in_box = |x: &[f64]| x.iter().all(|v| (lo..=hi).contains(v));
+    let clamp = |x: &[f64]| x.iter().map(|v| v.clamp(lo, hi)).collect::<Vec<f64>>();
+    let centre_in_box = clamp(c);
+    if dist(&centre_in_box) > r {
+        return centre_in_box;
+    }
+    let d = dist(p);
+    if d <= r && in_box(p) {
+        return p.to_vec();
+    }
+    if d > r {
+        let radial: Vec<f64> = p
+            .iter()
+            .zip(c)
+            .map(|(a, b)| b + (a - b) * (r / d))
+            .collect();
+        if in_box(&radial) {
+            return radial;
+        }
+    }
+    let clamped = clamp(p);
+    if dist(&clamped) <= r {
+        return clamped;
+    }
+    project_clarabel(p, c, r, lo, hi).unwrap_or(centre_in_box)
+}
+
+/// The region's code map for HGR's fine-tuning: proposals projected onto the ball of radius
+/// `r` around φ(s_t) intersected with the code box; `moved` counts the proposals the
+/// projection changed and `total` all of them.
+fn code_map(r: f32, moved: Arc<AtomicU64>, total: Arc<AtomicU64>) -> CodeMap {
+    CodeMap(Arc::new(move |p: &[f32; CODE], c: &[f32; CODE]| {
+        let (p64, c64): (Vec<f64>, Vec<f64>) = (
+            p.iter().map(|&v| f64::from(v)).collect(),
+            c.iter().map(|&v| f64::from(v)).collect(),
+        );
+        let x = project(&p64, &c64, f64::from(r), -CODE_BOUND, CODE_BOUND);
+        let out: [f32; CODE] = core::array::from_fn(|i| x[i] as f32);
+        total.fetch_add(1, Ordering::Relaxed);
+        if out != *p {
+            moved.fetch_add(1, Ordering::Relaxed);
+        }
+        out
+    }))
+}
+
+/// The `q`-quantile (nearest rank) of `values` (sorted in place; NaN-free input).
+pub fn quantile(values: &mut [f32], q: f64) -> f32 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f32::total_cmp);
+    let rank = ((q * values.len() as f64).ceil() as usize).clamp(1, values.len());
+    values[rank - 1]
+}
+
+/// The k-step code distances `‖φ(s_k) − φ(s_0)‖` of `samples` turns of the monitor (sampled
+/// actions; STOP keeps the state) from fresh training layouts of `maze`.
+pub fn k_step_distances(
+    monitor: &MazeMonitor,
+    phi: &MazePhi,
+    maze: maze::Config,
+    k: usize,
+    samples: usize,
+    rng: &mut Pcg32,
+) -> Result<Vec<f32>, TrainError> {
+    let mut obs = ActiveIndices::new();
+    let mut out = Vec::with_capacity(samples);
+    for _ in 0..samples {
+        let mut state = State::generate_training(maze, rng);
+        state.observe_active(&mut obs);
+        let start = phi.embed(Obs::Sparse(obs.as_slice()))?;
+        for t in 0..k {
+            state.observe_active(&mut obs);
+            let mut acts = MonitorActs::ZERO;
+            monitor.forward(Obs::Sparse(obs.as_slice()), t as f32 / k as f32, &mut acts)?;
+            let a = heads::sample(&acts.logits, rng)?;
+            let action = Action::ALL[a.min(maze::N_ACTIONS - 1)];
+            if action != Action::Stop {
+                state.step(action)?;
+                state.restart();
+            }
+        }
+        state.observe_active(&mut obs);
+        let end = phi.embed(Obs::Sparse(obs.as_slice()))?;
+        let d: f32 = start
+            .iter()
+            .zip(&end)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+            .sqrt();
+        out.push(d);
+    }
+    Ok(out)
+}
+
+/// An HRAC run in progress: HGR's trainer with the projection as its code map.
+#[derive(Debug)]
+pub struct HracTrainer {
+    cfg: HracConfig,
+    inner: HgrTrainer,
+    radius: Option<f32>,
+    moved: Arc<AtomicU64>,
+    total: Arc<AtomicU64>,
+    last_eval: Option<f64>,
+}
+
+/// HRAC's checkpoint: HGR's sealed checkpoint, the radius and the latest evaluation.
+#[derive(Debug, Serialize, Deserialize)]
+struct HracCheckpoint {
+    hrac: HracSettings,
+    inner: Vec<u8>,
+    radius: Option<f32>,
+    last_eval: Option<f64>,
+}
+
+impl HracTrainer {
+    /// The name in checkpoints and logs.
+    pub const ALGO: &'static str = "hrac";
+
+    /// A new run.
+    pub fn new(cfg: HracConfig) -> Result<Self, String> {
+        cfg.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
+        let inner = HgrTrainer::new(cfg.hgr.clone())?;
+        let mut t = HracTrainer {
+            cfg,
+            inner,
+            radius: None,
+            moved: Arc::new(AtomicU64::new(0)),
+            total: Arc::new(AtomicU64::new(0)),
+            last_eval: None,
+        };
+        if let Some(r) = t.cfg.hrac.radius {
+            t.set_radius(r);
+        }
+        Ok(t)
+    }
+
+    /// The region's radius, once known.
+    pub fn radius(&self) -> Option<f32> {
+        self.radius
+    }
+
+    /// The HGR machinery.
+    pub fn inner(&self) -> &HgrTrainer {
+        &self.inner
+    }
+
+    fn set_radius(&mut self, r: f32) {
+        self.radius = Some(r);
+        self.inner.set_code_map(Some(code_map(
+            r,
+            Arc::clone(&self.moved),
+            Arc::clone(&self.total),
+        )));
+    }
+
+    /// Estimates the radius from the pretrained monitor and φ (module doc), with a stream of
+    /// its own so the estimate is the same bits on resume.
+    fn estimate_radius(&self) -> Result<f32, TrainError> {
+        let mut rng = Pcg32::for_stream(self.cfg.hgr.seed, 900_001);
+        let mut d = k_step_distances(
+            self.inner.monitor(),
+            &self.inner.student().phi,
+            self.cfg.hgr.maze,
+            self.cfg.hrac.k,
+            self.cfg.hrac.samples,
+            &mut rng,
+        )?;
+        // A zero radius would pin every subgoal to the current code.
+        Ok(quantile(&mut d, self.cfg.hrac.quantile).max(1e-3))
+    }
+
+    /// Greedy teacher + student with the projection on `episodes` unseen seeds from
+    /// `seed_offset`: the fraction that completed the task.
+    pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, TrainError> {
+        let cfg = &self.cfg.hgr;
+        let maze = maze::Config::with_task(cfg.maze.width(), cfg.maze.height(), cfg.maze.task())?;
+        let (student, teacher) = (self.inner.student(), self.inner.teacher());
+        let r = self.radius;
+        let mut obs = ActiveIndices::new();
+        let mut successes = 0u64;
+        for i in 0..episodes {
+            let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
+            let mut state = State::generate(maze, seed);
+            let mut code = [0.0f32; CODE];
+            let mut t = 0usize;
+            let mut done = false;
+            while !state.is_done() {
+                state.observe_active(&mut obs);
+                let o = Obs::Sparse(obs.as_slice());
+                if t.is_multiple_of(cfg.t_teacher) {
+                    code = teacher.greedy_code(o)?;
+                    if let Some(r) = r {
+                        let c = student.phi.embed(o)?;
+                        let (p64, c64): (Vec<f64>, Vec<f64>) = (
+                            code.iter().map(|&v| f64::from(v)).collect(),
+                            c.iter().map(|&v| f64::from(v)).collect(),
+                        );
+                        let x = project(&p64, &c64, f64::from(r), -CODE_BOUND, CODE_BOUND);
+                        code = core::array::from_fn(|j| x[j] as f32);
+                    }
+                }
+                let mut acts = hgr_core::policy::StudentActs::ZERO;
+                student.student.forward(o, &code, &mut acts)?;
+                let a = heads::greedy(&acts.logits)?;
+                let tr = state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
+                done |= tr.completed;
+                t += 1;
+            }
+            successes += u64::from(done);
+        }
+        Ok(if episodes == 0 {
+            0.0
+        } else {
+            successes as f64 / episodes as f64
+        })
+    }
+
+    /// One HGR iteration with the region in place once fine-tuning starts; the row is HGR's
+    /// with `eval/success_rate` from [`HracTrainer::evaluate`], plus `hrac/radius` and
+    /// `hrac/projected` (fraction of this iteration's proposals the projection moved).
+    pub fn iterate(&mut self) -> Result<Row, TrainError> {
+        if self.radius.is_none() && self.inner.stage() == Stage::Finetune {
+            let r = self.estimate_radius()?;
+            self.set_radius(r);
+        }
+        self.moved.store(0, Ordering::Relaxed);
+        self.total.store(0, Ordering::Relaxed);
+        let stats = self.inner.iterate()?;
+        let it = self.inner.iteration();
+        let cfg = &self.cfg.hgr;
+        if it == 1 || it.is_multiple_of(cfg.eval_every) || self.inner.finished() {
+            self.last_eval = Some(self.evaluate(cfg.eval_episodes, cfg.eval_seed_offset)?);
+        }
+        let mut row = stats.row();
+        for (name, v) in &mut row {
+            if *name == "eval/success_rate" {
+                *v = self.last_eval.unwrap_or(f64::NAN);
+            }
+        }
+        let (moved, total) = (
+            self.moved.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+        );
+        row.push(("hrac/radius", f64::from(self.radius.unwrap_or(0.0))));
+        row.push((
+            "hrac/projected",
+            if total == 0 {
+                0.0
+            } else {
+                moved as f64 / total as f64
+            },
+        ));
+        Ok(row)
+    }
+
+    /// Everything to continue bit for bit.
+    pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        let ck = HracCheckpoint {
+            hrac: self.cfg.hrac.clone(),
+            inner: self.inner.checkpoint()?,
+            radius: self.radius,
+            last_eval: self.last_eval,
+        };
+        crate::run::encode(Self::ALGO, &ck)
+    }
+
+    /// The run `checkpoint` saved, for `cfg`.
+    pub fn restore(cfg: HracConfig, bytes: &[u8]) -> Result<Self, String> {
+        let ck: HracCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
+        crate::run::check_same_run(&ck.hrac, &cfg.hrac)?;
+        let inner = HgrTrainer::restore(cfg.hgr.clone(), &ck.inner)?;
+        let mut t = HracTrainer {
+            cfg,
+            inner,
+            radius: None,
+            moved: Arc::new(AtomicU64::new(0)),
+            total: Arc::new(AtomicU64::new(0)),
+            last_eval: ck.last_eval,
+        };
+        if let Some(r) = ck.radius {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(format!("checkpoint radius {r} is not positive and finite"));
+            }
+            t.set_radius(r);
+        }
+        Ok(t)
+    }
+}
+
+impl crate::run::Algorithm for HracTrainer {
+    fn name(&self) -> &'static str {
+        Self::ALGO
+    }
+
+    fn iterate(&mut self) -> Result<Row, TrainError> {
+        HracTrainer::iterate(self)
+    }
+
+    fn global_step(&self) -> u64 {
+        self.inner.global_step()
+    }
+
+    fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        HracTrainer::checkpoint(self)
+    }
+
+    /// None: the runtime's agent has no subgoal projection, so a blob would deploy another
+    /// agent than the one evaluated.
+    fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
+        Ok(None)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The interior-point solver's answers are accurate to about 1e-5.
+    const SOLVER_TOL: f64 = 1e-4;
+
+    fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
+    }
+
+    #[test]
+    fn a_point_inside_stays() {
+        let (p, c) = ([0.5, -0.2, 0.1], [0.0, 0.0, 0.0]);
+        let x = project_clarabel(&p, &c, 1.0, -5.0, 5.0).unwrap();
+        assert!(close(&x, &p, SOLVER_TOL), "{x:?}");
+        assert_eq!(project(&p, &c, 1.0, -5.0, 5.0), p.to_vec());
+    }
+
+    #[test]
+    fn a_point_outside_the_ball_lands_on_its_boundary_along_the_ray_from_the_centre() {
+        let (p, c) = ([4.0, 3.0], [1.0, -1.0]);
+        // p − c = (3, 4), length 5: the projection is c + 2·(3, 4)/5.
+        let want = [1.0 + 1.2, -1.0 + 1.6];
+        let x = project_clarabel(&p, &c, 2.0, -5.0, 5.0).unwrap();
+        assert!(close(&x, &want, SOLVER_TOL), "{x:?}");
+        assert!(close(&project(&p, &c, 2.0, -5.0, 5.0), &want, 1e-12));
+    }
+
+    #[test]
+    fn box_and_ball_both_active() {
+        // Ball of radius 1 at the origin, box [−0.8, 0.8]²: the ball's radial projection of
+        // p = (2.6, 1.2) leaves the box and the box's clamp (0.8, 0.8) leaves the ball, and
+        // the answer is where x = 0.8 meets the circle, (0.8, 0.6): p − x = (1, 0) + 1·x, a
+        // non-negative combination of the two active constraints' normals (KKT).
+        let (p, c) = ([2.6, 1.2], [0.0, 0.0]);
+        let want = [0.8, 0.6];
+        let x = project_clarabel(&p, &c, 1.0, -0.8, 0.8).unwrap();
+        assert!(close(&x, &want, SOLVER_TOL), "{x:?}");
+        assert!(close(&project(&p, &c, 1.0, -0.8, 0.8), &want, SOLVER_TOL));
+    }
+
+    #[test]
+    fn only_the_box_active() {
+        let (p, c) = ([7.0, 0.2], [4.5, 0.0]);
+        let want = [5.0, 0.2];
+        let x = project_clarabel(&p, &c, 3.0, -5.0, 5.0).unwrap();
+        assert!(close(&x, &want, SOLVER_TOL), "{x:?}");
+        assert!(close(&project(&p, &c, 3.0, -5.0, 5.0), &want, 1e-12));
+    }
+
+    #[test]
+    fn closed_forms_agree_with_the_solver_on_random_cases() {
+        let mut rng = Pcg32::for_stream(7, 0);
+        let mut u = || f64::from(rng.next_f32()) * 2.0 - 1.0;
+        for _ in 0..200 {
+            let p: Vec<f64> = (0..CODE).map(|_| 8.0 * u()).collect();
+            let c: Vec<f64> = (0..CODE).map(|_| 4.0 * u()).collect();
+            let r = 1.0 + 3.0 * u().abs();
+            let fast = project(&p, &c, r, -5.0, 5.0);
+            let slow = project_clarabel(&p, &c, r, -5.0, 5.0).unwrap();
+            assert!(close(&fast, &slow, SOLVER_TOL), "{fast:?} vs {slow:?}");
+        }
+    }
+
+    #[test]
+    fn an_empty_region_gives_the_box_point_nearest_the_centre() {
+        let x = project(&[0.0, 0.0], &[9.0, 0.0], 1.0, -5.0, 5.0);
+        assert_eq!(x, vec![5.0, 0.0]);
+    }
+
+    #[test]
+    fn quantile_is_nearest_rank() {
+        let mut v = [5.0, 1.0, 4.0, 2.0, 3.0];
+        assert_eq!(quantile(&mut v, 0.9), 5.0);
+        assert_eq!(quantile(&mut v, 0.5), 3.0);
+        assert_eq!(quantile(&mut v, 0.2), 1.0);
+    }
+}

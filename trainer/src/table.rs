@@ -1,0 +1,298 @@
+//! The statistics, Markdown tables and plots of `trainer experiment`.
+//!
+//! A run's **reward per epoch** is its task success rate in that epoch
+//! (`charts/success_rate` of the epoch's training episodes; MazeBase pays 1 for a completed
+//! task and nothing else, so this is the epoch's mean episode reward). Only task epochs
+//! count: HGR's and SNN4HRL's pretraining epochs (`stage` 0) have no task episodes. Then, as
+//! the paper defines them, the **maximum reward** is the highest reward of any epoch and the
+//! **average reward** the total reward divided by the number of epochs. The **final success
+//! rate** is the run's last `eval/success_rate` (the greedy agent on seeds training never
+//! used), or its last epoch's reward for algorithms without an evaluation. Each is reported
+//! as mean ± standard deviation over seeds (sample standard deviation, n − 1; 0 for one seed).
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+
+/// One run's task epochs: `(global_step, reward)`, and its final success rate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunCurve {
+    /// Task epochs in order.
+    pub epochs: Vec<(f64, f64)>,
+    /// The last `eval/success_rate` (or the last epoch's reward).
+    pub final_success: f64,
+}
+
+impl RunCurve {
+    /// Reads a run's `metrics.csv`.
+    pub fn read(path: &Path) -> Result<RunCurve> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("could not read {}", path.display()))?;
+        RunCurve::parse(&text).with_context(|| format!("{}", path.display()))
+    }
+
+    /// Parses the text of a `metrics.csv`.
+    pub fn parse(text: &str) -> Result<RunCurve> {
+        let mut lines = text.lines();
+        let Some(header) = lines.next() else {
+            bail!("empty metrics file");
+        };
+        let cols: Vec<&str> = header.split(',').collect();
+        let at = |n: &str| cols.iter().position(|c| *c == n);
+        let (Some(step_at), Some(success_at)) = (at("global_step"), at("charts/success_rate"))
+        else {
+            bail!("metrics file lacks global_step or charts/success_rate");
+        };
+        let (stage_at, eval_at) = (at("stage"), at("eval/success_rate"));
+        let mut epochs = Vec::new();
+        let mut last_eval = None;
+        for line in lines {
+            let v: Vec<&str> = line.split(',').collect();
+            let num = |i: usize| v.get(i).and_then(|s| s.parse::<f64>().ok());
+            let (Some(step), Some(success)) = (num(step_at), num(success_at)) else {
+                bail!("a row has no readable global_step or charts/success_rate");
+            };
+            if let Some(e) = eval_at.and_then(num).filter(|e| e.is_finite()) {
+                last_eval = Some(e);
+            }
+            if stage_at.and_then(num).is_none_or(|s| s == 1.0) {
+                epochs.push((step, success));
+            }
+        }
+        let final_success = last_eval
+            .or_else(|| epochs.last().map(|e| e.1))
+            .unwrap_or(0.0);
+        Ok(RunCurve {
+            epochs,
+            final_success,
+        })
+    }
+
+    /// The highest reward of any task epoch (0 without any).
+    pub fn max_reward(&self) -> f64 {
+        self.epochs
+            .iter()
+            .map(|e| e.1)
+            .fold(f64::NAN, f64::max)
+            .max(0.0)
+    }
+
+    /// Total reward / number of task epochs (0 without any).
+    pub fn average_reward(&self) -> f64 {
+        if self.epochs.is_empty() {
+            0.0
+        } else {
+            self.epochs.iter().map(|e| e.1).sum::<f64>() / self.epochs.len() as f64
+        }
+    }
+
+    /// The reward of the last task epoch at or before `step`.
+    pub fn at(&self, step: f64) -> Option<f64> {
+        self.epochs
+            .iter()
+            .take_while(|e| e.0 <= step)
+            .last()
+            .map(|e| e.1)
+    }
+}
+
+/// Mean and sample standard deviation (n − 1; 0 for fewer than two values).
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1) as f64;
+    (mean, var.sqrt())
+}
+
+/// One table row: an algorithm's runs (one per seed).
+#[derive(Debug, Clone)]
+pub struct Row {
+    /// The row label (the paper's).
+    pub label: String,
+    /// Its runs.
+    pub runs: Vec<RunCurve>,
+}
+
+fn pm((m, s): (f64, f64)) -> String {
+    format!("{m:.3} ± {s:.3}")
+}
+
+/// The table in the paper's form plus the final success rate, as Markdown.
+pub fn markdown(title: &str, rows: &[Row]) -> String {
+    let mut out = format!(
+        "### {title}\n\n| Algorithm | Maximum reward | Average reward | Final success rate | seeds |\n\
+         | --- | --- | --- | --- | --- |\n"
+    );
+    for r in rows {
+        let of = |f: fn(&RunCurve) -> f64| mean_std(&r.runs.iter().map(f).collect::<Vec<_>>());
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} |",
+            r.label,
+            pm(of(RunCurve::max_reward)),
+            pm(of(RunCurve::average_reward)),
+            pm(of(|c| c.final_success)),
+            r.runs.len()
+        );
+    }
+    out
+}
+
+const COLOURS: [&str; 8] = [
+    "#2ca02c", "#00c87f", "#d62ad6", "#e6b800", "#d62728", "#111111", "#1e90ff", "#8c564b",
+];
+
+/// The curves as an SVG: per row, the mean over seeds of the reward per epoch (resampled on
+/// a grid of environment steps: each run's latest task epoch) with a shaded ± std band.
+pub fn plot(title: &str, rows: &[Row], total_steps: f64) -> String {
+    const W: f64 = 760.0;
+    const H: f64 = 440.0;
+    const L: f64 = 64.0;
+    const R: f64 = 220.0;
+    const T: f64 = 40.0;
+    const B: f64 = 48.0;
+    const GRID: usize = 80;
+    let max_step = total_steps.max(1.0);
+    let x = |s: f64| L + (W - L - R) * s / max_step;
+    let y = |v: f64| T + (H - T - B) * (1.0 - v.clamp(0.0, 1.0));
+    let mut svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" viewBox=\"0 0 {W} {H}\" \
+         font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{W}\" height=\"{H}\" fill=\"white\"/>\n\
+         <text x=\"{L}\" y=\"24\" font-size=\"14\">{}</text>\n",
+        title.replace('&', "&amp;").replace('<', "&lt;")
+    );
+    for i in 0..=5 {
+        let v = f64::from(i) / 5.0;
+        let _ = writeln!(
+            svg,
+            "<line x1=\"{L}\" x2=\"{:.1}\" y1=\"{yv:.1}\" y2=\"{yv:.1}\" stroke=\"#ddd\"/>\
+             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{v:.1}</text>\
+             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{:.2}M</text>",
+            W - R,
+            L - 6.0,
+            y(v) + 4.0,
+            x(max_step * v),
+            H - B + 16.0,
+            max_step * v / 1e6,
+            yv = y(v)
+        );
+    }
+    let _ = writeln!(
+        svg,
+        "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">environment steps</text>\
+         <text x=\"16\" y=\"{c:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {c:.1})\">success rate per epoch</text>",
+        (L + W - R) / 2.0,
+        H - 12.0,
+        c = (T + H - B) / 2.0
+    );
+    for (k, row) in rows.iter().enumerate() {
+        let colour = COLOURS[k % COLOURS.len()];
+        let mut upper = Vec::new();
+        let mut lower = Vec::new();
+        let mut mean = Vec::new();
+        for g in 0..=GRID {
+            let s = max_step * g as f64 / GRID as f64;
+            let vals: Vec<f64> = row.runs.iter().filter_map(|r| r.at(s)).collect();
+            if vals.is_empty() {
+                continue;
+            }
+            let (m, sd) = mean_std(&vals);
+            mean.push(format!("{:.1},{:.1}", x(s), y(m)));
+            upper.push(format!("{:.1},{:.1}", x(s), y(m + sd)));
+            lower.push(format!("{:.1},{:.1}", x(s), y(m - sd)));
+        }
+        if mean.is_empty() {
+            continue;
+        }
+        lower.reverse();
+        let band = [upper, lower].concat().join(" ");
+        let ly = T + 8.0 + 18.0 * k as f64;
+        let _ = write!(
+            svg,
+            "<polygon points=\"{band}\" fill=\"{colour}\" fill-opacity=\"0.18\" stroke=\"none\"/>\n\
+             <polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.8\"/>\n\
+             <line x1=\"{:.1}\" x2=\"{:.1}\" y1=\"{ly:.1}\" y2=\"{ly:.1}\" stroke=\"{colour}\" stroke-width=\"3\"/>\
+             <text x=\"{:.1}\" y=\"{:.1}\">{}</text>\n",
+            mean.join(" "),
+            W - R + 12.0,
+            W - R + 36.0,
+            W - R + 42.0,
+            ly + 4.0,
+            row.label.replace('&', "&amp;").replace('<', "&lt;")
+        );
+    }
+    let _ = write!(
+        svg,
+        "<rect x=\"{L}\" y=\"{T}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"none\" stroke=\"#333\"/>\n</svg>\n",
+        W - L - R,
+        H - T - B
+    );
+    svg
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CSV: &str = "global_step,stage,charts/success_rate,eval/success_rate\n\
+        100,0,0.9,0.0\n200,0,0.8,0.0\n300,1,0.2,0.1\n400,1,0.6,0.1\n500,1,0.4,0.5\n";
+
+    #[test]
+    fn max_and_average_count_only_task_epochs() {
+        let c = RunCurve::parse(CSV).unwrap();
+        assert_eq!(c.epochs, vec![(300.0, 0.2), (400.0, 0.6), (500.0, 0.4)]);
+        assert_eq!(c.max_reward(), 0.6);
+        assert!((c.average_reward() - 0.4).abs() < 1e-12);
+        assert_eq!(c.final_success, 0.5);
+        assert_eq!(c.at(250.0), None);
+        assert_eq!(c.at(450.0), Some(0.6));
+    }
+
+    #[test]
+    fn runs_without_stages_or_evaluation_use_every_row() {
+        let c = RunCurve::parse("global_step,charts/success_rate\n10,0.5\n20,1\n").unwrap();
+        assert_eq!(c.epochs.len(), 2);
+        assert_eq!(c.final_success, 1.0);
+        assert_eq!(c.average_reward(), 0.75);
+    }
+
+    #[test]
+    fn mean_and_sample_std() {
+        let (m, s) = mean_std(&[1.0, 2.0, 3.0]);
+        assert_eq!(m, 2.0);
+        assert!((s - 1.0).abs() < 1e-12);
+        assert_eq!(mean_std(&[4.0]), (4.0, 0.0));
+        let (m, s) = mean_std(&[0.2, 0.4]);
+        assert!((m - 0.3).abs() < 1e-12 && (s - 0.02f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn markdown_rows_are_mean_pm_std_over_seeds() {
+        let run = |rewards: &[f64], fin: f64| RunCurve {
+            epochs: rewards
+                .iter()
+                .enumerate()
+                .map(|(i, &r)| (i as f64, r))
+                .collect(),
+            final_success: fin,
+        };
+        let rows = [Row {
+            label: "HGR".into(),
+            runs: vec![run(&[0.0, 0.5, 1.0], 0.9), run(&[0.2, 0.4], 0.7)],
+        }];
+        let md = markdown("T", &rows);
+        // max: 1.0 and 0.4 → 0.7 ± 0.424; avg: 0.5 and 0.3 → 0.4 ± 0.141; final 0.8 ± 0.141.
+        assert!(
+            md.contains("| HGR | 0.700 ± 0.424 | 0.400 ± 0.141 | 0.800 ± 0.141 | 2 |"),
+            "{md}"
+        );
+        let svg = plot("T", &rows, 3.0);
+        assert!(svg.contains("<polygon") && svg.contains("HGR") && svg.ends_with("</svg>\n"));
+    }
+}

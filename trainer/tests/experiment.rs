@@ -1,0 +1,119 @@
+//! `trainer experiment`: rerunning skips finished runs and resumes stopped ones to the same
+//! bits as runs that never stopped (HRAC and SNN4HRL checkpoints included), and a folder of
+//! another run is refused.
+use std::path::Path;
+
+use hgr_trainer::config::RunConfig;
+use hgr_trainer::experiment::{self, RunSpec, Settings, Status};
+use hgr_trainer::run::RunDir;
+
+fn settings() -> Settings {
+    let mut base = RunConfig::default();
+    base.hgr.num_envs = 8;
+    base.hgr.eval_episodes = 10;
+    base.snn4hrl.num_envs = 8;
+    base.snn4hrl.eval_episodes = 10;
+    base.hrac.samples = 32;
+    Settings {
+        seeds: 1,
+        steps: 8_000,
+        size: 7,
+        jobs: 2,
+        threads: 1,
+        base,
+    }
+}
+
+fn runs() -> Vec<RunSpec> {
+    let runs = experiment::by_name("compare-task1")
+        .unwrap()
+        .runs(&settings())
+        .unwrap();
+    let picked: Vec<RunSpec> = runs
+        .into_iter()
+        .filter(|r| r.folder.starts_with("hrac") || r.folder.starts_with("snn4hrl"))
+        .collect();
+    assert_eq!(picked.len(), 2);
+    picked
+}
+
+/// metrics.csv without the timing column.
+fn metrics(dir: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(dir.join(RunDir::METRICS)).unwrap();
+    let rows: Vec<Vec<String>> = text
+        .lines()
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    let sps = rows[0].iter().position(|c| c == "charts/SPS").unwrap();
+    rows.into_iter()
+        .map(|mut r| {
+            r.remove(sps);
+            r
+        })
+        .collect()
+}
+
+#[test]
+fn rerun_skips_finished_runs_and_resumes_stopped_ones_bit_for_bit() {
+    let runs = runs();
+    let a = tempfile::tempdir().unwrap();
+    let s = experiment::execute(&runs, a.path(), 2, 1).unwrap();
+    assert_eq!(s, [Status::Started, Status::Started]);
+    let s = experiment::execute(&runs, a.path(), 2, 1).unwrap();
+    assert_eq!(s, [Status::Skipped, Status::Skipped]);
+
+    // Stopped halfway (a run of half the steps leaves its checkpoint), then resumed.
+    let b = tempfile::tempdir().unwrap();
+    for r in &runs {
+        let dir = RunDir::create(&b.path().join(&r.folder)).unwrap();
+        dir.write_config(&r.config.to_json()).unwrap();
+        let mut opts = hgr_trainer::launch::options(&r.config, false);
+        opts.total_steps = r.config.total_steps / 2;
+        hgr_trainer::launch::train(&r.config, &dir, None, &opts, |_| {}).unwrap();
+    }
+    let s = experiment::execute(&runs, b.path(), 1, 2).unwrap();
+    assert_eq!(s, [Status::Resumed, Status::Resumed]);
+    for r in &runs {
+        let (da, db) = (a.path().join(&r.folder), b.path().join(&r.folder));
+        assert_eq!(metrics(&da), metrics(&db), "{}", r.folder);
+        assert_eq!(
+            std::fs::read(da.join(RunDir::CHECKPOINT)).unwrap(),
+            std::fs::read(db.join(RunDir::CHECKPOINT)).unwrap(),
+            "{}",
+            r.folder
+        );
+    }
+
+    // The tables come out of the finished runs.
+    let exp = experiment::Experiment {
+        name: "t".into(),
+        tables: experiment::by_name("compare-task1").unwrap().tables,
+    };
+    let mut table = exp.tables[0].clone();
+    table.rows.retain(|r| r.key == "hrac" || r.key == "snn4hrl");
+    let exp = experiment::Experiment {
+        name: "t".into(),
+        tables: vec![table],
+    };
+    let out = a
+        .path()
+        .parent()
+        .unwrap()
+        .join(format!("exp-out-{}", std::process::id()));
+    std::fs::create_dir_all(&out).unwrap();
+    let _ = std::fs::remove_dir_all(out.join("runs"));
+    std::os::unix::fs::symlink(a.path(), out.join("runs")).unwrap();
+    let md = experiment::report(&exp, &settings(), &out).unwrap();
+    assert!(
+        md.contains("| HRAC |") && md.contains("| SNN4HRL |"),
+        "{md}"
+    );
+    assert!(out.join("table4.svg").is_file() && out.join("table4.csv").is_file());
+    std::fs::remove_dir_all(&out).unwrap();
+
+    // A folder that holds another run is refused, not overwritten.
+    let mut other = runs[0].clone();
+    other.config.seed = 99;
+    let e = experiment::execute(&[other], a.path(), 1, 1).unwrap_err();
+    assert!(format!("{e:#}").contains("another config"), "{e:#}");
+}
