@@ -8,6 +8,7 @@ mod gae;
 mod game;
 mod gradcheck;
 mod hgr;
+mod oracle;
 mod ppo;
 mod util;
 mod variants;
