@@ -14,6 +14,7 @@
 //! [`RunConfig::flat`]); [`RunConfig::validate`] checks both, whichever the run uses, so a
 //! bad value is refused wherever it is written.
 use hgr_core::maze;
+use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
 
 use crate::flat::FlatConfig;
@@ -207,6 +208,37 @@ pub struct HgrFile {
     pub student_ppo: PpoFile,
     /// PPO of the teacher.
     pub teacher_ppo: PpoFile,
+    /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
+    /// g = φ(s*)) or `difference` (g = φ(s*) − φ(s), the paper's AntGather choice).
+    pub encoder: EncoderFile,
+}
+
+/// The target-encoder form as a config value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderFile {
+    /// g = φ(s*) (eq. 8).
+    TargetOnly,
+    /// g = φ(s*) − φ(s) (eq. 7).
+    Difference,
+}
+
+impl From<EncoderForm> for EncoderFile {
+    fn from(f: EncoderForm) -> Self {
+        match f {
+            EncoderForm::TargetOnly => EncoderFile::TargetOnly,
+            EncoderForm::Difference => EncoderFile::Difference,
+        }
+    }
+}
+
+impl From<EncoderFile> for EncoderForm {
+    fn from(f: EncoderFile) -> Self {
+        match f {
+            EncoderFile::TargetOnly => EncoderForm::TargetOnly,
+            EncoderFile::Difference => EncoderForm::Difference,
+        }
+    }
 }
 
 /// A valid maze for the defaults of configs that do not depend on it.
@@ -246,6 +278,7 @@ impl From<&HgrConfig> for HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            encoder,
         } = *c;
         HgrFile {
             num_envs,
@@ -264,6 +297,7 @@ impl From<&HgrConfig> for HgrFile {
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
         }
     }
 }
@@ -288,6 +322,7 @@ impl HgrFile {
             ref monitor_ppo,
             ref student_ppo,
             ref teacher_ppo,
+            encoder,
         } = *self;
         let defaults = HgrConfig::new(maze, seed, total_steps);
         HgrConfig {
@@ -308,6 +343,7 @@ impl HgrFile {
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
             ..defaults
         }
     }

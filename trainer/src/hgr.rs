@@ -87,6 +87,10 @@ pub struct HgrConfig {
     /// First evaluation seed; evaluation runs on seeds `eval_seed_offset ..
     /// eval_seed_offset + eval_episodes`, all below [`TRAINING_SEED_BIT`].
     pub eval_seed_offset: u64,
+    /// The student's target encoder (paper, MazeBase: target-only, g = φ(s*)). With
+    /// [`EncoderForm::Difference`] the student gets g = φ(s*) − φ(s) in pretraining and
+    /// g = z − φ(s) from the teacher's z, recomputed every step, as the runtime deploys it.
+    pub encoder: EncoderForm,
 }
 
 impl HgrConfig {
@@ -120,6 +124,7 @@ impl HgrConfig {
             eval_every: 10,
             eval_episodes: 200,
             eval_seed_offset: 0,
+            encoder: EncoderForm::TargetOnly,
         }
     }
 
@@ -430,7 +435,7 @@ impl HgrTrainer {
                 height: m.height() as u8,
                 task: Some(m.task().number()),
             },
-            EncoderForm::TargetOnly,
+            self.cfg.encoder,
             maze_nets::HIDDEN,
             CODE,
             self.cfg.t_teacher as u32,
@@ -481,6 +486,7 @@ impl HgrTrainer {
             .maze
             .with_step_limit(self.cfg.episode_steps() as u16)?;
         let settings = crate::oracle::OracleSettings {
+            form: self.cfg.encoder,
             horizon: self.cfg.game.t_monitor,
             t_student: self.cfg.game.t_student,
             t_teacher: self.cfg.t_teacher,
@@ -535,6 +541,7 @@ impl HgrTrainer {
 
     fn pretrain_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let games = self.cfg.games_per_iteration;
+        let form = self.cfg.encoder;
         let monitor = &*self.monitor;
         let student = &self.student;
         let records: Vec<Result<Vec<GameRecord>, TrainError>> = self
@@ -548,6 +555,7 @@ impl HgrTrainer {
                         let mut players = NetPlayers {
                             monitor,
                             student,
+                            form,
                             rng: &mut slot.rng,
                         };
                         crate::simd::widest(
@@ -616,14 +624,14 @@ impl HgrTrainer {
                 );
                 s_inputs.extend(rec.student.iter().map(|s| StudentInput {
                     obs: s.obs,
-                    goal: Goal::Target(s.target),
+                    goal: Goal::target(form, s.target),
                     action: s.decision.action,
                 }));
                 if self.cfg.imitation > 0.0 {
                     for im in &rec.imitation {
                         s_inputs.push(StudentInput {
                             obs: im.obs,
-                            goal: Goal::Target(im.target),
+                            goal: Goal::target(form, im.target),
                             action: im.action,
                         });
                         s_targets.push(Target {
@@ -680,7 +688,7 @@ impl HgrTrainer {
     fn finetune_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let cfg = &self.cfg;
         let episodes = cfg.episodes_per_iteration;
-        let (t_teacher, train) = (cfg.t_teacher, cfg.finetune);
+        let (t_teacher, train, form) = (cfg.t_teacher, cfg.finetune, cfg.encoder);
         let student = &self.student;
         let teacher = &*self.teacher;
         let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
@@ -697,7 +705,8 @@ impl HgrTrainer {
                                 for _ in 0..episodes {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
-                                        student, teacher, state, t_teacher, train, slot, &mut batch,
+                                        student, teacher, form, state, t_teacher, train, slot,
+                                        &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -830,6 +839,7 @@ fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
 struct NetPlayers<'a> {
     monitor: &'a MazeMonitor,
     student: &'a StudentModel,
+    form: EncoderForm,
     rng: &'a mut Pcg32,
 }
 
@@ -848,7 +858,7 @@ impl Players for NetPlayers<'_> {
         let g = self
             .student
             .phi
-            .embed(Obs::Sparse(target))
+            .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
             .map_err(|e| e.to_string())?;
         let mut acts = StudentActs::ZERO;
         self.student
@@ -906,6 +916,7 @@ struct EpisodeBatch {
 fn run_episode(
     student: &StudentModel,
     teacher: &MazeTeacher,
+    form: EncoderForm,
     mut state: State,
     t_teacher: usize,
     train_teacher: bool,
@@ -934,9 +945,11 @@ fn run_episode(
             }
             state.observe_active(&mut slot.obs);
             let s_obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
+            let goal = Goal::teacher_code(form, code);
+            let g = student.code(&goal, s_obs.as_slice())?;
             student
                 .student
-                .forward(Obs::Sparse(s_obs.as_slice()), &code, &mut s_acts)?;
+                .forward(Obs::Sparse(s_obs.as_slice()), &g, &mut s_acts)?;
             let a = heads::sample(&s_acts.logits, &mut slot.rng)?;
             let action = a as u8;
             let logp =
@@ -947,7 +960,7 @@ fn run_episode(
             batch.student.push(FtStudentStep {
                 input: StudentInput {
                     obs: s_obs,
-                    goal: Goal::Code(code),
+                    goal,
                     action,
                 },
                 logp,

@@ -7,7 +7,8 @@
 use hgr_core::heads::HeadLayout;
 use hgr_core::maze::{self, ActiveIndices};
 use hgr_core::policy::{
-    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+    EncoderForm, Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher,
+    TeacherActs,
 };
 use hgr_core::rng::Pcg32;
 
@@ -189,11 +190,20 @@ impl StudentModel {
         StudentModel { phi, student }
     }
 
-    /// The code of a goal.
-    pub fn code(&self, goal: &Goal) -> Result<[f32; CODE], hgr_core::Error> {
+    /// The code `g` of a goal for the student in state `obs`.
+    pub fn code(&self, goal: &Goal, obs: &[u16]) -> Result<[f32; CODE], hgr_core::Error> {
+        let minus_now = |mut g: [f32; CODE]| {
+            let now = self.phi.embed(Obs::Sparse(obs))?;
+            for (gi, ni) in g.iter_mut().zip(now) {
+                *gi -= ni;
+            }
+            Ok(g)
+        };
         match goal {
             Goal::Target(t) => self.phi.embed(Obs::Sparse(t.as_slice())),
             Goal::Code(c) => Ok(*c),
+            Goal::TargetDiff(t) => minus_now(self.phi.embed(Obs::Sparse(t.as_slice()))?),
+            Goal::CodeDiff(z) => minus_now(*z),
         }
     }
 }
@@ -205,6 +215,29 @@ pub enum Goal {
     Target(SparseObs),
     /// A code proposed by the teacher (fine-tuning; φ is not involved).
     Code([f32; CODE]),
+    /// Difference form (eq. 7): `g = φ(s*) − φ(s)`; gradients reach φ through both.
+    TargetDiff(SparseObs),
+    /// Difference form with a teacher's `z` in the place of φ(s*): `g = z − φ(s)`, as the
+    /// runtime deploys it; gradients reach φ through φ(s).
+    CodeDiff([f32; CODE]),
+}
+
+impl Goal {
+    /// The goal of a target state in the given encoder form.
+    pub fn target(form: EncoderForm, target: SparseObs) -> Goal {
+        match form {
+            EncoderForm::TargetOnly => Goal::Target(target),
+            EncoderForm::Difference => Goal::TargetDiff(target),
+        }
+    }
+
+    /// The goal of a teacher's code in the given encoder form.
+    pub fn teacher_code(form: EncoderForm, code: [f32; CODE]) -> Goal {
+        match form {
+            EncoderForm::TargetOnly => Goal::Code(code),
+            EncoderForm::Difference => Goal::CodeDiff(code),
+        }
+    }
 }
 
 /// One student sample.
@@ -238,15 +271,32 @@ impl PpoModel for StudentModel {
         grad: &mut Self,
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error> {
+        // φ of the target (`phi_acts`) and, in the difference form, of the state (`now_acts`).
         let mut phi_acts = PhiActs::ZERO;
+        let mut now_acts = PhiActs::ZERO;
+        let obs = Obs::Sparse(input.obs.as_slice());
+        let minus = |mut g: [f32; CODE], now: &[f32; CODE]| {
+            for (gi, ni) in g.iter_mut().zip(now) {
+                *gi -= ni;
+            }
+            g
+        };
         let g = match &input.goal {
             Goal::Target(t) => {
                 self.phi.forward(Obs::Sparse(t.as_slice()), &mut phi_acts)?;
                 phi_acts.code
             }
             Goal::Code(c) => *c,
+            Goal::TargetDiff(t) => {
+                self.phi.forward(Obs::Sparse(t.as_slice()), &mut phi_acts)?;
+                self.phi.forward(obs, &mut now_acts)?;
+                minus(phi_acts.code, &now_acts.code)
+            }
+            Goal::CodeDiff(z) => {
+                self.phi.forward(obs, &mut now_acts)?;
+                minus(*z, &now_acts.code)
+            }
         };
-        let obs = Obs::Sparse(input.obs.as_slice());
         let mut acts = StudentActs::ZERO;
         self.student.forward(obs, &g, &mut acts)?;
         let mut d_logits = [0.0f32; maze::N_ACTIONS];
@@ -270,7 +320,7 @@ impl PpoModel for StudentModel {
             d_value,
             &mut grad.student,
         );
-        if let Goal::Target(t) = &input.goal {
+        if let Goal::Target(t) | Goal::TargetDiff(t) = &input.goal {
             grad::phi_backward(
                 &self.phi,
                 Obs::Sparse(t.as_slice()),
@@ -278,6 +328,10 @@ impl PpoModel for StudentModel {
                 &dg,
                 &mut grad.phi,
             );
+        }
+        if let Goal::TargetDiff(_) | Goal::CodeDiff(_) = &input.goal {
+            let neg_dg = dg.map(|d| -d);
+            grad::phi_backward(&self.phi, obs, &now_acts, &neg_dg, &mut grad.phi);
         }
         Ok(())
     }

@@ -23,9 +23,9 @@ use std::collections::VecDeque;
 
 use hgr_core::heads;
 use hgr_core::maze::{self, Action, ActiveIndices, State};
-use hgr_core::policy::{Obs, StudentActs};
+use hgr_core::policy::{EncoderForm, Obs, StudentActs};
 
-use crate::maze_nets::StudentModel;
+use crate::maze_nets::{Goal, StudentModel};
 
 /// The moves a plan may use (`stop` never helps).
 const MOVES: [Action; 5] = [
@@ -111,6 +111,9 @@ impl OracleReport {
 /// The settings of [`diagnose`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OracleSettings {
+    /// The student's target encoder: the planner's code is φ(target), and in the
+    /// difference form the student gets φ(target) − φ(s) every step, as it is deployed.
+    pub form: EncoderForm,
     /// How far ahead (optimal steps) the reach targets are (T_M).
     pub horizon: usize,
     /// The student's steps per reach target (T_S).
@@ -129,6 +132,7 @@ pub fn diagnose(
 ) -> Result<OracleReport, hgr_core::Error> {
     let mut d = Driver {
         student,
+        form: settings.form,
         obs: ActiveIndices::new(),
         target: ActiveIndices::new(),
         acts: StudentActs::ZERO,
@@ -161,6 +165,7 @@ pub fn diagnose(
 /// The student with its scratch buffers.
 struct Driver<'a> {
     student: &'a StudentModel,
+    form: EncoderForm,
     obs: ActiveIndices,
     target: ActiveIndices,
     acts: StudentActs<{ crate::maze_nets::HIDDEN }, { maze::N_ACTIONS }>,
@@ -178,9 +183,12 @@ impl Driver<'_> {
         code: &[f32; crate::maze_nets::CODE],
     ) -> Result<Action, hgr_core::Error> {
         s.observe_active(&mut self.obs);
+        let g = self
+            .student
+            .code(&Goal::teacher_code(self.form, *code), self.obs.as_slice())?;
         self.student
             .student
-            .forward(Obs::Sparse(self.obs.as_slice()), code, &mut self.acts)?;
+            .forward(Obs::Sparse(self.obs.as_slice()), &g, &mut self.acts)?;
         let a = heads::greedy(&self.acts.logits)?;
         Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
     }

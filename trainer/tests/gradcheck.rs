@@ -266,3 +266,64 @@ fn gaussian_loss_gradient_matches_finite_differences() {
         }
     }
 }
+
+#[test]
+fn student_model_sample_grad_matches_finite_differences_for_every_goal_form() {
+    use hgr_trainer::maze_nets::{Goal, SparseObs, StudentInput, StudentModel};
+    use hgr_trainer::ppo::PpoModel;
+    let mut rng = Pcg32::new(5, 5);
+    let mut model = StudentModel::new(&mut rng);
+    // Larger weights than the initialisation, so every path carries gradient.
+    for t in model.tensors_mut() {
+        for v in t {
+            *v *= 3.0;
+        }
+    }
+    let obs = SparseObs::new(&[3, 40, 77, 150, 402]).unwrap();
+    let target = SparseObs::new(&[3, 47, 77, 150, 390]).unwrap();
+    let z: [f32; 8] = core::array::from_fn(|i| 0.3 * i as f32 - 1.0);
+    let coefs = LossCoefs {
+        clip: 0.2,
+        vf: 0.0,
+        ent: 0.0,
+    };
+    // Imitation only: L = −log π(a | s, g).
+    let target_w = Target {
+        w_ppo: 0.0,
+        w_bc: 1.0,
+        ..Target::default()
+    };
+    for goal in [
+        Goal::Target(target),
+        Goal::TargetDiff(target),
+        Goal::Code(z),
+        Goal::CodeDiff(z),
+    ] {
+        let input = StudentInput {
+            obs,
+            goal,
+            action: 2,
+        };
+        let mut g = model.zeroed();
+        let mut stats = LossStats::default();
+        model
+            .sample_grad(&input, &target_w, &coefs, 1.0, &mut g, &mut stats)
+            .unwrap();
+        let nonzero_phi = g.phi.tensors().iter().any(|t| t.iter().any(|&v| v != 0.0));
+        assert_eq!(
+            nonzero_phi,
+            !matches!(goal, Goal::Code(_)),
+            "φ gets gradient exactly when it computes g ({goal:?})"
+        );
+        check_all(&model, &*g, |m| {
+            let code = m.code(&goal, obs.as_slice()).unwrap();
+            let mut a = StudentActs::ZERO;
+            m.student
+                .forward(Obs::Sparse(obs.as_slice()), &code, &mut a)
+                .unwrap();
+            let mut lp = [0.0f32; 6];
+            hgr_core::heads::log_softmax(&a.logits, &mut lp).unwrap();
+            -f64::from(lp[2])
+        });
+    }
+}

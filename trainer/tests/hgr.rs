@@ -132,3 +132,52 @@ fn hgr_vector_builds_give_the_baseline_bits() {
     assert!(same_bits(widest.teacher(), baseline.teacher()));
     assert!(same_bits(widest.monitor(), baseline.monitor()));
 }
+
+#[test]
+fn a_difference_encoder_run_deploys_g_as_z_minus_phi_of_the_state() {
+    use hgr_core::maze::{ActiveIndices, State};
+    use hgr_core::policy::{EncoderForm, Obs};
+    use hgr_trainer::maze_nets::{self, Goal};
+    let mut cfg = small(8);
+    cfg.encoder = EncoderForm::Difference;
+    let (t, stages) = run(cfg.clone(), 2);
+    assert!(stages.contains(&Stage::Pretrain) && stages.contains(&Stage::Finetune));
+    let (t1, _) = run(cfg, 1);
+    assert!(same_bits(t.student(), t1.student()));
+    let blob = t.export_blob().unwrap();
+    assert_eq!(
+        hgr_runtime::inspect(&blob).unwrap().encoder(),
+        EncoderForm::Difference
+    );
+    let mut agent = hgr_runtime::Agent::<
+        { maze_nets::OBS_CAP },
+        { maze_nets::HIDDEN },
+        { maze_nets::CODE },
+        { maze::N_ACTIONS },
+    >::boxed();
+    agent.load(&blob).unwrap();
+    let mut ctl = hgr_runtime::Controller::new(&agent).unwrap();
+    let mut state = State::generate(t.config().maze, 3);
+    let mut obs = ActiveIndices::new();
+    let mut action = [0u8];
+    for step in 0..6 {
+        state.observe_active(&mut obs);
+        ctl.act(Obs::Sparse(obs.as_slice()), &mut action).unwrap();
+        // The trainer's own code of the teacher's z in this state.
+        let z: [f32; maze_nets::CODE] = ctl.code().try_into().unwrap();
+        let g = t
+            .student()
+            .code(&Goal::CodeDiff(z), obs.as_slice())
+            .unwrap();
+        assert_eq!(ctl.goal(), &g[..], "step {step}");
+        assert_ne!(g, z, "φ(s) is subtracted");
+        if state
+            .step(maze::Action::ALL[action[0] as usize])
+            .unwrap()
+            .done
+        {
+            break;
+        }
+    }
+    assert!((0.0..=1.0).contains(&t.evaluate(20, 0).unwrap()));
+}
