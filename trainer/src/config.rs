@@ -190,6 +190,8 @@ pub struct HgrFile {
     pub pretrain: bool,
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation).
     pub finetune: bool,
+    /// Fine-tuning trains the student too (the paper: on); off trains only the teacher.
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
@@ -269,6 +271,7 @@ impl From<&HgrConfig> for HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -288,6 +291,7 @@ impl From<&HgrConfig> for HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -313,6 +317,7 @@ impl HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -334,6 +339,7 @@ impl HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,

@@ -67,6 +67,11 @@ pub struct HgrConfig {
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation, the pretrained student
     /// driven by random codes).
     pub finetune: bool,
+    /// Whether fine-tuning also trains the student (and φ) on the external reward, as the
+    /// paper does (on). Off: only the teacher learns and the pretrained student is kept as
+    /// it is; with a rare task reward, the student's fine-tuning updates mostly unlearn its
+    /// pretrained skill (`eval/reach_rate` falls within the first million steps).
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
@@ -112,6 +117,7 @@ impl HgrConfig {
             imitation: 0.03,
             pretrain: true,
             finetune: true,
+            finetune_student: true,
             t_teacher: 5,
             teacher_decisions: 8,
             episodes_per_iteration: 2,
@@ -753,15 +759,17 @@ impl HgrTrainer {
                 &mut self.rng,
                 self.iteration,
             )?;
-            student_stats = ppo::update(
-                &mut self.student,
-                &mut self.student_opt,
-                &s_inputs,
-                &s_targets,
-                &self.cfg.student_ppo,
-                &mut self.rng,
-                self.iteration,
-            )?;
+            if self.cfg.finetune_student {
+                student_stats = ppo::update(
+                    &mut self.student,
+                    &mut self.student_opt,
+                    &s_inputs,
+                    &s_targets,
+                    &self.cfg.student_ppo,
+                    &mut self.rng,
+                    self.iteration,
+                )?;
+            }
         }
         self.global_step += steps;
         let per = |v: f64| {

@@ -181,3 +181,27 @@ fn a_difference_encoder_run_deploys_g_as_z_minus_phi_of_the_state() {
     }
     assert!((0.0..=1.0).contains(&t.evaluate(20, 0).unwrap()));
 }
+
+#[test]
+fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
+    let mut cfg = small(9);
+    cfg.finetune_student = false;
+    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    while t.stage() == Stage::Pretrain {
+        t.iterate().unwrap();
+    }
+    let pretrained = t.student().clone();
+    let teacher_before = t.teacher().clone();
+    while !t.finished() {
+        assert_eq!(t.iterate().unwrap().stage, Stage::Finetune);
+    }
+    assert!(same_bits(t.student(), &pretrained), "the student is frozen");
+    assert!(
+        !same_bits(t.teacher(), &teacher_before),
+        "the teacher learns"
+    );
+    // With the paper's setting the student does change in fine-tuning.
+    cfg.finetune_student = true;
+    let (paper, _) = run(cfg, 2);
+    assert!(!same_bits(paper.student(), &pretrained));
+}
