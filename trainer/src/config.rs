@@ -14,6 +14,7 @@
 //! [`RunConfig::flat`]); [`RunConfig::validate`] checks both, whichever the run uses, so a
 //! bad value is refused wherever it is written.
 use hgr_core::maze;
+use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
 
 use crate::flat::FlatConfig;
@@ -197,6 +198,8 @@ pub struct HgrFile {
     pub pretrain: bool,
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation).
     pub finetune: bool,
+    /// Fine-tuning trains the student too (the paper: on); off trains only the teacher.
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
@@ -215,6 +218,37 @@ pub struct HgrFile {
     pub student_ppo: PpoFile,
     /// PPO of the teacher.
     pub teacher_ppo: PpoFile,
+    /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
+    /// g = φ(s*)) or `difference` (g = φ(s*) − φ(s), the paper's AntGather choice).
+    pub encoder: EncoderFile,
+}
+
+/// The target-encoder form as a config value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderFile {
+    /// g = φ(s*) (eq. 8).
+    TargetOnly,
+    /// g = φ(s*) − φ(s) (eq. 7).
+    Difference,
+}
+
+impl From<EncoderForm> for EncoderFile {
+    fn from(f: EncoderForm) -> Self {
+        match f {
+            EncoderForm::TargetOnly => EncoderFile::TargetOnly,
+            EncoderForm::Difference => EncoderFile::Difference,
+        }
+    }
+}
+
+impl From<EncoderFile> for EncoderForm {
+    fn from(f: EncoderFile) -> Self {
+        match f {
+            EncoderFile::TargetOnly => EncoderForm::TargetOnly,
+            EncoderFile::Difference => EncoderForm::Difference,
+        }
+    }
 }
 
 /// A valid maze for the defaults of configs that do not depend on it.
@@ -245,6 +279,7 @@ impl From<&HgrConfig> for HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -254,6 +289,7 @@ impl From<&HgrConfig> for HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            encoder,
         } = *c;
         HgrFile {
             num_envs,
@@ -263,6 +299,7 @@ impl From<&HgrConfig> for HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -272,6 +309,7 @@ impl From<&HgrConfig> for HgrFile {
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
         }
     }
 }
@@ -287,6 +325,7 @@ impl HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -296,6 +335,7 @@ impl HgrFile {
             ref monitor_ppo,
             ref student_ppo,
             ref teacher_ppo,
+            encoder,
         } = *self;
         let defaults = HgrConfig::new(maze, seed, total_steps);
         HgrConfig {
@@ -307,6 +347,7 @@ impl HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -316,6 +357,7 @@ impl HgrFile {
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
             ..defaults
         }
     }

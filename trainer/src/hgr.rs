@@ -83,6 +83,11 @@ pub struct HgrConfig {
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation, the pretrained student
     /// driven by random codes).
     pub finetune: bool,
+    /// Whether fine-tuning also trains the student (and φ) on the external reward, as the
+    /// paper does (on). Off: only the teacher learns and the pretrained student is kept as
+    /// it is; with a rare task reward, the student's fine-tuning updates mostly unlearn its
+    /// pretrained skill (`eval/reach_rate` falls within the first million steps).
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
@@ -103,6 +108,10 @@ pub struct HgrConfig {
     /// First evaluation seed; evaluation runs on seeds `eval_seed_offset ..
     /// eval_seed_offset + eval_episodes`, all below [`TRAINING_SEED_BIT`].
     pub eval_seed_offset: u64,
+    /// The student's target encoder (paper, MazeBase: target-only, g = φ(s*)). With
+    /// [`EncoderForm::Difference`] the student gets g = φ(s*) − φ(s) in pretraining and
+    /// g = z − φ(s) from the teacher's z, recomputed every step, as the runtime deploys it.
+    pub encoder: EncoderForm,
 }
 
 impl HgrConfig {
@@ -124,6 +133,7 @@ impl HgrConfig {
             imitation: 0.03,
             pretrain: true,
             finetune: true,
+            finetune_student: true,
             t_teacher: 5,
             teacher_decisions: 8,
             episodes_per_iteration: 2,
@@ -136,6 +146,7 @@ impl HgrConfig {
             eval_every: 10,
             eval_episodes: 200,
             eval_seed_offset: 0,
+            encoder: EncoderForm::TargetOnly,
         }
     }
 
@@ -455,7 +466,7 @@ impl HgrTrainer {
                 height: m.height() as u8,
                 task: Some(m.task().number()),
             },
-            EncoderForm::TargetOnly,
+            self.cfg.encoder,
             maze_nets::HIDDEN,
             CODE,
             self.cfg.t_teacher as u32,
@@ -506,6 +517,7 @@ impl HgrTrainer {
             .maze
             .with_step_limit(self.cfg.episode_steps() as u16)?;
         let settings = crate::oracle::OracleSettings {
+            form: self.cfg.encoder,
             horizon: self.cfg.game.t_monitor,
             t_student: self.cfg.game.t_student,
             t_teacher: self.cfg.t_teacher,
@@ -560,6 +572,7 @@ impl HgrTrainer {
 
     fn pretrain_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let games = self.cfg.games_per_iteration;
+        let form = self.cfg.encoder;
         let monitor = &*self.monitor;
         let student = &self.student;
         let records: Vec<Result<Vec<GameRecord>, TrainError>> = self
@@ -573,6 +586,7 @@ impl HgrTrainer {
                         let mut players = NetPlayers {
                             monitor,
                             student,
+                            form,
                             rng: &mut slot.rng,
                         };
                         crate::simd::widest(
@@ -641,14 +655,14 @@ impl HgrTrainer {
                 );
                 s_inputs.extend(rec.student.iter().map(|s| StudentInput {
                     obs: s.obs,
-                    goal: Goal::Target(s.target),
+                    goal: Goal::target(form, s.target),
                     action: s.decision.action,
                 }));
                 if self.cfg.imitation > 0.0 {
                     for im in &rec.imitation {
                         s_inputs.push(StudentInput {
                             obs: im.obs,
-                            goal: Goal::Target(im.target),
+                            goal: Goal::target(form, im.target),
                             action: im.action,
                         });
                         s_targets.push(Target {
@@ -705,7 +719,7 @@ impl HgrTrainer {
     fn finetune_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let cfg = &self.cfg;
         let episodes = cfg.episodes_per_iteration;
-        let (t_teacher, train) = (cfg.t_teacher, cfg.finetune);
+        let (t_teacher, train, form) = (cfg.t_teacher, cfg.finetune, cfg.encoder);
         let student = &self.student;
         let teacher = &*self.teacher;
         let code_map = self.code_map.as_ref();
@@ -723,8 +737,8 @@ impl HgrTrainer {
                                 for _ in 0..episodes {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
-                                        student, teacher, state, t_teacher, train, code_map, slot,
-                                        &mut batch,
+                                        student, teacher, form, state, t_teacher, train, code_map,
+                                        slot, &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -771,15 +785,17 @@ impl HgrTrainer {
                 &mut self.rng,
                 self.iteration,
             )?;
-            student_stats = ppo::update(
-                &mut self.student,
-                &mut self.student_opt,
-                &s_inputs,
-                &s_targets,
-                &self.cfg.student_ppo,
-                &mut self.rng,
-                self.iteration,
-            )?;
+            if self.cfg.finetune_student {
+                student_stats = ppo::update(
+                    &mut self.student,
+                    &mut self.student_opt,
+                    &s_inputs,
+                    &s_targets,
+                    &self.cfg.student_ppo,
+                    &mut self.rng,
+                    self.iteration,
+                )?;
+            }
         }
         self.global_step += steps;
         let per = |v: f64| {
@@ -857,6 +873,7 @@ fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
 struct NetPlayers<'a> {
     monitor: &'a MazeMonitor,
     student: &'a StudentModel,
+    form: EncoderForm,
     rng: &'a mut Pcg32,
 }
 
@@ -875,7 +892,7 @@ impl Players for NetPlayers<'_> {
         let g = self
             .student
             .phi
-            .embed(Obs::Sparse(target))
+            .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
             .map_err(|e| e.to_string())?;
         let mut acts = StudentActs::ZERO;
         self.student
@@ -933,6 +950,7 @@ struct EpisodeBatch {
 fn run_episode(
     student: &StudentModel,
     teacher: &MazeTeacher,
+    form: EncoderForm,
     mut state: State,
     t_teacher: usize,
     train_teacher: bool,
@@ -967,9 +985,11 @@ fn run_episode(
             }
             state.observe_active(&mut slot.obs);
             let s_obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
+            let goal = Goal::teacher_code(form, code);
+            let g = student.code(&goal, s_obs.as_slice())?;
             student
                 .student
-                .forward(Obs::Sparse(s_obs.as_slice()), &code, &mut s_acts)?;
+                .forward(Obs::Sparse(s_obs.as_slice()), &g, &mut s_acts)?;
             let a = heads::sample(&s_acts.logits, &mut slot.rng)?;
             let action = a as u8;
             let logp =
@@ -980,7 +1000,7 @@ fn run_episode(
             batch.student.push(FtStudentStep {
                 input: StudentInput {
                     obs: s_obs,
-                    goal: Goal::Code(code),
+                    goal,
                     action,
                 },
                 logp,

@@ -5,9 +5,10 @@
 //! # What is built
 //! - **Pretraining**: HSP's asymmetric self-play (HGR's game with relay and penalty off, the
 //!   `[hgr]` section's switches as set), so the only difference from HSP is the constraint.
-//! - **Adjacent region**: in code space, where the teacher acts. On MazeBase the student is
-//!   conditioned on `g = φ(s*)` (target-only encoder), so a subgoal is reachable in k steps
-//!   when its code lies near `φ(s_t)`. The region is the ball `‖g − φ(s_t)‖ ≤ r` intersected
+//! - **Adjacent region**: in code space, where the teacher acts. The teacher's code stands
+//!   for a target's `φ(s*)` (the student sees it as is with the target-only encoder, or as
+//!   `z − φ(s)` with the difference form), so a subgoal is reachable in k steps when its
+//!   code lies near `φ(s_t)`. The region is the ball `‖g − φ(s_t)‖ ≤ r` intersected
 //!   with the box of valid codes `[−5, 5]^K` (the teacher's mapping `clip(0.3·a, −1, 1)·5`
 //!   cannot leave it). Both are convex, so the region is.
 //! - **Radius**: estimated once, when fine-tuning starts, from pretraining data: the pretrained
@@ -59,7 +60,7 @@ use hgr_core::rng::Pcg32;
 use serde::{Deserialize, Serialize};
 
 use crate::hgr::{CodeMap, HgrConfig, HgrTrainer, Stage, TRAINING_SEED_BIT};
-use crate::maze_nets::{CODE, MazeMonitor, MazePhi};
+use crate::maze_nets::{self, CODE, MazeMonitor, MazePhi};
 use crate::metrics::Row;
 use crate::ppo::TrainError;
 
@@ -381,8 +382,14 @@ impl HracTrainer {
                         code = core::array::from_fn(|j| x[j] as f32);
                     }
                 }
+                // The student's goal from the code in the run's encoder form (the code is a
+                // target code either way, so the region is the same).
+                let g = student.code(
+                    &maze_nets::Goal::teacher_code(cfg.encoder, code),
+                    obs.as_slice(),
+                )?;
                 let mut acts = hgr_core::policy::StudentActs::ZERO;
-                student.student.forward(o, &code, &mut acts)?;
+                student.student.forward(o, &g, &mut acts)?;
                 let a = heads::greedy(&acts.logits)?;
                 let tr = state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
                 done |= tr.completed;
