@@ -14,6 +14,7 @@
 //! [`RunConfig::flat`]); [`RunConfig::validate`] checks both, whichever the run uses, so a
 //! bad value is refused wherever it is written.
 use hgr_core::maze;
+use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
 
 use crate::ant::hgr::{AntHgrConfig, AntHgrSettings};
@@ -30,6 +31,12 @@ pub enum Algo {
     Hgr,
     /// Flat PPO on the task (the no-hierarchy reference).
     Flat,
+    /// HRAC: HGR's machinery with the teacher's codes projected onto the k-step adjacent
+    /// region ([`crate::hrac`]; settings in `[hgr]` and `[hrac]`).
+    Hrac,
+    /// SNN4HRL: skills with a mutual-information bonus, then a manager
+    /// ([`crate::snn4hrl`]; settings in `[snn4hrl]`).
+    Snn4hrl,
 }
 
 impl Algo {
@@ -38,6 +45,8 @@ impl Algo {
         match self {
             Algo::Hgr => "hgr",
             Algo::Flat => "flat",
+            Algo::Hrac => "hrac",
+            Algo::Snn4hrl => "snn4hrl",
         }
     }
 }
@@ -193,6 +202,8 @@ pub struct HgrFile {
     pub pretrain: bool,
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation).
     pub finetune: bool,
+    /// Fine-tuning trains the student too (the paper: on); off trains only the teacher.
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
@@ -211,6 +222,37 @@ pub struct HgrFile {
     pub student_ppo: PpoFile,
     /// PPO of the teacher.
     pub teacher_ppo: PpoFile,
+    /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
+    /// g = φ(s*)) or `difference` (g = φ(s*) − φ(s), the paper's AntGather choice).
+    pub encoder: EncoderFile,
+}
+
+/// The target-encoder form as a config value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderFile {
+    /// g = φ(s*) (eq. 8).
+    TargetOnly,
+    /// g = φ(s*) − φ(s) (eq. 7).
+    Difference,
+}
+
+impl From<EncoderForm> for EncoderFile {
+    fn from(f: EncoderForm) -> Self {
+        match f {
+            EncoderForm::TargetOnly => EncoderFile::TargetOnly,
+            EncoderForm::Difference => EncoderFile::Difference,
+        }
+    }
+}
+
+impl From<EncoderFile> for EncoderForm {
+    fn from(f: EncoderFile) -> Self {
+        match f {
+            EncoderFile::TargetOnly => EncoderForm::TargetOnly,
+            EncoderFile::Difference => EncoderForm::Difference,
+        }
+    }
 }
 
 /// A valid maze for the defaults of configs that do not depend on it.
@@ -241,6 +283,7 @@ impl From<&HgrConfig> for HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -250,6 +293,7 @@ impl From<&HgrConfig> for HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            encoder,
         } = *c;
         HgrFile {
             num_envs,
@@ -259,6 +303,7 @@ impl From<&HgrConfig> for HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -268,6 +313,7 @@ impl From<&HgrConfig> for HgrFile {
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
         }
     }
 }
@@ -283,6 +329,7 @@ impl HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -292,6 +339,7 @@ impl HgrFile {
             ref monitor_ppo,
             ref student_ppo,
             ref teacher_ppo,
+            encoder,
         } = *self;
         let defaults = HgrConfig::new(maze, seed, total_steps);
         HgrConfig {
@@ -303,6 +351,7 @@ impl HgrFile {
             imitation,
             pretrain,
             finetune,
+            finetune_student,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -312,6 +361,7 @@ impl HgrFile {
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
             ..defaults
         }
     }
@@ -337,6 +387,10 @@ pub struct RunConfig {
     pub hgr: HgrFile,
     /// Flat PPO settings (used when `algo = "flat"`).
     pub flat: FlatFile,
+    /// HRAC's region (used when `algo = "hrac"`, with `[hgr]`).
+    pub hrac: crate::hrac::HracSettings,
+    /// SNN4HRL settings (used when `algo = "snn4hrl"`).
+    pub snn4hrl: crate::snn4hrl::SnnSettings,
     /// HGR on AntGather (used when `env.name = "ant"`).
     pub ant: AntHgrSettings,
 }
@@ -352,6 +406,8 @@ impl Default for RunConfig {
             env: EnvFile::default(),
             hgr: HgrFile::default(),
             flat: FlatFile::default(),
+            hrac: Default::default(),
+            snn4hrl: Default::default(),
             ant: AntHgrSettings::default(),
         }
     }
@@ -423,6 +479,28 @@ impl RunConfig {
         Ok(cfg)
     }
 
+    /// The HRAC trainer's config, validated (HGR's from `[hgr]`, the region from `[hrac]`).
+    pub fn hrac_config(&self) -> Result<crate::hrac::HracConfig, String> {
+        let hgr = self.hgr_config()?;
+        self.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
+        Ok(crate::hrac::HracConfig {
+            hgr,
+            hrac: self.hrac.clone(),
+        })
+    }
+
+    /// The SNN4HRL trainer's config, validated (keys under `snn4hrl.`).
+    pub fn snn_config(&self) -> Result<crate::snn4hrl::SnnConfig, String> {
+        let cfg = crate::snn4hrl::SnnConfig {
+            maze: self.maze()?,
+            seed: self.seed,
+            total_steps: self.total_steps,
+            snn: self.snn4hrl.clone(),
+        };
+        cfg.validate().map_err(|e| format!("snn4hrl.{e}"))?;
+        Ok(cfg)
+    }
+
     /// Checks every value, naming the first bad one by its key. Both algorithms' sections
     /// are checked whichever the run uses, so no bad value sits unnoticed in `config.json`;
     /// the other algorithm's episode-length rules apply only to the algorithm in use.
@@ -452,6 +530,12 @@ impl RunConfig {
             self.ant_config()?;
         }
         match self.algo {
+            Algo::Hrac => {
+                self.hrac_config()?;
+            }
+            Algo::Snn4hrl => {
+                self.snn_config()?;
+            }
             Algo::Hgr => {
                 self.hgr_config()?;
                 self.flat_config()?;
@@ -477,14 +561,22 @@ impl RunConfig {
     }
 
     /// The run directory's default name, from the config and seed:
-    /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`, or `{algo}-ant-seed{S}` on AntGather.
+    /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`, where an HGR run with switches off is named
+    /// by its variant ([`crate::variants::Variant::of`]: `hsp`, `hgr-relay-only`, ...), or
+    /// `{variant}-ant-seed{S}` on AntGather (the variant of the `[ant]` section's switches).
     pub fn run_name(&self) -> String {
         if self.env.name == EnvName::Ant {
-            return format!("{}-ant-seed{}", self.algo.name(), self.seed);
+            let mut probe = self.clone();
+            probe.hgr.game.relay = self.ant.game.relay;
+            probe.hgr.game.auxiliary_penalty = self.ant.game.auxiliary_penalty;
+            probe.hgr.pretrain = self.ant.pretrain;
+            probe.hgr.finetune = self.ant.finetune;
+            let name = crate::variants::Variant::of(&probe).map_or(self.algo.name(), |v| v.name());
+            return format!("{name}-ant-seed{}", self.seed);
         }
         format!(
             "{}-maze-task{}-{}x{}-seed{}",
-            self.algo.name(),
+            crate::variants::Variant::of(self).map_or(self.algo.name(), |v| v.name()),
             self.env.task,
             self.env.width,
             self.env.height,

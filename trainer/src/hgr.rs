@@ -42,6 +42,22 @@ pub use hgr_core::maze::TRAINING_SEED_BIT;
 /// Environments per parallel task (fixed, so sums do not depend on the thread count).
 const ENV_GROUP: usize = 4;
 
+/// The function inside a [`CodeMap`].
+pub type CodeFn = dyn Fn(&[f32; CODE], &[f32; CODE]) -> [f32; CODE] + Send + Sync;
+
+/// A map applied to every code the teacher proposes in fine-tuning, before the student acts
+/// on it: `map(proposed, φ(s_t))`. HRAC ([`crate::hrac`]) projects the proposal onto the
+/// k-step adjacent region of the current state with it. The teacher still learns from its
+/// raw action: the map is part of its environment.
+#[derive(Clone)]
+pub struct CodeMap(pub std::sync::Arc<CodeFn>);
+
+impl std::fmt::Debug for CodeMap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("CodeMap(..)")
+    }
+}
+
 /// Every setting of an HGR run on MazeBase. Defaults are the paper's where it gives them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HgrConfig {
@@ -67,6 +83,11 @@ pub struct HgrConfig {
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation, the pretrained student
     /// driven by random codes).
     pub finetune: bool,
+    /// Whether fine-tuning also trains the student (and φ) on the external reward, as the
+    /// paper does (on). Off: only the teacher learns and the pretrained student is kept as
+    /// it is; with a rare task reward, the student's fine-tuning updates mostly unlearn its
+    /// pretrained skill (`eval/reach_rate` falls within the first million steps).
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
@@ -87,6 +108,10 @@ pub struct HgrConfig {
     /// First evaluation seed; evaluation runs on seeds `eval_seed_offset ..
     /// eval_seed_offset + eval_episodes`, all below [`TRAINING_SEED_BIT`].
     pub eval_seed_offset: u64,
+    /// The student's target encoder (paper, MazeBase: target-only, g = φ(s*)). With
+    /// [`EncoderForm::Difference`] the student gets g = φ(s*) − φ(s) in pretraining and
+    /// g = z − φ(s) from the teacher's z, recomputed every step, as the runtime deploys it.
+    pub encoder: EncoderForm,
 }
 
 impl HgrConfig {
@@ -108,6 +133,7 @@ impl HgrConfig {
             imitation: 0.03,
             pretrain: true,
             finetune: true,
+            finetune_student: true,
             t_teacher: 5,
             teacher_decisions: 8,
             episodes_per_iteration: 2,
@@ -120,6 +146,7 @@ impl HgrConfig {
             eval_every: 10,
             eval_episodes: 200,
             eval_seed_offset: 0,
+            encoder: EncoderForm::TargetOnly,
         }
     }
 
@@ -314,6 +341,8 @@ pub struct HgrTrainer {
     global_step: u64,
     /// The latest evaluation (none before the first iteration).
     last_eval: Option<EvalFigures>,
+    /// The teacher's code map in fine-tuning (none: the code is used as proposed).
+    code_map: Option<CodeMap>,
 }
 
 /// The figures of one evaluation, reported again until the next.
@@ -378,6 +407,7 @@ impl HgrTrainer {
             iteration: 0,
             global_step: 0,
             last_eval: None,
+            code_map: None,
             cfg,
         })
     }
@@ -406,6 +436,12 @@ impl HgrTrainer {
         }
     }
 
+    /// Sets the map every teacher code goes through in fine-tuning ([`CodeMap`]). It is
+    /// not part of the checkpoint: whoever sets it sets it again after a restore.
+    pub fn set_code_map(&mut self, map: Option<CodeMap>) {
+        self.code_map = map;
+    }
+
     /// The student with φ.
     pub fn student(&self) -> &StudentModel {
         &self.student
@@ -430,7 +466,7 @@ impl HgrTrainer {
                 height: m.height() as u8,
                 task: Some(m.task().number()),
             },
-            EncoderForm::TargetOnly,
+            self.cfg.encoder,
             maze_nets::HIDDEN,
             CODE,
             self.cfg.t_teacher as u32,
@@ -481,6 +517,7 @@ impl HgrTrainer {
             .maze
             .with_step_limit(self.cfg.episode_steps() as u16)?;
         let settings = crate::oracle::OracleSettings {
+            form: self.cfg.encoder,
             horizon: self.cfg.game.t_monitor,
             t_student: self.cfg.game.t_student,
             t_teacher: self.cfg.t_teacher,
@@ -535,6 +572,7 @@ impl HgrTrainer {
 
     fn pretrain_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let games = self.cfg.games_per_iteration;
+        let form = self.cfg.encoder;
         let monitor = &*self.monitor;
         let student = &self.student;
         let records: Vec<Result<Vec<GameRecord>, TrainError>> = self
@@ -548,6 +586,7 @@ impl HgrTrainer {
                         let mut players = NetPlayers {
                             monitor,
                             student,
+                            form,
                             rng: &mut slot.rng,
                         };
                         crate::simd::widest(
@@ -616,14 +655,14 @@ impl HgrTrainer {
                 );
                 s_inputs.extend(rec.student.iter().map(|s| StudentInput {
                     obs: s.obs,
-                    goal: Goal::Target(s.target),
+                    goal: Goal::target(form, s.target),
                     action: s.decision.action,
                 }));
                 if self.cfg.imitation > 0.0 {
                     for im in &rec.imitation {
                         s_inputs.push(StudentInput {
                             obs: im.obs,
-                            goal: Goal::Target(im.target),
+                            goal: Goal::target(form, im.target),
                             action: im.action,
                         });
                         s_targets.push(Target {
@@ -680,9 +719,10 @@ impl HgrTrainer {
     fn finetune_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let cfg = &self.cfg;
         let episodes = cfg.episodes_per_iteration;
-        let (t_teacher, train) = (cfg.t_teacher, cfg.finetune);
+        let (t_teacher, train, form) = (cfg.t_teacher, cfg.finetune, cfg.encoder);
         let student = &self.student;
         let teacher = &*self.teacher;
+        let code_map = self.code_map.as_ref();
         let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
             .slots
             .par_chunks_mut(ENV_GROUP)
@@ -697,7 +737,8 @@ impl HgrTrainer {
                                 for _ in 0..episodes {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
-                                        student, teacher, state, t_teacher, train, slot, &mut batch,
+                                        student, teacher, form, state, t_teacher, train, code_map,
+                                        slot, &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -744,15 +785,17 @@ impl HgrTrainer {
                 &mut self.rng,
                 self.iteration,
             )?;
-            student_stats = ppo::update(
-                &mut self.student,
-                &mut self.student_opt,
-                &s_inputs,
-                &s_targets,
-                &self.cfg.student_ppo,
-                &mut self.rng,
-                self.iteration,
-            )?;
+            if self.cfg.finetune_student {
+                student_stats = ppo::update(
+                    &mut self.student,
+                    &mut self.student_opt,
+                    &s_inputs,
+                    &s_targets,
+                    &self.cfg.student_ppo,
+                    &mut self.rng,
+                    self.iteration,
+                )?;
+            }
         }
         self.global_step += steps;
         let per = |v: f64| {
@@ -830,6 +873,7 @@ fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
 struct NetPlayers<'a> {
     monitor: &'a MazeMonitor,
     student: &'a StudentModel,
+    form: EncoderForm,
     rng: &'a mut Pcg32,
 }
 
@@ -848,7 +892,7 @@ impl Players for NetPlayers<'_> {
         let g = self
             .student
             .phi
-            .embed(Obs::Sparse(target))
+            .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
             .map_err(|e| e.to_string())?;
         let mut acts = StudentActs::ZERO;
         self.student
@@ -906,9 +950,11 @@ struct EpisodeBatch {
 fn run_episode(
     student: &StudentModel,
     teacher: &MazeTeacher,
+    form: EncoderForm,
     mut state: State,
     t_teacher: usize,
     train_teacher: bool,
+    code_map: Option<&CodeMap>,
     slot: &mut Slot,
     batch: &mut EpisodeBatch,
 ) -> Result<(), TrainError> {
@@ -922,7 +968,12 @@ fn run_episode(
         let (raw, code) = if train_teacher {
             teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            (raw, code_from_action(&raw))
+            let mut code = code_from_action(&raw);
+            if let Some(map) = code_map {
+                let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
+                code = (map.0)(&code, &current);
+            }
+            (raw, code)
         } else {
             let code: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (code, code)
@@ -934,9 +985,11 @@ fn run_episode(
             }
             state.observe_active(&mut slot.obs);
             let s_obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
+            let goal = Goal::teacher_code(form, code);
+            let g = student.code(&goal, s_obs.as_slice())?;
             student
                 .student
-                .forward(Obs::Sparse(s_obs.as_slice()), &code, &mut s_acts)?;
+                .forward(Obs::Sparse(s_obs.as_slice()), &g, &mut s_acts)?;
             let a = heads::sample(&s_acts.logits, &mut slot.rng)?;
             let action = a as u8;
             let logp =
@@ -947,7 +1000,7 @@ fn run_episode(
             batch.student.push(FtStudentStep {
                 input: StudentInput {
                     obs: s_obs,
-                    goal: Goal::Code(code),
+                    goal,
                     action,
                 },
                 logp,

@@ -73,6 +73,8 @@ fn bad_options_are_rejected_by_name() {
             ],
             "--pretrain-steps 11",
         ),
+        (&["experiment", "ant-compare"], "AntGather"),
+        (&["experiment", "table13"], "unknown experiment"),
         (&["train", "--algo", "sac"], "--algo sac"),
         (&["train", "--seed", "abc"], "--seed"),
         (&["train", "--size", "-3"], "--size"),
