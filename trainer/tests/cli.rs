@@ -560,3 +560,25 @@ fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     );
     assert_eq!(spec.t_teacher(), 50);
 }
+
+#[test]
+fn ant_variants_set_the_ant_sections_switches() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(
+        tmp.path().join("c.toml"),
+        "[ant]\nnum_envs = 1\neval_episodes = 1\n",
+    )
+    .unwrap();
+    let args = [
+        "train", "--env", "ant", "--algo", "hsp", "--steps", "10", "--config", "c.toml",
+    ];
+    let out = trainer(tmp.path(), &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The default folder is named by the variant.
+    let dir = tmp.path().join("runs").join("hsp-ant-seed1");
+    let cfg =
+        RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
+    assert!(!cfg.ant.game.relay && !cfg.ant.game.auxiliary_penalty);
+    assert!(cfg.ant.pretrain && cfg.ant.finetune);
+    assert!(dir.join(RunDir::BLOB).exists());
+}
