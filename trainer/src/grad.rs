@@ -360,3 +360,661 @@ pub fn teacher_backward<const OBS: usize, const H: usize, const K: usize>(
     kernels::relu_backward(&acts.h1, &mut dh1);
     first_layer_backward(&mut grad.l1, obs, &dh1);
 }
+
+/// Register-tiled products over a block of samples (sample-major rows), for the batched
+/// passes of a chunk.
+///
+/// Every output element is one chain of additions in a fixed order whatever the tile shape
+/// (so the AVX-512, AVX2 and baseline builds, which tile differently, give the same bits):
+/// [`batch::matmul`] adds `w · x` in increasing input order from `+0.0`, which is the core's
+/// order for a hidden layer, so its outputs are bit-identical to `kernels::dense` per sample;
+/// [`batch::matmul_tn_acc`] adds one sample after the other onto the gradient.
+pub mod batch {
+    /// Register tile of the products: `R` rows (a multiple of the vector width) by `C`
+    /// samples or columns, `R·C/lanes` accumulators (16 of 32 zmm registers for AVX-512, 8
+    /// of 16 ymm for AVX2).
+    macro_rules! by_lanes {
+        ($f:ident::<_, _>($($arg:expr),* $(,)?)) => {
+            match crate::simd::lanes() {
+                16 => $f::<64, 4>($($arg),*),
+                8 => $f::<16, 4>($($arg),*),
+                _ => $f::<8, 4>($($arg),*),
+            }
+        };
+    }
+
+    /// `out[s·rows + r] = Σ_t w[t·rows + r] · x[s·k + t]` for every sample `s` of `x` (`k`
+    /// values each): `W x` for a column-major `W` of `rows` rows and `k` columns, each output
+    /// accumulated in increasing `t` from `+0.0`.
+    #[inline(always)]
+    pub fn matmul(w: &[f32], rows: usize, x: &[f32], k: usize, out: &mut [f32]) {
+        by_lanes!(matmul_tiled::<_, _>(w, rows, x, k, out))
+    }
+
+    #[inline(always)]
+    fn matmul_tiled<const R: usize, const C: usize>(
+        w: &[f32],
+        rows: usize,
+        x: &[f32],
+        k: usize,
+        out: &mut [f32],
+    ) {
+        if rows == 0 || k == 0 {
+            out.fill(0.0);
+            return;
+        }
+        let n = (out.len() / rows).min(x.len() / k);
+        let w = &w[..rows * k];
+        let mut s0 = 0;
+        while s0 + C <= n {
+            matmul_samples::<R, C>(w, rows, x, k, out, s0);
+            s0 += C;
+        }
+        while s0 < n {
+            matmul_samples::<R, 1>(w, rows, x, k, out, s0);
+            s0 += 1;
+        }
+    }
+
+    /// Rows in tiles of `R`, then of 8, then one by one, for the `C` samples from `s0`.
+    #[inline(always)]
+    fn matmul_samples<const R: usize, const C: usize>(
+        w: &[f32],
+        rows: usize,
+        x: &[f32],
+        k: usize,
+        out: &mut [f32],
+        s0: usize,
+    ) {
+        let xs: [&[f32]; C] = core::array::from_fn(|c| &x[(s0 + c) * k..(s0 + c + 1) * k]);
+        let mut r0 = 0;
+        while r0 + R <= rows {
+            matmul_tile::<R, C>(w, rows, &xs, out, s0, r0);
+            r0 += R;
+        }
+        while r0 + 8 <= rows {
+            matmul_tile::<8, C>(w, rows, &xs, out, s0, r0);
+            r0 += 8;
+        }
+        while r0 < rows {
+            matmul_tile::<1, C>(w, rows, &xs, out, s0, r0);
+            r0 += 1;
+        }
+    }
+
+    #[inline(always)]
+    fn matmul_tile<const R: usize, const C: usize>(
+        w: &[f32],
+        rows: usize,
+        xs: &[&[f32]; C],
+        out: &mut [f32],
+        s0: usize,
+        r0: usize,
+    ) {
+        let mut acc = [[0.0f32; R]; C];
+        for (t, column) in w.chunks_exact(rows).enumerate() {
+            let Some(wc) = column[r0..].first_chunk::<R>() else {
+                unreachable!("r0 + R <= rows")
+            };
+            for c in 0..C {
+                let b = xs[c][t];
+                for r in 0..R {
+                    acc[c][r] += wc[r] * b;
+                }
+            }
+        }
+        for (c, a) in acc.iter().enumerate() {
+            out[(s0 + c) * rows + r0..][..R].copy_from_slice(a);
+        }
+    }
+
+    /// `g[j·rows + r] += Σ_s d[s·rows + r] · x[s·k + j]` over the `n` samples in order: the
+    /// gradient `Σ_s d_s x_sᵀ` of a layer (column-major, `k` columns of `rows`), each element
+    /// adding one sample after the other.
+    #[inline(always)]
+    pub fn matmul_tn_acc(d: &[f32], rows: usize, x: &[f32], k: usize, n: usize, g: &mut [f32]) {
+        by_lanes!(matmul_tn_tiled::<_, _>(d, rows, x, k, n, g))
+    }
+
+    #[inline(always)]
+    fn matmul_tn_tiled<const R: usize, const C: usize>(
+        d: &[f32],
+        rows: usize,
+        x: &[f32],
+        k: usize,
+        n: usize,
+        g: &mut [f32],
+    ) {
+        if rows == 0 || k == 0 || n == 0 {
+            return;
+        }
+        let d = &d[..n * rows];
+        let x = &x[..n * k];
+        let g = &mut g[..rows * k];
+        let mut j0 = 0;
+        while j0 + C <= k {
+            matmul_tn_columns::<R, C>(d, rows, x, k, g, j0);
+            j0 += C;
+        }
+        while j0 < k {
+            matmul_tn_columns::<R, 1>(d, rows, x, k, g, j0);
+            j0 += 1;
+        }
+    }
+
+    /// Rows in tiles of `R`, then of 8, then one by one, for the `C` columns from `j0`.
+    #[inline(always)]
+    fn matmul_tn_columns<const R: usize, const C: usize>(
+        d: &[f32],
+        rows: usize,
+        x: &[f32],
+        k: usize,
+        g: &mut [f32],
+        j0: usize,
+    ) {
+        let mut r0 = 0;
+        while r0 + R <= rows {
+            matmul_tn_tile::<R, C>(d, rows, x, k, g, j0, r0);
+            r0 += R;
+        }
+        while r0 + 8 <= rows {
+            matmul_tn_tile::<8, C>(d, rows, x, k, g, j0, r0);
+            r0 += 8;
+        }
+        while r0 < rows {
+            matmul_tn_tile::<1, C>(d, rows, x, k, g, j0, r0);
+            r0 += 1;
+        }
+    }
+
+    #[inline(always)]
+    fn matmul_tn_tile<const R: usize, const C: usize>(
+        d: &[f32],
+        rows: usize,
+        x: &[f32],
+        k: usize,
+        g: &mut [f32],
+        j0: usize,
+        r0: usize,
+    ) {
+        let mut acc = [[0.0f32; R]; C];
+        for (c, a) in acc.iter_mut().enumerate() {
+            a.copy_from_slice(&g[(j0 + c) * rows + r0..][..R]);
+        }
+        for (ds, xs) in d.chunks_exact(rows).zip(x.chunks_exact(k)) {
+            let Some(dv) = ds[r0..].first_chunk::<R>() else {
+                unreachable!("r0 + R <= rows")
+            };
+            let Some(xv) = xs[j0..].first_chunk::<C>() else {
+                unreachable!("j0 + C <= k")
+            };
+            for c in 0..C {
+                for r in 0..R {
+                    acc[c][r] += dv[r] * xv[c];
+                }
+            }
+        }
+        for (c, a) in acc.iter().enumerate() {
+            g[(j0 + c) * rows + r0..][..R].copy_from_slice(a);
+        }
+    }
+
+    /// `t[r·cols + c] = m[c·rows + r]`: the transpose of a column-major `rows × cols` matrix
+    /// (so `t` is its column-major transpose).
+    #[inline(always)]
+    pub fn transpose(m: &[f32], rows: usize, cols: usize, t: &mut [f32]) {
+        if rows == 0 {
+            return;
+        }
+        for (c, column) in m.chunks_exact(rows).take(cols).enumerate() {
+            for (r, &v) in column.iter().enumerate() {
+                t[r * cols + c] = v;
+            }
+        }
+    }
+}
+
+/// Samples per block of the batched passes: the activations of one block (four
+/// `BLOCK × H` arrays, 64 KiB for H = 64) stay in the near caches.
+pub const SUB_BLOCK: usize = 64;
+
+/// Which columns of a first-layer gradient buffer may be nonzero, so that clearing the
+/// buffer touches only those and not the whole input capacity.
+#[derive(Debug, Default, Clone)]
+pub struct Columns {
+    /// Columns that may be nonzero.
+    dirty: Vec<u32>,
+    /// `marked[j]`: column `j` is in `dirty`.
+    marked: Vec<bool>,
+    /// Every column may be nonzero (after a dense input).
+    all: bool,
+}
+
+impl Columns {
+    /// Zeroes the gradient `g` (`rows` per column) where it may be nonzero.
+    fn clear(&mut self, g: &mut [f32], rows: usize) {
+        let cols = g.len() / rows.max(1);
+        if self.all {
+            g.fill(0.0);
+        } else {
+            for &j in &self.dirty {
+                g[j as usize * rows..][..rows].fill(0.0);
+            }
+        }
+        for &j in &self.dirty {
+            self.marked[j as usize] = false;
+        }
+        self.dirty.clear();
+        self.all = false;
+        self.marked.resize(cols, false);
+    }
+
+    /// `g += d xᵀ` for the input `x` of one sample (`g` column-major with `d.len()` rows),
+    /// recording the columns written.
+    #[inline(always)]
+    fn add<const ROWS: usize>(&mut self, g: &mut [f32], d: &[f32], obs: Obs<'_>) {
+        let Some(d) = d.first_chunk::<ROWS>() else {
+            unreachable!("ROWS values a sample")
+        };
+        match obs {
+            Obs::Dense(x) => {
+                kernels::outer_add(g, d, x);
+                self.all = true;
+            }
+            Obs::Sparse(active) => {
+                for &j in active {
+                    let ju = usize::from(j);
+                    // Columns past the matrix are ignored (the forward pass rejected them).
+                    if let Some(column) = g
+                        .get_mut(ju * ROWS..)
+                        .and_then(|c| c.first_chunk_mut::<ROWS>())
+                    {
+                        for (gij, &dv) in column.iter_mut().zip(d) {
+                            *gij += dv;
+                        }
+                        if !self.marked[ju] {
+                            self.marked[ju] = true;
+                            self.dirty.push(u32::from(j));
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Working memory of the batched passes over one chunk, kept with the chunk's gradient
+/// buffer from one minibatch to the next: the activations of a block of samples, transposed
+/// weights, and which first-layer columns of the buffer may be nonzero.
+#[derive(Debug, Default, Clone)]
+pub struct ChunkScratch {
+    /// Hidden-layer input per sample: `h1` (and for the student the code after it).
+    x2: Vec<f32>,
+    h2: Vec<f32>,
+    d2: Vec<f32>,
+    /// `dL/dx2` per sample.
+    d1: Vec<f32>,
+    logits: Vec<f32>,
+    values: Vec<f32>,
+    /// `dL/dlogits` then `dL/dvalue` per sample.
+    d_heads: Vec<f32>,
+    /// The hidden layer's weights transposed (`dL/dx2 = W2ᵀ d2` as a product of the same
+    /// form), and for the student `[W2 | Wg]` side by side.
+    l2: Vec<f32>,
+    l2_t: Vec<f32>,
+    /// Gradient of `[W2 | Wg]` (student).
+    l2_grad: Vec<f32>,
+    /// The heads' rows (policy rows, then the value row), each contiguous over `h2`.
+    heads_t: Vec<f32>,
+    /// Their gradients in the same layout.
+    heads_grad: Vec<f32>,
+    /// φ (student): hidden activations, codes, `dL/dcode`, `dL/dhidden`, `l2` transposed.
+    phi_h: Vec<f32>,
+    phi_d_code: Vec<f32>,
+    phi_dh: Vec<f32>,
+    phi_l2_t: Vec<f32>,
+    /// The first layer's written columns (the monitor's or student's, and φ's).
+    first: Columns,
+    phi_first: Columns,
+}
+
+/// Grows `v` to `n` values.
+fn ensure(v: &mut Vec<f32>, n: usize) {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+}
+
+/// The heads' part of the backward pass for a block of `m` samples: `d_heads` holds each
+/// sample's `dL/dlogits` then `dL/dvalue` (`n_rows` values), `heads_t` and `heads_grad` the
+/// head rows (policy rows, then the value row, each over the hidden layer). Adds each
+/// sample's `dl_a · h2` to the rows' gradients, sample after sample, and writes `dL/dh2`
+/// (`Σ_a dl_a · row_a` from `+0.0`, rows in order) back through tanh into `d2`.
+#[inline(always)]
+fn heads_block_backward(
+    heads_t: &[f32],
+    heads_grad: &mut [f32],
+    h2: &[f32],
+    d_heads: &[f32],
+    n_rows: usize,
+    m: usize,
+    d2: &mut [f32],
+) {
+    let h = h2.len() / m.max(1);
+    batch::matmul_tn_acc(h2, h, d_heads, n_rows, m, heads_grad);
+    batch::matmul(heads_t, h, &d_heads[..m * n_rows], n_rows, d2);
+    for (d, y) in d2.chunks_exact_mut(h).zip(h2.chunks_exact(h)) {
+        kernels::tanh_backward(y, d);
+    }
+}
+
+/// The core's policy and value heads for one sample.
+#[inline(always)]
+fn heads_forward(pi: &[f32], v: &[f32], h: &[f32], logits: &mut [f32]) -> f32 {
+    use hgr_core::nn::kernels as core_k;
+    core_k::dense(pi, h, logits);
+    let mut value = [0.0f32];
+    core_k::dense(v, h, &mut value);
+    value[0]
+}
+
+/// The gradient of a chunk of `n` monitor samples, written into `grad` (which must hold
+/// this buffer's previous gradient or zeros: only the first-layer columns `scratch` marks
+/// are cleared). `input(i)` gives sample `i`'s observation and time fraction, `loss(i,
+/// logits, value, d_logits)` writes `dL_i/dlogits` and returns `dL_i/dvalue`; it is called
+/// for the samples in order.
+///
+/// The forward pass is the core's (bit-identical activations); the backward pass is
+/// [`monitor_backward`]'s arithmetic over blocks of [`SUB_BLOCK`] samples with register-tiled
+/// products, every gradient element summed over the samples in order.
+#[inline(always)]
+pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
+    net: &Monitor<IN, H, A>,
+    n: usize,
+    input: impl Fn(usize) -> (Obs<'a>, f32),
+    mut loss: impl FnMut(usize, &[f32; A], f32, &mut [f32; A]) -> f32,
+    grad: &mut Monitor<IN, H, A>,
+    scratch: &mut ChunkScratch,
+) -> Result<(), hgr_core::Error> {
+    use hgr_core::nn::kernels as core_k;
+    let n_obs = IN.saturating_sub(1);
+    let sc = scratch;
+    for v in [&mut sc.x2, &mut sc.h2, &mut sc.d2, &mut sc.d1] {
+        ensure(v, SUB_BLOCK * H);
+    }
+    ensure(&mut sc.logits, SUB_BLOCK * A);
+    ensure(&mut sc.values, SUB_BLOCK);
+    ensure(&mut sc.d_heads, SUB_BLOCK * (A + 1));
+    ensure(&mut sc.l2_t, H * H);
+    ensure(&mut sc.heads_t, (A + 1) * H);
+    sc.heads_grad.clear();
+    sc.heads_grad.resize((A + 1) * H, 0.0);
+    {
+        let (obs_cols, time_col) = grad.l1.as_mut_slice().split_at_mut(n_obs * H);
+        sc.first.clear(obs_cols, H);
+        time_col.fill(0.0);
+    }
+    grad.l2.as_mut_slice().fill(0.0);
+    batch::transpose(net.l2.as_slice(), H, H, &mut sc.l2_t);
+    batch::transpose(net.pi.as_slice(), A, H, &mut sc.heads_t[..A * H]);
+    sc.heads_t[A * H..(A + 1) * H].copy_from_slice(net.v.as_slice());
+    let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
+    let mut s0 = 0;
+    while s0 < n {
+        let m = SUB_BLOCK.min(n - s0);
+        let h1 = &mut sc.x2[..m * H];
+        let h2 = &mut sc.h2[..m * H];
+        let d2 = &mut sc.d2[..m * H];
+        let d1 = &mut sc.d1[..m * H];
+        // Forward: the core's first layer and heads per sample, the hidden layer batched.
+        for (i, h) in h1.chunks_exact_mut(H).enumerate() {
+            let (obs, time) = input(s0 + i);
+            if !time.is_finite() {
+                return Err(hgr_core::Error::NonFinite {
+                    what: "time fraction",
+                });
+            }
+            match obs {
+                Obs::Dense(x) => {
+                    if x.len() != n_obs {
+                        return Err(hgr_core::Error::InputLength {
+                            expected: n_obs,
+                            found: x.len(),
+                        });
+                    }
+                    core_k::dense(obs_w, x, h);
+                }
+                Obs::Sparse(active) => core_k::sparse(obs_w, active, h)?,
+            }
+            core_k::dense_add(time_w, &[time], h);
+            core_k::tanh_in_place(h);
+        }
+        batch::matmul(net.l2.as_slice(), H, h1, H, h2);
+        for (i, h) in h2.chunks_exact_mut(H).enumerate() {
+            core_k::tanh_in_place(h);
+            sc.values[i] = heads_forward(
+                net.pi.as_slice(),
+                net.v.as_slice(),
+                h,
+                &mut sc.logits[i * A..(i + 1) * A],
+            );
+        }
+        // Loss gradients, sample by sample in order.
+        for (i, dh) in sc.d_heads.chunks_exact_mut(A + 1).take(m).enumerate() {
+            let Some(l) = sc.logits[i * A..].first_chunk::<A>() else {
+                unreachable!("A logits a sample")
+            };
+            let Some(dl) = dh.first_chunk_mut::<A>() else {
+                unreachable!("A + 1 values a sample")
+            };
+            dh[A] = loss(s0 + i, l, sc.values[i], dl);
+        }
+        heads_block_backward(
+            &sc.heads_t,
+            &mut sc.heads_grad,
+            h2,
+            &sc.d_heads,
+            A + 1,
+            m,
+            d2,
+        );
+        batch::matmul_tn_acc(d2, H, h1, H, m, grad.l2.as_mut_slice());
+        batch::matmul(&sc.l2_t, H, d2, H, d1);
+        let (obs_g, time_g) = grad.l1.as_mut_slice().split_at_mut(n_obs * H);
+        for (i, (d, h)) in d1.chunks_exact_mut(H).zip(h1.chunks_exact(H)).enumerate() {
+            kernels::tanh_backward(h, d);
+            let (obs, time) = input(s0 + i);
+            sc.first.add::<H>(obs_g, d, obs);
+            kernels::outer_add(time_g, d, &[time]);
+        }
+        s0 += m;
+    }
+    let (pi_g, v_g) = sc.heads_grad.split_at(A * H);
+    batch::transpose(pi_g, H, A, grad.pi.as_mut_slice());
+    grad.v.as_mut_slice().copy_from_slice(v_g);
+    Ok(())
+}
+
+/// One student sample of a chunk: the state, and either a target state for φ to encode
+/// (`Ok`; gradients reach φ) or a given code (`Err`).
+pub type StudentSample<'a, const K: usize> = (Obs<'a>, Result<Obs<'a>, [f32; K]>);
+
+/// The gradient of a chunk of `n` student samples with the student's code from φ or given,
+/// written into `grad_student` and `grad_phi` (as [`monitor_chunk_grad`] does: only the
+/// first-layer columns `scratch` marks are cleared); `input(i)` is sample `i`, `loss` as for
+/// [`monitor_chunk_grad`]. φ's gradient is zero when no sample has a target.
+///
+/// The arithmetic is [`student_backward`] then [`phi_backward`]'s over blocks of samples;
+/// the hidden layer `W2 h1 + Wg g` is one product with `[W2 | Wg]` over `[h1, g]`, which is
+/// the core's order, so the forward activations are the core's bits.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    student: &Student<OBS, H, K, A>,
+    phi: &Phi<OBS, H, K>,
+    n: usize,
+    input: impl Fn(usize) -> StudentSample<'a, K>,
+    mut loss: impl FnMut(usize, &[f32; A], f32, &mut [f32; A]) -> f32,
+    grad_student: &mut Student<OBS, H, K, A>,
+    grad_phi: &mut Phi<OBS, H, K>,
+    scratch: &mut ChunkScratch,
+) -> Result<(), hgr_core::Error> {
+    use hgr_core::nn::kernels as core_k;
+    let x_len = H + K;
+    let sc = scratch;
+    ensure(&mut sc.x2, SUB_BLOCK * x_len);
+    ensure(&mut sc.d1, SUB_BLOCK * x_len);
+    ensure(&mut sc.h2, SUB_BLOCK * H);
+    ensure(&mut sc.d2, SUB_BLOCK * H);
+    ensure(&mut sc.logits, SUB_BLOCK * A);
+    ensure(&mut sc.values, SUB_BLOCK);
+    ensure(&mut sc.d_heads, SUB_BLOCK * (A + 1));
+    ensure(&mut sc.l2, H * x_len);
+    ensure(&mut sc.l2_t, H * x_len);
+    ensure(&mut sc.heads_t, (A + 1) * H);
+    ensure(&mut sc.phi_h, SUB_BLOCK * H);
+    ensure(&mut sc.phi_dh, SUB_BLOCK * H);
+    ensure(&mut sc.phi_d_code, SUB_BLOCK * K);
+    ensure(&mut sc.phi_l2_t, H * K);
+    sc.heads_grad.clear();
+    sc.heads_grad.resize((A + 1) * H, 0.0);
+    sc.l2_grad.clear();
+    sc.l2_grad.resize(H * x_len, 0.0);
+    sc.first.clear(grad_student.w1.as_mut_slice(), H);
+    sc.phi_first.clear(grad_phi.l1.as_mut_slice(), H);
+    grad_phi.l2.as_mut_slice().fill(0.0);
+    // [W2 | Wg]: the columns of W2, then those of Wg (column-major, H rows).
+    sc.l2[..H * H].copy_from_slice(student.w2.as_slice());
+    sc.l2[H * H..H * x_len].copy_from_slice(student.wg.as_slice());
+    batch::transpose(&sc.l2[..H * x_len], H, x_len, &mut sc.l2_t);
+    batch::transpose(student.pi.as_slice(), A, H, &mut sc.heads_t[..A * H]);
+    sc.heads_t[A * H..(A + 1) * H].copy_from_slice(student.v.as_slice());
+    batch::transpose(phi.l2.as_slice(), K, H, &mut sc.phi_l2_t);
+    let mut s0 = 0;
+    while s0 < n {
+        let m = SUB_BLOCK.min(n - s0);
+        let x2 = &mut sc.x2[..m * x_len];
+        let h2 = &mut sc.h2[..m * H];
+        let d2 = &mut sc.d2[..m * H];
+        let d1 = &mut sc.d1[..m * x_len];
+        let mut any_target = false;
+        // Forward: φ and the first layer per sample (the core's kernels), then the hidden
+        // layer batched.
+        for (i, x) in x2.chunks_exact_mut(x_len).enumerate() {
+            let (obs, goal) = input(s0 + i);
+            let (h1, g) = x.split_at_mut(H);
+            match goal {
+                Ok(target) => {
+                    any_target = true;
+                    let ph = &mut sc.phi_h[i * H..(i + 1) * H];
+                    first_layer_forward(phi.l1.as_slice(), target, ph)?;
+                    core_k::tanh_in_place(ph);
+                    core_k::dense(phi.l2.as_slice(), ph, g);
+                }
+                Err(code) => {
+                    g.copy_from_slice(&code);
+                    sc.phi_h[i * H..(i + 1) * H].fill(0.0);
+                }
+            }
+            if !g.iter().all(|v| v.is_finite()) {
+                return Err(hgr_core::Error::NonFinite { what: "code" });
+            }
+            first_layer_forward(student.w1.as_slice(), obs, h1)?;
+            core_k::tanh_in_place(h1);
+        }
+        batch::matmul(&sc.l2[..H * x_len], H, x2, x_len, h2);
+        for (i, h) in h2.chunks_exact_mut(H).enumerate() {
+            core_k::tanh_in_place(h);
+            sc.values[i] = heads_forward(
+                student.pi.as_slice(),
+                student.v.as_slice(),
+                h,
+                &mut sc.logits[i * A..(i + 1) * A],
+            );
+        }
+        for (i, dh) in sc.d_heads.chunks_exact_mut(A + 1).take(m).enumerate() {
+            let Some(l) = sc.logits[i * A..].first_chunk::<A>() else {
+                unreachable!("A logits a sample")
+            };
+            let Some(dl) = dh.first_chunk_mut::<A>() else {
+                unreachable!("A + 1 values a sample")
+            };
+            dh[A] = loss(s0 + i, l, sc.values[i], dl);
+        }
+        heads_block_backward(
+            &sc.heads_t,
+            &mut sc.heads_grad,
+            h2,
+            &sc.d_heads,
+            A + 1,
+            m,
+            d2,
+        );
+        // [dW2 | dWg] += d2 [h1, g]ᵀ, and [dL/dh1, dL/dg] = [W2 | Wg]ᵀ d2.
+        batch::matmul_tn_acc(d2, H, x2, x_len, m, &mut sc.l2_grad);
+        batch::matmul(&sc.l2_t, x_len, d2, H, d1);
+        for (i, (d, x)) in d1
+            .chunks_exact_mut(x_len)
+            .zip(x2.chunks_exact(x_len))
+            .enumerate()
+        {
+            let (obs, goal) = input(s0 + i);
+            let (dh1, dg) = d.split_at_mut(H);
+            kernels::tanh_backward(&x[..H], dh1);
+            sc.first.add::<H>(grad_student.w1.as_mut_slice(), dh1, obs);
+            // φ's input: dL/dcode for samples with a target, zero for a given code.
+            let dc = &mut sc.phi_d_code[i * K..(i + 1) * K];
+            if goal.is_ok() {
+                dc.copy_from_slice(dg);
+            } else {
+                dc.fill(0.0);
+            }
+        }
+        if any_target {
+            let ph = &sc.phi_h[..m * H];
+            let dc = &sc.phi_d_code[..m * K];
+            let dh = &mut sc.phi_dh[..m * H];
+            batch::matmul_tn_acc(dc, K, ph, H, m, grad_phi.l2.as_mut_slice());
+            batch::matmul(&sc.phi_l2_t, H, dc, K, dh);
+            for (i, (d, h)) in dh.chunks_exact_mut(H).zip(ph.chunks_exact(H)).enumerate() {
+                if let (_, Ok(target)) = input(s0 + i) {
+                    kernels::tanh_backward(h, d);
+                    sc.phi_first.add::<H>(grad_phi.l1.as_mut_slice(), d, target);
+                }
+            }
+        }
+        s0 += m;
+    }
+    let (w2_g, wg_g) = sc.l2_grad[..H * x_len].split_at(H * H);
+    grad_student.w2.as_mut_slice().copy_from_slice(w2_g);
+    grad_student.wg.as_mut_slice().copy_from_slice(wg_g);
+    let (pi_g, v_g) = sc.heads_grad.split_at(A * H);
+    batch::transpose(pi_g, H, A, grad_student.pi.as_mut_slice());
+    grad_student.v.as_mut_slice().copy_from_slice(v_g);
+    Ok(())
+}
+
+/// The core's first layer `out = W x` for either input form (with its checks).
+#[inline(always)]
+fn first_layer_forward(w: &[f32], obs: Obs<'_>, out: &mut [f32]) -> Result<(), hgr_core::Error> {
+    use hgr_core::nn::kernels as core_k;
+    match obs {
+        Obs::Dense(x) => {
+            let expected = w.len() / out.len().max(1);
+            if x.len() != expected {
+                return Err(hgr_core::Error::InputLength {
+                    expected,
+                    found: x.len(),
+                });
+            }
+            if !x.iter().all(|v| v.is_finite()) {
+                return Err(hgr_core::Error::NonFinite {
+                    what: "observation",
+                });
+            }
+            core_k::dense(w, x, out);
+            Ok(())
+        }
+        Obs::Sparse(active) => core_k::sparse(w, active, out),
+    }
+}

@@ -152,27 +152,49 @@ pub fn categorical(
     let bins = layout.bins();
     // Pass 1: log π(a) and the entropy, summed over the heads (the PPO terms need the total
     // before any head's gradient). One `expf` a logit: with w = exp(l − max) and Σ w = Z,
-    // H = ln Z − Σ w (l − max) / Z.
+    // H = ln Z − Σ w (l − max) / Z. The weights and each head's terms are kept for pass 2
+    // when they fit the fixed scratch (they always do for the maze's one head of 6); else
+    // pass 2 recomputes them, which gives the same values.
+    let cached = logits.len() <= MAX_CACHED && layout.heads() <= MAX_CACHED;
+    let mut weights = [0.0f32; MAX_CACHED];
+    let mut terms_cache = [HeadTerms::EMPTY; MAX_CACHED];
     let mut logp = 0.0f32;
     let mut entropy = 0.0f32;
-    for (head, &a) in logits.chunks_exact(bins).zip(actions) {
-        let terms = HeadTerms::new(head);
+    for (d, (head, &a)) in logits.chunks_exact(bins).zip(actions).enumerate() {
+        let terms = if cached {
+            HeadTerms::with_weights(head, &mut weights[d * bins..(d + 1) * bins])
+        } else {
+            HeadTerms::new(head)
+        };
         logp += head[usize::from(a).min(bins - 1)] - terms.max - terms.log_total;
         entropy += terms.entropy;
+        if cached {
+            terms_cache[d] = terms;
+        }
     }
     let d_logp = logp_grad(logp, t, c, stats);
     stats.entropy += f64::from(t.w_ppo) * f64::from(entropy);
     let d_ent = -t.w_ppo * c.ent;
     // Pass 2, per head: dlogp/dl_j = [j = a] − p_j; dH_d/dl_j = −p_j (log p_j + H_d).
-    for ((head, out), &a) in logits
+    for (d, ((head, out), &a)) in logits
         .chunks_exact(bins)
         .zip(d_logits.chunks_exact_mut(bins))
         .zip(actions)
+        .enumerate()
     {
-        let terms = HeadTerms::new(head);
+        let terms = if cached {
+            terms_cache[d]
+        } else {
+            HeadTerms::new(head)
+        };
         let inv_total = 1.0 / terms.total;
         for (j, (o, &l)) in out.iter_mut().zip(head).enumerate() {
-            let p = libm::expf(l - terms.max) * inv_total;
+            let w = if cached {
+                weights[d * bins + j]
+            } else {
+                libm::expf(l - terms.max)
+            };
+            let p = w * inv_total;
             let lp = l - terms.max - terms.log_total;
             let onehot = if j == usize::from(a) { 1.0 } else { 0.0 };
             *o = scale * (d_logp * (onehot - p) + d_ent * (-p * (lp + terms.entropy)));
@@ -181,7 +203,11 @@ pub fn categorical(
     scale * value_grad(value, t, c, stats)
 }
 
+/// Logits (and heads) whose softmax weights [`categorical`] keeps between its passes.
+const MAX_CACHED: usize = 64;
+
 /// A head's softmax normaliser and entropy.
+#[derive(Clone, Copy)]
 struct HeadTerms {
     max: f32,
     total: f32,
@@ -190,7 +216,18 @@ struct HeadTerms {
 }
 
 impl HeadTerms {
+    const EMPTY: HeadTerms = HeadTerms {
+        max: 0.0,
+        total: 0.0,
+        log_total: 0.0,
+        entropy: 0.0,
+    };
+
     fn new(head: &[f32]) -> Self {
+        let mut weights = [0.0f32; MAX_CACHED];
+        if head.len() <= MAX_CACHED {
+            return Self::with_weights(head, &mut weights[..head.len()]);
+        }
         let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let (mut total, mut weighted) = (0.0f32, 0.0f32);
         for &l in head {
@@ -198,6 +235,24 @@ impl HeadTerms {
             total += w;
             weighted += w * (l - max);
         }
+        Self::finish(max, total, weighted)
+    }
+
+    /// [`HeadTerms::new`], also writing each logit's weight `exp(l − max)`.
+    #[inline(always)]
+    fn with_weights(head: &[f32], weights: &mut [f32]) -> Self {
+        let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let (mut total, mut weighted) = (0.0f32, 0.0f32);
+        for (&l, w) in head.iter().zip(weights.iter_mut()) {
+            *w = libm::expf(l - max);
+            total += *w;
+            weighted += *w * (l - max);
+        }
+        Self::finish(max, total, weighted)
+    }
+
+    #[inline(always)]
+    fn finish(max: f32, total: f32, weighted: f32) -> Self {
         let log_total = libm::logf(total);
         HeadTerms {
             max,

@@ -131,6 +131,41 @@ impl PpoModel for MazeMonitor {
         grad::monitor_backward(self, obs, input.time, &acts, &d_logits, d_value, grad);
         Ok(())
     }
+
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[MonitorInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut grad::ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let input = |k: usize| &inputs[idx[k] as usize];
+        grad::monitor_chunk_grad(
+            self,
+            idx.len().min(targets.len()),
+            |k| (Obs::Sparse(input(k).obs.as_slice()), input(k).time),
+            |k, logits, value, d_logits| {
+                loss::categorical(
+                    logits,
+                    action_layout(),
+                    &[input(k).action],
+                    value,
+                    &targets[k],
+                    coefs,
+                    scale,
+                    d_logits,
+                    stats,
+                )
+            },
+            grad,
+            scratch,
+        )
+    }
 }
 
 /// Checks that two parameter sets are bit-identical (for determinism tests and resume).
@@ -280,6 +315,51 @@ impl PpoModel for StudentModel {
             );
         }
         Ok(())
+    }
+
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[StudentInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut grad::ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let input = |k: usize| &inputs[idx[k] as usize];
+        let StudentModel { phi, student } = grad;
+        grad::student_chunk_grad(
+            &self.student,
+            &self.phi,
+            idx.len().min(targets.len()),
+            |k| {
+                let s = input(k);
+                let goal = match &s.goal {
+                    Goal::Target(t) => Ok(Obs::Sparse(t.as_slice())),
+                    Goal::Code(c) => Err(*c),
+                };
+                (Obs::Sparse(s.obs.as_slice()), goal)
+            },
+            |k, logits, value, d_logits| {
+                loss::categorical(
+                    logits,
+                    action_layout(),
+                    &[input(k).action],
+                    value,
+                    &targets[k],
+                    coefs,
+                    scale,
+                    d_logits,
+                    stats,
+                )
+            },
+            student,
+            phi,
+            scratch,
+        )
     }
 }
 

@@ -15,7 +15,7 @@ use std::fmt;
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
-use crate::grad::Tensors;
+use crate::grad::{ChunkScratch, Tensors};
 use crate::loss::{LossCoefs, LossStats, Target};
 use crate::optim::RmsProp;
 
@@ -151,6 +151,33 @@ pub trait PpoModel: Tensors + Send + Sync + Sized {
         grad: &mut Self,
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error>;
+
+    /// Writes into `grad` the gradient `scale · Σ ∇L_i` of the samples `inputs[idx[k]]`
+    /// with targets `targets[k]` (summed in that order), and adds their loss terms to
+    /// `stats`. `grad` and `scratch` are this chunk's buffer and working memory, which hold
+    /// what the previous call left in them (a batched implementation may use that to clear
+    /// only what it wrote). The default clears `grad` and calls [`PpoModel::sample_grad`]
+    /// sample by sample.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[Self::Input],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let _ = scratch;
+        grad.zero();
+        for (&i, t) in idx.iter().zip(targets) {
+            self.sample_grad(&inputs[i as usize], t, coefs, scale, grad, stats)?;
+        }
+        Ok(())
+    }
 }
 
 /// A failure that stops training. A batch with a non-finite target is refused before any
@@ -309,9 +336,12 @@ pub fn update<M: PpoModel>(
     let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
     let n_chunks = mb_size.div_ceil(CHUNK);
-    let mut buffers: Vec<Box<M>> = (0..n_chunks).map(|_| model.zeroed()).collect();
+    let mut buffers: Vec<(Box<M>, ChunkScratch)> = (0..n_chunks)
+        .map(|_| (model.zeroed(), ChunkScratch::default()))
+        .collect();
+    let mut total = model.zeroed();
     let mut mb_targets: Vec<Target> = Vec::with_capacity(mb_size);
-    let mut total = LossStats::default();
+    let mut sums = LossStats::default();
     let mut steps = 0u32;
     for _epoch in 0..cfg.epochs {
         let perm = permutation(n, rng);
@@ -326,8 +356,8 @@ pub fn update<M: PpoModel>(
             let results: Vec<Result<LossStats, hgr_core::Error>> = buffers
                 .par_iter_mut()
                 .zip(mb.par_chunks(CHUNK).zip(mb_targets.par_chunks(CHUNK)))
-                .map(|(grad, (idx, tg))| {
-                    chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad)
+                .map(|((grad, scratch), (idx, tg))| {
+                    chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad, scratch)
                 })
                 .collect();
             let used = mb.len().div_ceil(CHUNK);
@@ -335,9 +365,8 @@ pub fn update<M: PpoModel>(
             for r in results.into_iter().take(used) {
                 stats.add(&r?);
             }
-            let (first, rest) = buffers.split_at_mut(1);
-            let grad = &mut *first[0];
-            reduce_into(grad, &rest[..used - 1]);
+            let grad = &mut *total;
+            reduce_into(grad, &buffers[..used]);
             if !stats.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
@@ -362,19 +391,19 @@ pub fn update<M: PpoModel>(
                 }
             }
             opt.step(model, grad);
-            total.add(&stats);
+            sums.add(&stats);
             out.grad_norm += norm;
             steps += 1;
         }
     }
-    let w = total.weight.max(1e-12);
-    out.policy = total.policy / w;
-    out.value = total.value / w;
-    out.entropy = total.entropy / w;
-    out.approx_kl = total.approx_kl / w;
-    out.clipfrac = total.clipfrac / w;
-    out.imitation = if total.bc_samples > 0.0 {
-        total.imitation / total.bc_samples
+    let w = sums.weight.max(1e-12);
+    out.policy = sums.policy / w;
+    out.value = sums.value / w;
+    out.entropy = sums.entropy / w;
+    out.approx_kl = sums.approx_kl / w;
+    out.clipfrac = sums.clipfrac / w;
+    out.imitation = if sums.bc_samples > 0.0 {
+        sums.imitation / sums.bc_samples
     } else {
         0.0
     };
@@ -389,6 +418,7 @@ pub fn update<M: PpoModel>(
 }
 
 /// The gradient of one chunk of samples, accumulated in sample order into `grad`.
+#[allow(clippy::too_many_arguments)]
 fn chunk_grad<M: PpoModel>(
     model: &M,
     inputs: &[M::Input],
@@ -397,15 +427,15 @@ fn chunk_grad<M: PpoModel>(
     coefs: &LossCoefs,
     scale: f32,
     grad: &mut M,
+    scratch: &mut ChunkScratch,
 ) -> Result<LossStats, hgr_core::Error> {
     crate::simd::widest(
         #[inline(always)]
         || {
-            grad.zero();
             let mut stats = LossStats::default();
-            for (&i, t) in idx.iter().zip(targets) {
-                model.sample_grad(&inputs[i as usize], t, coefs, scale, grad, &mut stats)?;
-            }
+            model.chunk_grad(
+                inputs, idx, targets, coefs, scale, grad, scratch, &mut stats,
+            )?;
             Ok(stats)
         },
     )
@@ -454,19 +484,21 @@ fn normalise_advantages(targets: &mut [Target]) {
 /// (reduction, clipping, norm, optimiser). Fixed, so no result depends on the thread count.
 pub const BLOCK: usize = 8192;
 
-/// `first += rest[0] + rest[1] + …`, element by element in buffer order, in parallel over
+/// `total = parts[0] + parts[1] + …`, element by element in buffer order, in parallel over
 /// fixed blocks of elements.
-fn reduce_into<M: Tensors + Sync + Send>(first: &mut M, rest: &[Box<M>]) {
-    if rest.is_empty() {
-        return;
-    }
-    let sources: Vec<Vec<&[f32]>> = rest.iter().map(|b| b.tensors()).collect();
-    for (t, dst) in first.tensors_mut().into_iter().enumerate() {
+fn reduce_into<M: Tensors + Sync + Send>(total: &mut M, parts: &[(Box<M>, ChunkScratch)]) {
+    let sources: Vec<Vec<&[f32]>> = parts.iter().map(|(b, _)| b.tensors()).collect();
+    for (t, dst) in total.tensors_mut().into_iter().enumerate() {
         dst.par_chunks_mut(BLOCK)
             .enumerate()
             .for_each(|(k, block)| {
                 let start = k * BLOCK;
-                for src in &sources {
+                let mut srcs = sources.iter();
+                match srcs.next() {
+                    Some(first) => block.copy_from_slice(&first[t][start..start + block.len()]),
+                    None => block.fill(0.0),
+                }
+                for src in srcs {
                     for (x, y) in block.iter_mut().zip(&src[t][start..]) {
                         *x += *y;
                     }

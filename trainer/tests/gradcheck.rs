@@ -266,3 +266,298 @@ fn gaussian_loss_gradient_matches_finite_differences() {
         }
     }
 }
+
+/// Sparse observations for a batch: a few active indices below `n_obs`, ascending.
+fn sparse_batch(n: usize, n_obs: usize, rng: &mut Pcg32) -> Vec<Vec<u16>> {
+    (0..n)
+        .map(|_| {
+            let mut v: Vec<u16> = (0..n_obs as u16).filter(|_| rng.below(4) == 0).collect();
+            v.dedup();
+            v
+        })
+        .collect()
+}
+
+/// The batched monitor pass of a chunk (register-tiled products over blocks of samples)
+/// against finite differences of a batch loss `Σ_i c_i·logits_i + c_v,i·value_i`, on a net
+/// whose hidden width is no multiple of any tile (remainder paths) and a batch that crosses
+/// a sample block.
+#[test]
+fn monitor_chunk_grad_matches_finite_differences() {
+    let mut rng = Pcg32::new(5, 5);
+    let mut net: Monitor<9, 20, 4> = Monitor::ZERO;
+    randomise(&mut net, &mut rng, 0.5);
+    let n = grad::SUB_BLOCK + 7;
+    let obs = sparse_batch(n, 8, &mut rng);
+    let times: Vec<f32> = (0..n).map(|_| rng.next_f32()).collect();
+    let cs: Vec<[f32; 4]> = (0..n).map(|_| coefs(&mut rng)).collect();
+    let cvs: Vec<f32> = (0..n).map(|_| rng.next_f32() - 0.5).collect();
+    let mut g = net.clone();
+    g.zero();
+    let mut scratch = grad::ChunkScratch::default();
+    grad::monitor_chunk_grad(
+        &net,
+        n,
+        |i| (Obs::Sparse(&obs[i]), times[i]),
+        |i, _logits, _value, d| {
+            *d = cs[i];
+            cvs[i]
+        },
+        &mut g,
+        &mut scratch,
+    )
+    .unwrap();
+    check_all(&net, &g, |m| {
+        let mut total = 0.0;
+        for i in 0..n {
+            let mut a = MonitorActs::ZERO;
+            m.forward(Obs::Sparse(&obs[i]), times[i], &mut a).unwrap();
+            total += dot(&a.logits, &cs[i]) + f64::from(cvs[i]) * f64::from(a.value);
+        }
+        total
+    });
+}
+
+/// The batched pass on the maze's shapes (hidden 64: the full register tiles) against the
+/// per-sample backward pass summed over the chunk, twice on one buffer (the second call
+/// clears only the columns the first wrote).
+#[test]
+fn monitor_chunk_grad_matches_the_per_sample_sum() {
+    let mut rng = Pcg32::new(6, 6);
+    let mut net: Monitor<201, 64, 6> = Monitor::ZERO;
+    randomise(&mut net, &mut rng, 0.2);
+    let mut g = net.clone();
+    g.zero();
+    let mut scratch = grad::ChunkScratch::default();
+    for round in 0..2 {
+        let n = 150 + 31 * round;
+        let obs = sparse_batch(n, 200, &mut rng);
+        let times: Vec<f32> = (0..n).map(|_| rng.next_f32()).collect();
+        let cs: Vec<[f32; 6]> = (0..n).map(|_| coefs(&mut rng)).collect();
+        let cvs: Vec<f32> = (0..n).map(|_| rng.next_f32() - 0.5).collect();
+        let mut logits_seen = Vec::new();
+        grad::monitor_chunk_grad(
+            &net,
+            n,
+            |i| (Obs::Sparse(&obs[i]), times[i]),
+            |i, logits, value, d| {
+                logits_seen.push((*logits, value));
+                *d = cs[i];
+                cvs[i]
+            },
+            &mut g,
+            &mut scratch,
+        )
+        .unwrap();
+        let mut want = net.clone();
+        want.zero();
+        for i in 0..n {
+            let mut a = MonitorActs::ZERO;
+            net.forward(Obs::Sparse(&obs[i]), times[i], &mut a).unwrap();
+            // The batched forward pass is the core's, bit for bit.
+            assert_eq!(
+                logits_seen[i].0.map(f32::to_bits),
+                a.logits.map(f32::to_bits)
+            );
+            assert_eq!(logits_seen[i].1.to_bits(), a.value.to_bits());
+            grad::monitor_backward(
+                &net,
+                Obs::Sparse(&obs[i]),
+                times[i],
+                &a,
+                &cs[i],
+                cvs[i],
+                &mut want,
+            );
+        }
+        for (t, (x, y)) in g.tensors().iter().zip(want.tensors()).enumerate() {
+            for (k, (a, b)) in x.iter().zip(y).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-5 + 1e-5 * b.abs(),
+                    "round {round} tensor {t} element {k}: {a} vs {b}"
+                );
+            }
+        }
+    }
+}
+
+/// φ and the student together, for the batched student pass.
+#[derive(Clone)]
+struct StudentPhi<const OBS: usize, const H: usize, const K: usize, const A: usize> {
+    phi: Phi<OBS, H, K>,
+    student: Student<OBS, H, K, A>,
+}
+
+impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Tensors
+    for StudentPhi<OBS, H, K, A>
+{
+    fn tensors(&self) -> Vec<&[f32]> {
+        let mut v = self.phi.tensors();
+        v.extend(self.student.tensors());
+        v
+    }
+    fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        let mut v = self.phi.tensors_mut();
+        v.extend(self.student.tensors_mut());
+        v
+    }
+}
+
+/// One student sample: state, and a target for φ or a given code.
+type Sample<const K: usize> = (Vec<u16>, Result<Vec<u16>, [f32; K]>);
+
+fn student_batch<const K: usize>(n: usize, n_obs: usize, rng: &mut Pcg32) -> Vec<Sample<K>> {
+    let states = sparse_batch(n, n_obs, rng);
+    let targets = sparse_batch(n, n_obs, rng);
+    states
+        .into_iter()
+        .zip(targets)
+        .map(|(s, t)| {
+            if rng.below(3) == 0 {
+                (s, Err(coefs(rng)))
+            } else {
+                (s, Ok(t))
+            }
+        })
+        .collect()
+}
+
+/// The student's forward pass with its code from φ (target) or given.
+fn student_forward<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    m: &StudentPhi<OBS, H, K, A>,
+    sample: &Sample<K>,
+    pa: &mut PhiActs<H, K>,
+    acts: &mut StudentActs<H, A>,
+) -> [f32; K] {
+    let g = match &sample.1 {
+        Ok(t) => {
+            m.phi.forward(Obs::Sparse(t), pa).unwrap();
+            pa.code
+        }
+        Err(c) => *c,
+    };
+    m.student.forward(Obs::Sparse(&sample.0), &g, acts).unwrap();
+    g
+}
+
+fn run_student_chunk<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    net: &StudentPhi<OBS, H, K, A>,
+    batch: &[Sample<K>],
+    cs: &[[f32; A]],
+    cvs: &[f32],
+    g: &mut StudentPhi<OBS, H, K, A>,
+    scratch: &mut grad::ChunkScratch,
+    seen: &mut Vec<([f32; A], f32)>,
+) {
+    grad::student_chunk_grad(
+        &net.student,
+        &net.phi,
+        batch.len(),
+        |i| {
+            let goal = match &batch[i].1 {
+                Ok(t) => Ok(Obs::Sparse(&t[..])),
+                Err(c) => Err(*c),
+            };
+            (Obs::Sparse(&batch[i].0), goal)
+        },
+        |i, logits, value, d| {
+            seen.push((*logits, value));
+            *d = cs[i];
+            cvs[i]
+        },
+        &mut g.student,
+        &mut g.phi,
+        scratch,
+    )
+    .unwrap();
+}
+
+/// The batched student + φ pass against finite differences of a batch loss, with codes
+/// from φ and given codes mixed, on widths that are no multiple of any tile.
+#[test]
+fn student_chunk_grad_matches_finite_differences() {
+    let mut rng = Pcg32::new(7, 7);
+    let mut net: StudentPhi<8, 12, 3, 4> = StudentPhi {
+        phi: Phi::ZERO,
+        student: Student::ZERO,
+    };
+    randomise(&mut net, &mut rng, 0.5);
+    let n = grad::SUB_BLOCK + 5;
+    let batch = student_batch::<3>(n, 8, &mut rng);
+    let cs: Vec<[f32; 4]> = (0..n).map(|_| coefs(&mut rng)).collect();
+    let cvs: Vec<f32> = (0..n).map(|_| rng.next_f32() - 0.5).collect();
+    let mut g = net.clone();
+    g.zero();
+    let mut scratch = grad::ChunkScratch::default();
+    run_student_chunk(
+        &net,
+        &batch,
+        &cs,
+        &cvs,
+        &mut g,
+        &mut scratch,
+        &mut Vec::new(),
+    );
+    check_all(&net, &g, |m| {
+        let mut total = 0.0;
+        for i in 0..n {
+            let mut pa = PhiActs::ZERO;
+            let mut a = StudentActs::ZERO;
+            student_forward(m, &batch[i], &mut pa, &mut a);
+            total += dot(&a.logits, &cs[i]) + f64::from(cvs[i]) * f64::from(a.value);
+        }
+        total
+    });
+}
+
+/// The batched student pass on the maze's shapes against the per-sample backward passes
+/// summed, twice on one buffer; its forward activations are the core's bits.
+#[test]
+fn student_chunk_grad_matches_the_per_sample_sum() {
+    let mut rng = Pcg32::new(8, 8);
+    let mut net: StudentPhi<200, 64, 8, 6> = StudentPhi {
+        phi: Phi::ZERO,
+        student: Student::ZERO,
+    };
+    randomise(&mut net, &mut rng, 0.2);
+    let mut g = net.clone();
+    g.zero();
+    let mut scratch = grad::ChunkScratch::default();
+    for round in 0..2 {
+        let n = 140 + 37 * round;
+        let batch = student_batch::<8>(n, 200, &mut rng);
+        let cs: Vec<[f32; 6]> = (0..n).map(|_| coefs(&mut rng)).collect();
+        let cvs: Vec<f32> = (0..n).map(|_| rng.next_f32() - 0.5).collect();
+        let mut seen = Vec::new();
+        run_student_chunk(&net, &batch, &cs, &cvs, &mut g, &mut scratch, &mut seen);
+        let mut want = net.clone();
+        want.zero();
+        for i in 0..n {
+            let mut pa = PhiActs::ZERO;
+            let mut a = StudentActs::ZERO;
+            let code = student_forward(&net, &batch[i], &mut pa, &mut a);
+            assert_eq!(seen[i].0.map(f32::to_bits), a.logits.map(f32::to_bits));
+            assert_eq!(seen[i].1.to_bits(), a.value.to_bits());
+            let dg = grad::student_backward(
+                &net.student,
+                Obs::Sparse(&batch[i].0),
+                &code,
+                &a,
+                &cs[i],
+                cvs[i],
+                &mut want.student,
+            );
+            if let Ok(t) = &batch[i].1 {
+                grad::phi_backward(&net.phi, Obs::Sparse(t), &pa, &dg, &mut want.phi);
+            }
+        }
+        for (t, (x, y)) in g.tensors().iter().zip(want.tensors()).enumerate() {
+            for (k, (a, b)) in x.iter().zip(y).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-5 + 1e-5 * b.abs(),
+                    "round {round} tensor {t} element {k}: {a} vs {b}"
+                );
+            }
+        }
+    }
+}
