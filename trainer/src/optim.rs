@@ -54,6 +54,18 @@ impl RmsProp {
     /// One step `params -= lr · grad / (√v + ε)`, element-wise, in parallel over fixed
     /// blocks (each element's arithmetic is the same whatever the split).
     pub fn step<T: Tensors + ?Sized>(&mut self, params: &mut T, grad: &T) {
+        self.step_scaled(params, grad, None);
+    }
+
+    /// [`RmsProp::step`] with the gradient `scale · grad` when `scale` is given: each
+    /// element's product is the one scaling `grad` in place first would store, without the
+    /// pass over it.
+    pub fn step_scaled<T: Tensors + ?Sized>(
+        &mut self,
+        params: &mut T,
+        grad: &T,
+        scale: Option<f32>,
+    ) {
         let (alpha, lr, eps) = (self.alpha, self.lr, self.eps);
         for ((p, g), v) in params
             .tensors_mut()
@@ -67,14 +79,32 @@ impl RmsProp {
                 .for_each(|((p, v), g)| {
                     crate::simd::widest(
                         #[inline(always)]
-                        || {
-                            for ((pi, &gi), vi) in p.iter_mut().zip(g).zip(v.iter_mut()) {
-                                *vi = alpha * *vi + (1.0 - alpha) * gi * gi;
-                                *pi -= lr * gi / (vi.sqrt() + eps);
-                            }
+                        || match scale {
+                            None => rmsprop_block(p, v, g, 1.0, false, alpha, lr, eps),
+                            Some(s) => rmsprop_block(p, v, g, s, true, alpha, lr, eps),
                         },
                     )
                 });
         }
+    }
+}
+
+/// RMSProp on one block, with the gradient scaled by `s` when `scaled`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rmsprop_block(
+    p: &mut [f32],
+    v: &mut [f32],
+    g: &[f32],
+    s: f32,
+    scaled: bool,
+    alpha: f32,
+    lr: f32,
+    eps: f32,
+) {
+    for ((pi, &gi), vi) in p.iter_mut().zip(g).zip(v.iter_mut()) {
+        let gi = if scaled { gi * s } else { gi };
+        *vi = alpha * *vi + (1.0 - alpha) * gi * gi;
+        *pi -= lr * gi / (vi.sqrt() + eps);
     }
 }

@@ -366,31 +366,25 @@ pub fn update<M: PpoModel>(
                 stats.add(&r?);
             }
             let grad = &mut *total;
-            reduce_into(grad, &buffers[..used]);
+            // The reduction also gives the global norm (the same sums as `global_norm`).
+            let norm = reduce_into(grad, &buffers[..used]);
             if !stats.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
                     quantity: non_finite_quantity(&stats),
                 });
             }
-            let norm = global_norm(grad);
             if !norm.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
                     quantity: "gradient",
                 });
             }
-            if norm > f64::from(cfg.max_grad_norm) {
-                let s = (f64::from(cfg.max_grad_norm) / (norm + 1e-6)) as f32;
-                for t in grad.tensors_mut() {
-                    t.par_chunks_mut(BLOCK).for_each(|block| {
-                        for v in block {
-                            *v *= s;
-                        }
-                    });
-                }
-            }
-            opt.step(model, grad);
+            // Clipping scales the gradient as the optimiser reads it (the same products as
+            // scaling it in place first).
+            let clip = (norm > f64::from(cfg.max_grad_norm))
+                .then(|| (f64::from(cfg.max_grad_norm) / (norm + 1e-6)) as f32);
+            opt.step_scaled(model, grad, clip);
             sums.add(&stats);
             out.grad_norm += norm;
             steps += 1;
@@ -485,26 +479,47 @@ fn normalise_advantages(targets: &mut [Target]) {
 pub const BLOCK: usize = 8192;
 
 /// `total = parts[0] + parts[1] + …`, element by element in buffer order, in parallel over
-/// fixed blocks of elements.
-fn reduce_into<M: Tensors + Sync + Send>(total: &mut M, parts: &[(Box<M>, ChunkScratch)]) {
+/// fixed blocks of elements; returns the global L2 norm of `total`, summed as
+/// [`global_norm`] sums it (each block's f64 squares in element order, blocks and tensors
+/// in order), while each block is still in cache.
+fn reduce_into<M: Tensors + Sync + Send>(total: &mut M, parts: &[(Box<M>, ChunkScratch)]) -> f64 {
     let sources: Vec<Vec<&[f32]>> = parts.iter().map(|(b, _)| b.tensors()).collect();
+    let mut sq = 0.0f64;
     for (t, dst) in total.tensors_mut().into_iter().enumerate() {
-        dst.par_chunks_mut(BLOCK)
+        let partial: Vec<f64> = dst
+            .par_chunks_mut(BLOCK)
             .enumerate()
-            .for_each(|(k, block)| {
-                let start = k * BLOCK;
-                let mut srcs = sources.iter();
-                match srcs.next() {
-                    Some(first) => block.copy_from_slice(&first[t][start..start + block.len()]),
-                    None => block.fill(0.0),
-                }
-                for src in srcs {
-                    for (x, y) in block.iter_mut().zip(&src[t][start..]) {
-                        *x += *y;
+            .map(|(k, block)| {
+                let range = k * BLOCK..k * BLOCK + block.len();
+                match sources.as_slice() {
+                    [] => block.fill(0.0),
+                    [only] => block.copy_from_slice(&only[t][range.clone()]),
+                    [first, second, rest @ ..] => {
+                        for ((x, a), b) in block
+                            .iter_mut()
+                            .zip(&first[t][range.clone()])
+                            .zip(&second[t][range.clone()])
+                        {
+                            *x = *a + *b;
+                        }
+                        for src in rest {
+                            for (x, y) in block.iter_mut().zip(&src[t][range.clone()]) {
+                                *x += *y;
+                            }
+                        }
                     }
                 }
-            });
+                block_sq(block)
+            })
+            .collect();
+        sq += partial.iter().sum::<f64>();
     }
+    sq.sqrt()
+}
+
+/// The f64 sum of squares of one block, in element order.
+fn block_sq(block: &[f32]) -> f64 {
+    block.iter().map(|&v| f64::from(v) * f64::from(v)).sum()
 }
 
 /// The global L2 norm of a gradient: f64 sums of squares per block of [`BLOCK`] elements
@@ -512,10 +527,7 @@ fn reduce_into<M: Tensors + Sync + Send>(total: &mut M, parts: &[(Box<M>, ChunkS
 pub fn global_norm<T: Tensors + Sync>(grad: &T) -> f64 {
     let mut sq = 0.0f64;
     for t in grad.tensors() {
-        let partial: Vec<f64> = t
-            .par_chunks(BLOCK)
-            .map(|block| block.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
-            .collect();
+        let partial: Vec<f64> = t.par_chunks(BLOCK).map(block_sq).collect();
         sq += partial.iter().sum::<f64>();
     }
     sq.sqrt()
