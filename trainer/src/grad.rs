@@ -678,6 +678,16 @@ pub struct ChunkScratch {
     phi_first: Columns,
 }
 
+impl ChunkScratch {
+    /// Records that the buffer this scratch goes with may be nonzero anywhere (after a pass
+    /// that does not track what it writes, such as clearing it and running the per-sample
+    /// backward passes), so that the next batched pass clears it whole.
+    pub fn mark_all_written(&mut self) {
+        self.first.all = true;
+        self.phi_first.all = true;
+    }
+}
+
 /// Grows `v` to `n` values.
 fn ensure(v: &mut Vec<f32>, n: usize) {
     if v.len() < n {

@@ -67,6 +67,11 @@ pub struct HgrConfig {
     /// Fine-tuning stage on (off: the "without fine-tuning" ablation, the pretrained student
     /// driven by random codes).
     pub finetune: bool,
+    /// Whether fine-tuning also trains the student (and φ) on the external reward, as the
+    /// paper does (on). Off: only the teacher learns and the pretrained student is kept as
+    /// it is; with a rare task reward, the student's fine-tuning updates mostly unlearn its
+    /// pretrained skill (`eval/reach_rate` falls within the first million steps).
+    pub finetune_student: bool,
     /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
@@ -87,6 +92,10 @@ pub struct HgrConfig {
     /// First evaluation seed; evaluation runs on seeds `eval_seed_offset ..
     /// eval_seed_offset + eval_episodes`, all below [`TRAINING_SEED_BIT`].
     pub eval_seed_offset: u64,
+    /// The student's target encoder (paper, MazeBase: target-only, g = φ(s*)). With
+    /// [`EncoderForm::Difference`] the student gets g = φ(s*) − φ(s) in pretraining and
+    /// g = z − φ(s) from the teacher's z, recomputed every step, as the runtime deploys it.
+    pub encoder: EncoderForm,
 }
 
 impl HgrConfig {
@@ -108,6 +117,7 @@ impl HgrConfig {
             imitation: 0.03,
             pretrain: true,
             finetune: true,
+            finetune_student: true,
             t_teacher: 5,
             teacher_decisions: 8,
             episodes_per_iteration: 2,
@@ -120,6 +130,7 @@ impl HgrConfig {
             eval_every: 10,
             eval_episodes: 200,
             eval_seed_offset: 0,
+            encoder: EncoderForm::TargetOnly,
         }
     }
 
@@ -245,6 +256,10 @@ pub struct HgrStats {
     /// `eval/success_rate`: the latest evaluation of the deployed agent on unseen seeds
     /// ([`HgrTrainer::evaluate`]), carried forward between evaluations.
     pub eval_success_rate: f64,
+    /// `eval/reach_rate` and `eval/oracle_success_rate`: the student measured with a
+    /// planner in the teacher's place ([`crate::oracle`]), on the same seeds and at the same
+    /// times as `eval/success_rate`.
+    pub oracle: crate::oracle::OracleReport,
 }
 
 impl HgrStats {
@@ -278,6 +293,8 @@ impl HgrStats {
             ("game/penalty_rate", self.penalty_rate),
             ("game/relay_rate", self.relay_rate),
             ("eval/success_rate", self.eval_success_rate),
+            ("eval/reach_rate", self.oracle.reach_rate),
+            ("eval/oracle_success_rate", self.oracle.oracle_success_rate),
         ]);
         row
     }
@@ -306,8 +323,16 @@ pub struct HgrTrainer {
     rng: Pcg32,
     iteration: u64,
     global_step: u64,
-    /// The latest `eval/success_rate` (none before the first iteration).
-    last_eval: Option<f64>,
+    /// The latest evaluation (none before the first iteration).
+    last_eval: Option<EvalFigures>,
+}
+
+/// The figures of one evaluation, reported again until the next.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+struct EvalFigures {
+    success_rate: f64,
+    reach_rate: f64,
+    oracle_success_rate: f64,
 }
 
 /// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
@@ -416,7 +441,7 @@ impl HgrTrainer {
                 height: m.height() as u8,
                 task: Some(m.task().number()),
             },
-            EncoderForm::TargetOnly,
+            self.cfg.encoder,
             maze_nets::HIDDEN,
             CODE,
             self.cfg.t_teacher as u32,
@@ -453,6 +478,30 @@ impl HgrTrainer {
         Ok(hgr_runtime::maze::evaluate(&*agent, None, seeds)?.success_rate())
     }
 
+    /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach
+    /// targets T_M optimal steps ahead within T_S steps, and task episodes with the
+    /// planner's codes every T_Tea steps, on the layouts of seeds `seed_offset ..` (like
+    /// [`HgrTrainer::evaluate`]).
+    pub fn diagnose(
+        &self,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<crate::oracle::OracleReport, hgr_core::Error> {
+        let maze = self
+            .cfg
+            .maze
+            .with_step_limit(self.cfg.episode_steps() as u16)?;
+        let settings = crate::oracle::OracleSettings {
+            form: self.cfg.encoder,
+            horizon: self.cfg.game.t_monitor,
+            t_student: self.cfg.game.t_student,
+            t_teacher: self.cfg.t_teacher,
+        };
+        let start = seed_offset & !TRAINING_SEED_BIT;
+        let end = start.saturating_add(episodes).min(TRAINING_SEED_BIT);
+        crate::oracle::diagnose(&self.student, maze, settings, start..end)
+    }
+
     /// Iterations run so far.
     pub fn iteration(&self) -> u64 {
         self.iteration
@@ -478,14 +527,27 @@ impl HgrTrainer {
             let rate = self
                 .evaluate(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
                 .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))?;
-            self.last_eval = Some(rate);
+            let oracle = self
+                .diagnose(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
+                .map_err(|e| TrainError::Game(format!("oracle diagnostics failed: {e}")))?;
+            self.last_eval = Some(EvalFigures {
+                success_rate: rate,
+                reach_rate: oracle.reach_rate,
+                oracle_success_rate: oracle.oracle_success_rate,
+            });
         }
-        stats.eval_success_rate = self.last_eval.unwrap_or(f64::NAN);
+        let last = self.last_eval;
+        stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
+        stats.oracle = crate::oracle::OracleReport {
+            reach_rate: last.map_or(f64::NAN, |e| e.reach_rate),
+            oracle_success_rate: last.map_or(f64::NAN, |e| e.oracle_success_rate),
+        };
         Ok(stats)
     }
 
     fn pretrain_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let games = self.cfg.games_per_iteration;
+        let form = self.cfg.encoder;
         let monitor = &*self.monitor;
         let student = &self.student;
         let records: Vec<Result<Vec<GameRecord>, TrainError>> = self
@@ -499,6 +561,7 @@ impl HgrTrainer {
                         let mut players = NetPlayers {
                             monitor,
                             student,
+                            form,
                             rng: &mut slot.rng,
                         };
                         crate::simd::widest(
@@ -567,14 +630,14 @@ impl HgrTrainer {
                 );
                 s_inputs.extend(rec.student.iter().map(|s| StudentInput {
                     obs: s.obs,
-                    goal: Goal::Target(s.target),
+                    goal: Goal::target(form, s.target),
                     action: s.decision.action,
                 }));
                 if self.cfg.imitation > 0.0 {
                     for im in &rec.imitation {
                         s_inputs.push(StudentInput {
                             obs: im.obs,
-                            goal: Goal::Target(im.target),
+                            goal: Goal::target(form, im.target),
                             action: im.action,
                         });
                         s_targets.push(Target {
@@ -624,13 +687,14 @@ impl HgrTrainer {
             episode_reward: 0.0,
             sps: steps as f64,
             eval_success_rate: f64::NAN,
+            oracle: crate::oracle::OracleReport::NONE,
         })
     }
 
     fn finetune_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let cfg = &self.cfg;
         let episodes = cfg.episodes_per_iteration;
-        let (t_teacher, train) = (cfg.t_teacher, cfg.finetune);
+        let (t_teacher, train, form) = (cfg.t_teacher, cfg.finetune, cfg.encoder);
         let student = &self.student;
         let teacher = &*self.teacher;
         let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
@@ -647,7 +711,8 @@ impl HgrTrainer {
                                 for _ in 0..episodes {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
-                                        student, teacher, state, t_teacher, train, slot, &mut batch,
+                                        student, teacher, form, state, t_teacher, train, slot,
+                                        &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -694,15 +759,17 @@ impl HgrTrainer {
                 &mut self.rng,
                 self.iteration,
             )?;
-            student_stats = ppo::update(
-                &mut self.student,
-                &mut self.student_opt,
-                &s_inputs,
-                &s_targets,
-                &self.cfg.student_ppo,
-                &mut self.rng,
-                self.iteration,
-            )?;
+            if self.cfg.finetune_student {
+                student_stats = ppo::update(
+                    &mut self.student,
+                    &mut self.student_opt,
+                    &s_inputs,
+                    &s_targets,
+                    &self.cfg.student_ppo,
+                    &mut self.rng,
+                    self.iteration,
+                )?;
+            }
         }
         self.global_step += steps;
         let per = |v: f64| {
@@ -724,6 +791,7 @@ impl HgrTrainer {
             episode_reward: per(reward),
             sps: steps as f64,
             eval_success_rate: f64::NAN,
+            oracle: crate::oracle::OracleReport::NONE,
         })
     }
 }
@@ -779,6 +847,7 @@ fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
 struct NetPlayers<'a> {
     monitor: &'a MazeMonitor,
     student: &'a StudentModel,
+    form: EncoderForm,
     rng: &'a mut Pcg32,
 }
 
@@ -797,7 +866,7 @@ impl Players for NetPlayers<'_> {
         let g = self
             .student
             .phi
-            .embed(Obs::Sparse(target))
+            .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
             .map_err(|e| e.to_string())?;
         let mut acts = StudentActs::ZERO;
         self.student
@@ -855,6 +924,7 @@ struct EpisodeBatch {
 fn run_episode(
     student: &StudentModel,
     teacher: &MazeTeacher,
+    form: EncoderForm,
     mut state: State,
     t_teacher: usize,
     train_teacher: bool,
@@ -883,9 +953,11 @@ fn run_episode(
             }
             state.observe_active(&mut slot.obs);
             let s_obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
+            let goal = Goal::teacher_code(form, code);
+            let g = student.code(&goal, s_obs.as_slice())?;
             student
                 .student
-                .forward(Obs::Sparse(s_obs.as_slice()), &code, &mut s_acts)?;
+                .forward(Obs::Sparse(s_obs.as_slice()), &g, &mut s_acts)?;
             let a = heads::sample(&s_acts.logits, &mut slot.rng)?;
             let action = a as u8;
             let logp =
@@ -896,7 +968,7 @@ fn run_episode(
             batch.student.push(FtStudentStep {
                 input: StudentInput {
                     obs: s_obs,
-                    goal: Goal::Code(code),
+                    goal,
                     action,
                 },
                 logp,
@@ -945,8 +1017,8 @@ struct HgrCheckpoint {
     slots: Vec<SlotCheckpoint>,
     iteration: u64,
     global_step: u64,
-    /// The latest `eval/success_rate`, reported again until the next evaluation.
-    last_eval: Option<f64>,
+    /// The latest evaluation, reported again until the next.
+    last_eval: Option<EvalFigures>,
 }
 
 /// One environment slot between iterations.
@@ -1081,12 +1153,18 @@ impl HgrTrainer {
                 ck.iteration, ck.global_step
             ));
         }
-        if let Some(rate) = ck.last_eval
-            && !(0.0..=1.0).contains(&rate)
-        {
-            return Err(format!(
-                "checkpoint evaluation success rate {rate} is not in [0, 1]"
-            ));
+        if let Some(e) = ck.last_eval {
+            for (name, rate) in [
+                ("success rate", e.success_rate),
+                ("reach rate", e.reach_rate),
+                ("oracle success rate", e.oracle_success_rate),
+            ] {
+                if !(0.0..=1.0).contains(&rate) {
+                    return Err(format!(
+                        "checkpoint evaluation {name} {rate} is not in [0, 1]"
+                    ));
+                }
+            }
         }
         if ck.last_eval.is_none() != (ck.iteration == 0) {
             return Err("checkpoint has iterations without an evaluation, or the reverse".into());

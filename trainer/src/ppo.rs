@@ -171,7 +171,7 @@ pub trait PpoModel: Tensors + Send + Sync + Sized {
         scratch: &mut ChunkScratch,
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error> {
-        let _ = scratch;
+        scratch.mark_all_written();
         grad.zero();
         for (&i, t) in idx.iter().zip(targets) {
             self.sample_grad(&inputs[i as usize], t, coefs, scale, grad, stats)?;
