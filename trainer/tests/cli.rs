@@ -58,6 +58,8 @@ fn bad_options_are_rejected_by_name() {
         (&["train", "--threads", "0"], "--threads 0"),
         (&["train", "--steps", "0"], "--steps 0"),
         (&["train", "--env", "ant"], "--env ant"),
+        (&["experiment", "ant-compare"], "AntGather"),
+        (&["experiment", "table13"], "unknown experiment"),
         (&["train", "--algo", "sac"], "--algo sac"),
         (&["train", "--seed", "abc"], "--seed"),
         (&["train", "--size", "-3"], "--size"),

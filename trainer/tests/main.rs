@@ -2,6 +2,7 @@
 mod ant;
 mod checkpoint;
 mod cli;
+mod experiment;
 mod flat;
 mod gae;
 mod game;
@@ -10,3 +11,4 @@ mod hgr;
 mod oracle;
 mod ppo;
 mod util;
+mod variants;
