@@ -132,6 +132,41 @@ impl PpoModel for MazeMonitor {
         grad::monitor_backward(self, obs, input.time, &acts, &d_logits, d_value, grad);
         Ok(())
     }
+
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[MonitorInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut grad::ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let input = |k: usize| &inputs[idx[k] as usize];
+        grad::monitor_chunk_grad(
+            self,
+            idx.len().min(targets.len()),
+            |k| (Obs::Sparse(input(k).obs.as_slice()), input(k).time),
+            |k, logits, value, d_logits| {
+                loss::categorical(
+                    logits,
+                    action_layout(),
+                    &[input(k).action],
+                    value,
+                    &targets[k],
+                    coefs,
+                    scale,
+                    d_logits,
+                    stats,
+                )
+            },
+            grad,
+            scratch,
+        )
+    }
 }
 
 /// Checks that two parameter sets are bit-identical (for determinism tests and resume).
@@ -334,6 +369,62 @@ impl PpoModel for StudentModel {
             grad::phi_backward(&self.phi, obs, &now_acts, &neg_dg, &mut grad.phi);
         }
         Ok(())
+    }
+
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[StudentInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut grad::ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let input = |k: usize| &inputs[idx[k] as usize];
+        // The batched pass covers the target-only form (eq. 8, MazeBase's); a chunk with a
+        // difference-form goal takes the per-sample passes.
+        let n = idx.len().min(targets.len());
+        if (0..n).any(|k| matches!(input(k).goal, Goal::TargetDiff(_) | Goal::CodeDiff(_))) {
+            scratch.mark_all_written();
+            grad.zero();
+            for (&i, t) in idx.iter().zip(targets) {
+                self.sample_grad(&inputs[i as usize], t, coefs, scale, grad, stats)?;
+            }
+            return Ok(());
+        }
+        let StudentModel { phi, student } = grad;
+        grad::student_chunk_grad(
+            &self.student,
+            &self.phi,
+            n,
+            |k| {
+                let s = input(k);
+                let goal = match &s.goal {
+                    Goal::Target(t) | Goal::TargetDiff(t) => Ok(Obs::Sparse(t.as_slice())),
+                    Goal::Code(c) | Goal::CodeDiff(c) => Err(*c),
+                };
+                (Obs::Sparse(s.obs.as_slice()), goal)
+            },
+            |k, logits, value, d_logits| {
+                loss::categorical(
+                    logits,
+                    action_layout(),
+                    &[input(k).action],
+                    value,
+                    &targets[k],
+                    coefs,
+                    scale,
+                    d_logits,
+                    stats,
+                )
+            },
+            student,
+            phi,
+            scratch,
+        )
     }
 }
 

@@ -15,7 +15,7 @@ use std::fmt;
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
-use crate::grad::Tensors;
+use crate::grad::{ChunkScratch, Tensors};
 use crate::loss::{LossCoefs, LossStats, Target};
 use crate::optim::RmsProp;
 
@@ -151,6 +151,33 @@ pub trait PpoModel: Tensors + Send + Sync + Sized {
         grad: &mut Self,
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error>;
+
+    /// Writes into `grad` the gradient `scale · Σ ∇L_i` of the samples `inputs[idx[k]]`
+    /// with targets `targets[k]` (summed in that order), and adds their loss terms to
+    /// `stats`. `grad` and `scratch` are this chunk's buffer and working memory, which hold
+    /// what the previous call left in them (a batched implementation may use that to clear
+    /// only what it wrote). The default clears `grad` and calls [`PpoModel::sample_grad`]
+    /// sample by sample.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[Self::Input],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        scratch.mark_all_written();
+        grad.zero();
+        for (&i, t) in idx.iter().zip(targets) {
+            self.sample_grad(&inputs[i as usize], t, coefs, scale, grad, stats)?;
+        }
+        Ok(())
+    }
 }
 
 /// A failure that stops training. A batch with a non-finite target is refused before any
@@ -309,9 +336,12 @@ pub fn update<M: PpoModel>(
     let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
     let n_chunks = mb_size.div_ceil(CHUNK);
-    let mut buffers: Vec<Box<M>> = (0..n_chunks).map(|_| model.zeroed()).collect();
+    let mut buffers: Vec<(Box<M>, ChunkScratch)> = (0..n_chunks)
+        .map(|_| (model.zeroed(), ChunkScratch::default()))
+        .collect();
+    let mut total = model.zeroed();
     let mut mb_targets: Vec<Target> = Vec::with_capacity(mb_size);
-    let mut total = LossStats::default();
+    let mut sums = LossStats::default();
     let mut steps = 0u32;
     for _epoch in 0..cfg.epochs {
         let perm = permutation(n, rng);
@@ -326,8 +356,8 @@ pub fn update<M: PpoModel>(
             let results: Vec<Result<LossStats, hgr_core::Error>> = buffers
                 .par_iter_mut()
                 .zip(mb.par_chunks(CHUNK).zip(mb_targets.par_chunks(CHUNK)))
-                .map(|(grad, (idx, tg))| {
-                    chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad)
+                .map(|((grad, scratch), (idx, tg))| {
+                    chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad, scratch)
                 })
                 .collect();
             let used = mb.len().div_ceil(CHUNK);
@@ -335,46 +365,39 @@ pub fn update<M: PpoModel>(
             for r in results.into_iter().take(used) {
                 stats.add(&r?);
             }
-            let (first, rest) = buffers.split_at_mut(1);
-            let grad = &mut *first[0];
-            reduce_into(grad, &rest[..used - 1]);
+            let grad = &mut *total;
+            // The reduction also gives the global norm (the same sums as `global_norm`).
+            let norm = reduce_into(grad, &buffers[..used]);
             if !stats.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
                     quantity: non_finite_quantity(&stats),
                 });
             }
-            let norm = global_norm(grad);
             if !norm.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
                     quantity: "gradient",
                 });
             }
-            if norm > f64::from(cfg.max_grad_norm) {
-                let s = (f64::from(cfg.max_grad_norm) / (norm + 1e-6)) as f32;
-                for t in grad.tensors_mut() {
-                    t.par_chunks_mut(BLOCK).for_each(|block| {
-                        for v in block {
-                            *v *= s;
-                        }
-                    });
-                }
-            }
-            opt.step(model, grad);
-            total.add(&stats);
+            // Clipping scales the gradient as the optimiser reads it (the same products as
+            // scaling it in place first).
+            let clip = (norm > f64::from(cfg.max_grad_norm))
+                .then(|| (f64::from(cfg.max_grad_norm) / (norm + 1e-6)) as f32);
+            opt.step_scaled(model, grad, clip);
+            sums.add(&stats);
             out.grad_norm += norm;
             steps += 1;
         }
     }
-    let w = total.weight.max(1e-12);
-    out.policy = total.policy / w;
-    out.value = total.value / w;
-    out.entropy = total.entropy / w;
-    out.approx_kl = total.approx_kl / w;
-    out.clipfrac = total.clipfrac / w;
-    out.imitation = if total.bc_samples > 0.0 {
-        total.imitation / total.bc_samples
+    let w = sums.weight.max(1e-12);
+    out.policy = sums.policy / w;
+    out.value = sums.value / w;
+    out.entropy = sums.entropy / w;
+    out.approx_kl = sums.approx_kl / w;
+    out.clipfrac = sums.clipfrac / w;
+    out.imitation = if sums.bc_samples > 0.0 {
+        sums.imitation / sums.bc_samples
     } else {
         0.0
     };
@@ -389,6 +412,7 @@ pub fn update<M: PpoModel>(
 }
 
 /// The gradient of one chunk of samples, accumulated in sample order into `grad`.
+#[allow(clippy::too_many_arguments)]
 fn chunk_grad<M: PpoModel>(
     model: &M,
     inputs: &[M::Input],
@@ -397,15 +421,15 @@ fn chunk_grad<M: PpoModel>(
     coefs: &LossCoefs,
     scale: f32,
     grad: &mut M,
+    scratch: &mut ChunkScratch,
 ) -> Result<LossStats, hgr_core::Error> {
     crate::simd::widest(
         #[inline(always)]
         || {
-            grad.zero();
             let mut stats = LossStats::default();
-            for (&i, t) in idx.iter().zip(targets) {
-                model.sample_grad(&inputs[i as usize], t, coefs, scale, grad, &mut stats)?;
-            }
+            model.chunk_grad(
+                inputs, idx, targets, coefs, scale, grad, scratch, &mut stats,
+            )?;
             Ok(stats)
         },
     )
@@ -454,25 +478,48 @@ fn normalise_advantages(targets: &mut [Target]) {
 /// (reduction, clipping, norm, optimiser). Fixed, so no result depends on the thread count.
 pub const BLOCK: usize = 8192;
 
-/// `first += rest[0] + rest[1] + …`, element by element in buffer order, in parallel over
-/// fixed blocks of elements.
-fn reduce_into<M: Tensors + Sync + Send>(first: &mut M, rest: &[Box<M>]) {
-    if rest.is_empty() {
-        return;
-    }
-    let sources: Vec<Vec<&[f32]>> = rest.iter().map(|b| b.tensors()).collect();
-    for (t, dst) in first.tensors_mut().into_iter().enumerate() {
-        dst.par_chunks_mut(BLOCK)
+/// `total = parts[0] + parts[1] + …`, element by element in buffer order, in parallel over
+/// fixed blocks of elements; returns the global L2 norm of `total`, summed as
+/// [`global_norm`] sums it (each block's f64 squares in element order, blocks and tensors
+/// in order), while each block is still in cache.
+fn reduce_into<M: Tensors + Sync + Send>(total: &mut M, parts: &[(Box<M>, ChunkScratch)]) -> f64 {
+    let sources: Vec<Vec<&[f32]>> = parts.iter().map(|(b, _)| b.tensors()).collect();
+    let mut sq = 0.0f64;
+    for (t, dst) in total.tensors_mut().into_iter().enumerate() {
+        let partial: Vec<f64> = dst
+            .par_chunks_mut(BLOCK)
             .enumerate()
-            .for_each(|(k, block)| {
-                let start = k * BLOCK;
-                for src in &sources {
-                    for (x, y) in block.iter_mut().zip(&src[t][start..]) {
-                        *x += *y;
+            .map(|(k, block)| {
+                let range = k * BLOCK..k * BLOCK + block.len();
+                match sources.as_slice() {
+                    [] => block.fill(0.0),
+                    [only] => block.copy_from_slice(&only[t][range.clone()]),
+                    [first, second, rest @ ..] => {
+                        for ((x, a), b) in block
+                            .iter_mut()
+                            .zip(&first[t][range.clone()])
+                            .zip(&second[t][range.clone()])
+                        {
+                            *x = *a + *b;
+                        }
+                        for src in rest {
+                            for (x, y) in block.iter_mut().zip(&src[t][range.clone()]) {
+                                *x += *y;
+                            }
+                        }
                     }
                 }
-            });
+                block_sq(block)
+            })
+            .collect();
+        sq += partial.iter().sum::<f64>();
     }
+    sq.sqrt()
+}
+
+/// The f64 sum of squares of one block, in element order.
+fn block_sq(block: &[f32]) -> f64 {
+    block.iter().map(|&v| f64::from(v) * f64::from(v)).sum()
 }
 
 /// The global L2 norm of a gradient: f64 sums of squares per block of [`BLOCK`] elements
@@ -480,10 +527,7 @@ fn reduce_into<M: Tensors + Sync + Send>(first: &mut M, rest: &[Box<M>]) {
 pub fn global_norm<T: Tensors + Sync>(grad: &T) -> f64 {
     let mut sq = 0.0f64;
     for t in grad.tensors() {
-        let partial: Vec<f64> = t
-            .par_chunks(BLOCK)
-            .map(|block| block.iter().map(|&v| f64::from(v) * f64::from(v)).sum())
-            .collect();
+        let partial: Vec<f64> = t.par_chunks(BLOCK).map(block_sq).collect();
         sq += partial.iter().sum::<f64>();
     }
     sq.sqrt()
