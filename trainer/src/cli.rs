@@ -37,7 +37,8 @@ enum Command {
     ///
     /// NAME: compare (Tables IV-VI, Fig. 5), ablation (Tables VII-IX, Figs. 6-7), sweep
     /// (Tables I-III, Fig. 4), each also as NAME-task1..3 or table1..table9 for one table;
-    /// ant-sweep, ant-compare, ant-ablation (Tables X-XII) need HGR on AntGather.
+    /// ant-sweep, ant-compare, ant-ablation (Tables X-XII, HGR on AntGather; Table XI has
+    /// HGR and HSP only).
     Experiment(ExperimentArgs),
 }
 

@@ -15,8 +15,10 @@
 //!   `{table}.svg` (mean ± std curves), and `{table}.csv` (every run's task epochs); the
 //!   tables together in `DIR/{experiment}.md`.
 //!
-//! The AntGather tables (X–XII) are listed, but AntGather is not wired to HGR on this build:
-//! asking for them is an error that says so.
+//! The AntGather tables (X–XII: `ant-sweep`, `ant-compare`, `ant-ablation`) run HGR on the
+//! ant (`--env ant` settings from the base config's `[ant]` section) and read the epoch's
+//! episode reward instead of a success rate; Table XI has HGR and HSP only (HRAC and
+//! SNN4HRL are MazeBase-only here).
 use std::collections::VecDeque;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -25,7 +27,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 
-use crate::config::RunConfig;
+use crate::config::{EnvName, RunConfig};
 use crate::run::{self, RunDir};
 use crate::table::{self, RunCurve};
 use crate::variants::Variant;
@@ -73,8 +75,10 @@ pub struct TableSpec {
     pub id: String,
     /// Title (the paper's caption).
     pub title: String,
-    /// MazeBase task.
+    /// MazeBase task (unused for AntGather).
     pub task: u8,
+    /// An AntGather table (HGR on the ant; rewards, not success rates).
+    pub ant: bool,
     /// Rows.
     pub rows: Vec<RowSpec>,
 }
@@ -159,27 +163,71 @@ fn maze_tables(kind: &str, tasks: &[u8]) -> Vec<TableSpec> {
                 id: format!("table{n}"),
                 title: format!("Table {}: {caption} in Task {task} of MazeBase", ROMAN[n]),
                 task,
+                ant: false,
                 rows,
             }
         })
         .collect()
 }
 
+/// The AntGather table of `kind` (X sweep, XI compare, XII ablation). Only HGR's own family
+/// runs on the ant: HSP and the ablations are its switches; HRAC and SNN4HRL have no
+/// AntGather version here, so Table XI compares HGR with HSP.
+fn ant_table(kind: &str) -> TableSpec {
+    let (n, caption, rows) = match kind {
+        "compare" => (
+            11,
+            "Reward comparison in AntGather (HGR and HSP; HRAC and SNN4HRL are MazeBase-only here)",
+            [Variant::Hsp, Variant::Hgr].map(RowSpec::of).to_vec(),
+        ),
+        "ablation" => (
+            12,
+            "Reward comparison of ablation experiment in AntGather",
+            [
+                Variant::Hsp,
+                Variant::PenaltyOnly,
+                Variant::RelayOnly,
+                Variant::NoFinetune,
+                Variant::NoPretrain,
+                Variant::Hgr,
+            ]
+            .map(RowSpec::of)
+            .to_vec(),
+        ),
+        _ => (
+            10,
+            "Reward comparison with different T_M and T_S in AntGather",
+            vec![
+                RowSpec::sweep(30, 50),
+                RowSpec::sweep(50, 70),
+                RowSpec::sweep(70, 90),
+                RowSpec::sweep(90, 110),
+            ],
+        ),
+    };
+    TableSpec {
+        id: format!("table{n}"),
+        title: format!("Table {}: {caption}", ROMAN[n]),
+        task: 0,
+        ant: true,
+        rows,
+    }
+}
+
 /// The experiment called `name`: `compare`, `ablation`, `sweep` (all three tasks), the same
 /// with `-task1` .. `-task3` (one table), or `table1` .. `table12`.
 pub fn by_name(name: &str) -> Result<Experiment> {
-    let ant = |what: &str| {
-        anyhow!(
-            "experiment {name} ({what}) needs AntGather runs, which the experiment runner \
-             does not drive yet (HGR on AntGather runs one at a time: `trainer train --env \
-             ant`). The MazeBase experiments are compare, ablation and sweep."
-        )
+    let ant = |kind: &str| {
+        Ok(Experiment {
+            name: name.into(),
+            tables: vec![ant_table(kind)],
+        })
     };
     let (kind, tasks): (&str, Vec<u8>) = match name {
         "compare" | "ablation" | "sweep" => (name, vec![1, 2, 3]),
-        "ant-sweep" | "table10" => return Err(ant("Table X")),
-        "ant-compare" | "table11" => return Err(ant("Table XI")),
-        "ant-ablation" | "table12" => return Err(ant("Table XII")),
+        "ant-sweep" | "table10" => return ant("sweep"),
+        "ant-compare" | "table11" => return ant("compare"),
+        "ant-ablation" | "table12" => return ant("ablation"),
         _ => {
             if let Some(n) = name
                 .strip_prefix("table")
@@ -268,7 +316,11 @@ impl Experiment {
 }
 
 fn folder(t: &TableSpec, row: &RowSpec, seed: u64, size: usize) -> String {
-    format!("{}-task{}-{size}x{size}-seed{seed}", row.key, t.task)
+    if t.ant {
+        format!("{}-ant-seed{seed}", row.key)
+    } else {
+        format!("{}-task{}-{size}x{size}-seed{seed}", row.key, t.task)
+    }
 }
 
 fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<RunSpec> {
@@ -276,6 +328,26 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
     row.variant.apply(&mut cfg);
     cfg.seed = seed;
     cfg.total_steps = s.steps;
+    if t.ant {
+        // HGR on the ant: the variant's switches go to the [ant] section (as `trainer train
+        // --env ant --algo ...` does).
+        cfg.env.name = EnvName::Ant;
+        cfg.ant.game.relay = cfg.hgr.game.relay;
+        cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;
+        cfg.ant.pretrain = cfg.hgr.pretrain;
+        cfg.ant.finetune = cfg.hgr.finetune;
+        cfg.ant.pretrain_steps = Some(crate::hgr::HgrConfig::default_pretrain_steps(s.steps));
+        if let Some((tm, ts)) = row.t_monitor_student {
+            cfg.ant.game.t_monitor = tm;
+            cfg.ant.game.t_student = ts;
+        }
+        cfg.validate()
+            .map_err(|e| anyhow!("{} on AntGather: invalid config: {e}", row.label))?;
+        return Ok(RunSpec {
+            folder: folder(t, row, seed, s.size),
+            config: cfg,
+        });
+    }
     cfg.env.task = t.task;
     cfg.env.width = s.size;
     cfg.env.height = s.size;
@@ -397,18 +469,28 @@ pub fn execute(runs: &[RunSpec], root: &Path, jobs: usize, threads: usize) -> Re
 /// Markdown; returns that Markdown.
 pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
     let runs_root = out.join("runs");
+    let maps = if exp.tables.iter().all(|t| t.ant) {
+        String::from("AntGather")
+    } else {
+        format!("{}x{} maps", s.size, s.size)
+    };
     let mut all = format!(
-        "## Experiment {}: {} seeds, {} environment steps per run, {}x{} maps\n\n",
-        exp.name, s.seeds, s.steps, s.size, s.size
+        "## Experiment {}: {} seeds, {} environment steps per run, {maps}\n\n",
+        exp.name, s.seeds, s.steps
     );
     for t in &exp.tables {
+        let measure = if t.ant {
+            &table::Measure::ANT
+        } else {
+            &table::Measure::MAZE
+        };
         let mut rows = Vec::new();
         let mut csv = String::from("algorithm,seed,global_step,reward\n");
         for row in &t.rows {
             let mut curves = Vec::new();
             for seed in 1..=s.seeds {
                 let dir = runs_root.join(folder(t, row, seed, s.size));
-                let c = RunCurve::read(&dir.join(RunDir::METRICS))?;
+                let c = RunCurve::read(&dir.join(RunDir::METRICS), measure)?;
                 for (step, r) in &c.epochs {
                     let _ = writeln!(csv, "{},{seed},{step},{r}", row.key);
                 }
@@ -419,7 +501,7 @@ pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
                 runs: curves,
             });
         }
-        let md = table::markdown(&t.title, &rows);
+        let md = table::markdown(&t.title, &rows, measure);
         let write = |ext: &str, text: &str| -> Result<PathBuf> {
             let p = out.join(format!("{}.{ext}", t.id));
             run::write_atomic(&p, text.as_bytes())?;
@@ -427,7 +509,10 @@ pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
         };
         write("md", &md)?;
         write("csv", &csv)?;
-        let svg = write("svg", &table::plot(&t.title, &rows, s.steps as f64))?;
+        let svg = write(
+            "svg",
+            &table::plot(&t.title, &rows, s.steps as f64, measure),
+        )?;
         let _ = writeln!(
             all,
             "{md}\nCurves: `{}`.\n",
@@ -454,8 +539,9 @@ mod tests {
         assert_eq!(by_name("table8").unwrap().tables[0].task, 2);
         assert_eq!(by_name("table8").unwrap().tables[0].rows.len(), 6);
         assert_eq!(by_name("sweep-task3").unwrap().tables[0].id, "table3");
-        let e = by_name("ant-compare").unwrap_err().to_string();
-        assert!(e.contains("AntGather"), "{e}");
+        let e = by_name("ant-compare").unwrap();
+        assert_eq!(e.tables.len(), 1);
+        assert!(e.tables[0].ant && e.tables[0].id == "table11");
         assert!(
             by_name("nonsense")
                 .unwrap_err()

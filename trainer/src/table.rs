@@ -14,6 +14,40 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
+/// What a table reads from a run's `metrics.csv` and how it names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Measure {
+    /// The per-epoch reward column.
+    pub reward: &'static str,
+    /// The evaluation column whose last value is the final figure.
+    pub eval: &'static str,
+    /// The final figure's table heading.
+    pub final_label: &'static str,
+    /// The plot's y axis.
+    pub axis: &'static str,
+    /// The y axis spans [0, 1] (rates); otherwise the data's range.
+    pub unit_range: bool,
+}
+
+impl Measure {
+    /// MazeBase: the epoch's task success rate; the final greedy success rate.
+    pub const MAZE: Measure = Measure {
+        reward: "charts/success_rate",
+        eval: "eval/success_rate",
+        final_label: "Final success rate",
+        axis: "success rate per epoch",
+        unit_range: true,
+    };
+    /// AntGather: the epoch's mean episode reward; the final greedy episode reward.
+    pub const ANT: Measure = Measure {
+        reward: "charts/episode_reward",
+        eval: "eval/episode_reward",
+        final_label: "Final eval reward",
+        axis: "episode reward per epoch",
+        unit_range: false,
+    };
+}
+
 /// One run's task epochs: `(global_step, reward)`, and its final success rate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunCurve {
@@ -25,32 +59,36 @@ pub struct RunCurve {
 
 impl RunCurve {
     /// Reads a run's `metrics.csv`.
-    pub fn read(path: &Path) -> Result<RunCurve> {
+    pub fn read(path: &Path, m: &Measure) -> Result<RunCurve> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("could not read {}", path.display()))?;
-        RunCurve::parse(&text).with_context(|| format!("{}", path.display()))
+        RunCurve::parse_measure(&text, m).with_context(|| format!("{}", path.display()))
     }
 
-    /// Parses the text of a `metrics.csv`.
+    /// Parses the text of a MazeBase `metrics.csv`.
     pub fn parse(text: &str) -> Result<RunCurve> {
+        RunCurve::parse_measure(text, &Measure::MAZE)
+    }
+
+    /// Parses the text of a `metrics.csv`, reading `m`'s columns.
+    pub fn parse_measure(text: &str, m: &Measure) -> Result<RunCurve> {
         let mut lines = text.lines();
         let Some(header) = lines.next() else {
             bail!("empty metrics file");
         };
         let cols: Vec<&str> = header.split(',').collect();
         let at = |n: &str| cols.iter().position(|c| *c == n);
-        let (Some(step_at), Some(success_at)) = (at("global_step"), at("charts/success_rate"))
-        else {
-            bail!("metrics file lacks global_step or charts/success_rate");
+        let (Some(step_at), Some(success_at)) = (at("global_step"), at(m.reward)) else {
+            bail!("metrics file lacks global_step or {}", m.reward);
         };
-        let (stage_at, eval_at) = (at("stage"), at("eval/success_rate"));
+        let (stage_at, eval_at) = (at("stage"), at(m.eval));
         let mut epochs = Vec::new();
         let mut last_eval = None;
         for line in lines {
             let v: Vec<&str> = line.split(',').collect();
             let num = |i: usize| v.get(i).and_then(|s| s.parse::<f64>().ok());
             let (Some(step), Some(success)) = (num(step_at), num(success_at)) else {
-                bail!("a row has no readable global_step or charts/success_rate");
+                bail!("a row has no readable global_step or {}", m.reward);
             };
             if let Some(e) = eval_at.and_then(num).filter(|e| e.is_finite()) {
                 last_eval = Some(e);
@@ -124,10 +162,11 @@ fn pm((m, s): (f64, f64)) -> String {
 }
 
 /// The table in the paper's form plus the final success rate, as Markdown.
-pub fn markdown(title: &str, rows: &[Row]) -> String {
+pub fn markdown(title: &str, rows: &[Row], m: &Measure) -> String {
     let mut out = format!(
-        "### {title}\n\n| Algorithm | Maximum reward | Average reward | Final success rate | seeds |\n\
-         | --- | --- | --- | --- | --- |\n"
+        "### {title}\n\n| Algorithm | Maximum reward | Average reward | {} | seeds |\n\
+         | --- | --- | --- | --- | --- |\n",
+        m.final_label
     );
     for r in rows {
         let of = |f: fn(&RunCurve) -> f64| mean_std(&r.runs.iter().map(f).collect::<Vec<_>>());
@@ -150,7 +189,7 @@ const COLOURS: [&str; 8] = [
 
 /// The curves as an SVG: per row, the mean over seeds of the reward per epoch (resampled on
 /// a grid of environment steps: each run's latest task epoch) with a shaded ± std band.
-pub fn plot(title: &str, rows: &[Row], total_steps: f64) -> String {
+pub fn plot(title: &str, rows: &[Row], total_steps: f64, m: &Measure) -> String {
     const W: f64 = 760.0;
     const H: f64 = 440.0;
     const L: f64 = 64.0;
@@ -160,7 +199,26 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64) -> String {
     const GRID: usize = 80;
     let max_step = total_steps.max(1.0);
     let x = |s: f64| L + (W - L - R) * s / max_step;
-    let y = |v: f64| T + (H - T - B) * (1.0 - v.clamp(0.0, 1.0));
+    let (lo, hi) = if m.unit_range {
+        (0.0, 1.0)
+    } else {
+        let all = rows
+            .iter()
+            .flat_map(|r| r.runs.iter())
+            .flat_map(|c| c.epochs.iter().map(|e| e.1))
+            .filter(|v| v.is_finite());
+        let (a, b) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        if a < b {
+            (a, b)
+        } else if a.is_finite() {
+            (a - 1.0, a + 1.0)
+        } else {
+            (0.0, 1.0)
+        }
+    };
+    let y = |v: f64| T + (H - T - B) * (1.0 - ((v - lo) / (hi - lo)).clamp(0.0, 1.0));
     let mut svg = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" viewBox=\"0 0 {W} {H}\" \
          font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{W}\" height=\"{H}\" fill=\"white\"/>\n\
@@ -168,7 +226,7 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64) -> String {
         title.replace('&', "&amp;").replace('<', "&lt;")
     );
     for i in 0..=5 {
-        let v = f64::from(i) / 5.0;
+        let v = lo + (hi - lo) * f64::from(i) / 5.0;
         let _ = writeln!(
             svg,
             "<line x1=\"{L}\" x2=\"{:.1}\" y1=\"{yv:.1}\" y2=\"{yv:.1}\" stroke=\"#ddd\"/>\
@@ -177,18 +235,19 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64) -> String {
             W - R,
             L - 6.0,
             y(v) + 4.0,
-            x(max_step * v),
+            x(max_step * f64::from(i) / 5.0),
             H - B + 16.0,
-            max_step * v / 1e6,
+            max_step * f64::from(i) / 5.0 / 1e6,
             yv = y(v)
         );
     }
     let _ = writeln!(
         svg,
         "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">environment steps</text>\
-         <text x=\"16\" y=\"{c:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {c:.1})\">success rate per epoch</text>",
+         <text x=\"16\" y=\"{c:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {c:.1})\">{}</text>",
         (L + W - R) / 2.0,
         H - 12.0,
+        m.axis,
         c = (T + H - B) / 2.0
     );
     for (k, row) in rows.iter().enumerate() {
@@ -202,10 +261,10 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64) -> String {
             if vals.is_empty() {
                 continue;
             }
-            let (m, sd) = mean_std(&vals);
-            mean.push(format!("{:.1},{:.1}", x(s), y(m)));
-            upper.push(format!("{:.1},{:.1}", x(s), y(m + sd)));
-            lower.push(format!("{:.1},{:.1}", x(s), y(m - sd)));
+            let (mu, sd) = mean_std(&vals);
+            mean.push(format!("{:.1},{:.1}", x(s), y(mu)));
+            upper.push(format!("{:.1},{:.1}", x(s), y(mu + sd)));
+            lower.push(format!("{:.1},{:.1}", x(s), y(mu - sd)));
         }
         if mean.is_empty() {
             continue;
@@ -286,13 +345,13 @@ mod tests {
             label: "HGR".into(),
             runs: vec![run(&[0.0, 0.5, 1.0], 0.9), run(&[0.2, 0.4], 0.7)],
         }];
-        let md = markdown("T", &rows);
+        let md = markdown("T", &rows, &Measure::MAZE);
         // max: 1.0 and 0.4 → 0.7 ± 0.424; avg: 0.5 and 0.3 → 0.4 ± 0.141; final 0.8 ± 0.141.
         assert!(
             md.contains("| HGR | 0.700 ± 0.424 | 0.400 ± 0.141 | 0.800 ± 0.141 | 2 |"),
             "{md}"
         );
-        let svg = plot("T", &rows, 3.0);
+        let svg = plot("T", &rows, 3.0, &Measure::MAZE);
         assert!(svg.contains("<polygon") && svg.contains("HGR") && svg.ends_with("</svg>\n"));
     }
 }

@@ -73,7 +73,6 @@ fn bad_options_are_rejected_by_name() {
             ],
             "--pretrain-steps 11",
         ),
-        (&["experiment", "ant-compare"], "AntGather"),
         (&["experiment", "table13"], "unknown experiment"),
         (&["train", "--algo", "sac"], "--algo sac"),
         (&["train", "--seed", "abc"], "--seed"),

@@ -117,3 +117,52 @@ fn rerun_skips_finished_runs_and_resumes_stopped_ones_bit_for_bit() {
     let e = experiment::execute(&[other], a.path(), 1, 1).unwrap_err();
     assert!(format!("{e:#}").contains("another config"), "{e:#}");
 }
+
+#[test]
+fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
+    use hgr_trainer::config::{EnvName, RunConfig};
+    use hgr_trainer::experiment::{Settings, by_name};
+    let s = Settings {
+        seeds: 2,
+        steps: 100_000,
+        size: 9,
+        jobs: 1,
+        threads: 1,
+        base: RunConfig::default(),
+    };
+    let abl = by_name("ant-ablation").unwrap();
+    let runs = abl.runs(&s).unwrap();
+    assert_eq!(runs.len(), 6 * 2);
+    for r in &runs {
+        assert_eq!(r.config.env.name, EnvName::Ant, "{}", r.folder);
+        assert!(r.folder.contains("-ant-seed"), "{}", r.folder);
+        assert_eq!(r.config.ant.pretrain_steps, Some(40_000));
+    }
+    let by = |f: &str| runs.iter().find(|r| r.folder == f).unwrap();
+    let hsp = &by("hsp-ant-seed1").config.ant;
+    assert!(!hsp.game.relay && !hsp.game.auxiliary_penalty && hsp.pretrain && hsp.finetune);
+    let nf = &by("hgr-no-finetune-ant-seed2").config.ant;
+    assert!(nf.game.relay && nf.game.auxiliary_penalty && !nf.finetune);
+    let sweep = by_name("table10").unwrap().runs(&s).unwrap();
+    let tm: Vec<(usize, usize)> = sweep
+        .iter()
+        .filter(|r| r.config.seed == 1)
+        .map(|r| (r.config.ant.game.t_monitor, r.config.ant.game.t_student))
+        .collect();
+    assert_eq!(tm, [(30, 50), (50, 70), (70, 90), (90, 110)]);
+    let cmp = by_name("ant-compare").unwrap();
+    let labels: Vec<&str> = cmp.tables[0].rows.iter().map(|r| r.key.as_str()).collect();
+    assert_eq!(labels, ["hsp", "hgr"]);
+}
+
+#[test]
+fn antgather_tables_read_episode_rewards() {
+    use hgr_trainer::table::{Measure, RunCurve};
+    let csv = "global_step,stage,charts/success_rate,charts/episode_reward,eval/episode_reward\n\
+               10,0,0.5,0,0\n20,1,0.0,-2.5,-1\n30,1,0.0,1.5,0.5\n";
+    let c = RunCurve::parse_measure(csv, &Measure::ANT).unwrap();
+    assert_eq!(c.epochs, [(20.0, -2.5), (30.0, 1.5)]);
+    assert_eq!(c.max_reward(), 1.5);
+    assert_eq!(c.average_reward(), -0.5);
+    assert_eq!(c.final_success, 0.5);
+}
