@@ -228,7 +228,8 @@ pub struct GameRunner {
     cfg: GameConfig,
     maze: maze::Config,
     rng: Pcg32,
-    failures: u32,
+    /// The penalty's failure count and the relay's success run ([`RoundBook`]).
+    book: RoundBook,
     obs: ActiveIndices,
     target_obs: ActiveIndices,
     /// Every "fresh" state is this one instead of a random layout (scripted tests).
@@ -242,7 +243,7 @@ impl GameRunner {
             cfg,
             maze,
             rng,
-            failures: 0,
+            book: RoundBook::default(),
             obs: ActiveIndices::new(),
             target_obs: ActiveIndices::new(),
             fixed_start: None,
@@ -258,19 +259,19 @@ impl GameRunner {
 
     /// The current count of consecutive student failures.
     pub fn failures(&self) -> u32 {
-        self.failures
+        self.book.failures
     }
 
     /// What the runner carries from one game to the next: its layout stream and the failure
     /// count (for checkpoints; between games nothing else is live).
     pub fn state(&self) -> (Pcg32, u32) {
-        (self.rng, self.failures)
+        (self.rng, self.book.failures)
     }
 
     /// Restores what [`GameRunner::state`] returned.
     pub fn set_state(&mut self, rng: Pcg32, failures: u32) {
         self.rng = rng;
-        self.failures = failures;
+        self.book = RoundBook::new(failures);
     }
 
     /// A fresh random start state.
@@ -298,7 +299,7 @@ impl GameRunner {
     ) -> Result<(), String> {
         let cfg = self.cfg;
         let mut relayed = false;
-        let mut successes_in_a_row = 0usize;
+        self.book.start_game();
         for round in 0..cfg.rounds {
             start.restart();
             // Monitor's turn.
@@ -366,19 +367,8 @@ impl GameRunner {
                 }
             }
 
-            // Rewards (eq. 4).
-            let mut monitor_reward = if success { 0.0 } else { 1.0 };
-            let mut penalised = false;
-            if success {
-                self.failures = 0;
-            } else {
-                self.failures += 1;
-                if cfg.auxiliary_penalty && self.failures >= cfg.penalty_after {
-                    monitor_reward -= cfg.penalty;
-                    penalised = true;
-                    self.failures = 0;
-                }
-            }
+            // Rewards (eq. 4) and the next round's start (eq. 5).
+            let (monitor_reward, penalised, relay) = self.book.close_round(&cfg, success);
             let last_round = round + 1 == cfg.rounds;
             if let Some(last) = out.monitor[first_monitor..].last_mut() {
                 last.reward = monitor_reward;
@@ -393,22 +383,12 @@ impl GameRunner {
                 penalised,
             });
 
-            // Next round's start (eq. 5).
-            if success {
-                successes_in_a_row += 1;
-            } else {
-                successes_in_a_row = 0;
-            }
-            if cfg.relay && success && successes_in_a_row < cfg.rounds {
+            if relay {
                 start = state;
-                relayed = true;
             } else {
-                if successes_in_a_row >= cfg.rounds {
-                    successes_in_a_row = 0;
-                }
                 start = self.fresh_state();
-                relayed = false;
             }
+            relayed = relay;
         }
         Ok(())
     }
@@ -430,10 +410,9 @@ fn sparse(obs: &ActiveIndices) -> Result<SparseObs, String> {
     SparseObs::from_buffer(obs)
 }
 
-/// The game's bookkeeping between rounds, for games on environments other than MazeBase
-/// (the ant's, `crate::ant::hgr`): the auxiliary penalty's count of consecutive failures
-/// (eq. 4, kept across games) and the relay's count of successes in a row (eq. 5, per game),
-/// with the same rules as [`GameRunner::play_from`].
+/// The game's bookkeeping between rounds, for MazeBase ([`GameRunner::play_from`]) and the
+/// ant (`crate::ant::hgr`): the auxiliary penalty's count of consecutive failures (eq. 4,
+/// kept across games) and the relay's count of successes in a row (eq. 5, per game).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RoundBook {
     /// Consecutive student failures (the penalty's n counts these).

@@ -237,7 +237,11 @@ impl StudentModel {
         match goal {
             Goal::Target(t) => self.phi.embed(Obs::Sparse(t.as_slice())),
             Goal::Code(c) => Ok(*c),
-            Goal::TargetDiff(t) => minus_now(self.phi.embed(Obs::Sparse(t.as_slice()))?),
+            Goal::TargetDiff(t) => self.phi.encode(
+                EncoderForm::Difference,
+                Obs::Sparse(t.as_slice()),
+                Obs::Sparse(obs),
+            ),
             Goal::CodeDiff(z) => minus_now(*z),
         }
     }
