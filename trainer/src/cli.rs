@@ -125,6 +125,12 @@ struct TrainArgs {
     /// random codes and nothing more is trained.
     #[arg(long)]
     no_finetune: bool,
+    /// HGR on MazeBase: fine-tune the pretrained student and φ of the run in DIR (its
+    /// checkpoint.bin) with a new teacher instead of pretraining one; pretraining is then
+    /// 0 steps (--pretrain-steps, if given, must be 0). DIR's map size and encoder must be
+    /// this run's; its task may differ (a student pretrained once, fine-tuned per task).
+    #[arg(long, value_name = "DIR")]
+    student_from: Option<PathBuf>,
     /// Run folder; it must not hold a run already.
     /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}, or runs/hgr-ant-seed{S}]
     #[arg(long, value_name = "DIR")]
@@ -137,7 +143,7 @@ struct TrainArgs {
         value_name = "DIR",
         conflicts_with_all = [
             "env", "task", "size", "seed", "steps", "config", "algo", "out", "pretrain_steps",
-            "no_relay", "no_penalty", "no_pretrain", "no_finetune",
+            "no_relay", "no_penalty", "no_pretrain", "no_finetune", "student_from",
         ]
     )]
     resume: Option<PathBuf>,
@@ -386,6 +392,24 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         cfg.hgr.pretrain &= !args.no_pretrain;
         cfg.hgr.finetune &= !args.no_finetune;
     }
+    if let Some(src) = &args.student_from {
+        if ant || cfg.algo != Algo::Hgr {
+            bail!("--student-from: for HGR on MazeBase only");
+        }
+        let ck = src.join(RunDir::CHECKPOINT);
+        if !ck.is_file() {
+            bail!(
+                "--student-from {}: no run checkpoint there ({} not found)",
+                src.display(),
+                ck.display()
+            );
+        }
+        let abs = src
+            .canonicalize()
+            .with_context(|| format!("--student-from {}", src.display()))?;
+        cfg.student_from = Some(abs.to_string_lossy().into_owned());
+        cfg.hgr.pretrain_steps.get_or_insert(0);
+    }
     // config.json records the pretraining budget as a number, not as "40% of the steps".
     if cfg.hgr.pretrain_steps.is_none() {
         cfg.hgr.pretrain_steps = Some(HgrConfig::default_pretrain_steps(cfg.total_steps));
@@ -397,5 +421,14 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         Some(p) => anyhow!("--config {}: invalid config value: {e}", p.display()),
         None => anyhow!("invalid config value: {e}"),
     })?;
+    // A source that does not fit is refused before the run folder is made.
+    if let Some(src) = &args.student_from {
+        let ck = src.join(RunDir::CHECKPOINT);
+        let bytes =
+            std::fs::read(&ck).with_context(|| format!("--student-from {}", ck.display()))?;
+        let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
+        hgr_trainer::hgr::HgrTrainer::pretrained_student(&hgr, &bytes)
+            .map_err(|e| anyhow!("--student-from {}: {e}", ck.display()))?;
+    }
     Ok(cfg)
 }

@@ -393,6 +393,11 @@ pub struct RunConfig {
     pub snn4hrl: crate::snn4hrl::SnnSettings,
     /// HGR on AntGather (used when `env.name = "ant"`).
     pub ant: AntHgrSettings,
+    /// HGR on MazeBase: start from the student and φ of another HGR run (the run folder's
+    /// `checkpoint.bin`) instead of pretraining one; `hgr.pretrain_steps` must be 0. The
+    /// source's map size and encoder must match this run's; its task may differ. Read once
+    /// when the run starts (a resumed run has the student in its own checkpoint).
+    pub student_from: Option<String>,
 }
 
 impl Default for RunConfig {
@@ -409,6 +414,7 @@ impl Default for RunConfig {
             hrac: Default::default(),
             snn4hrl: Default::default(),
             ant: AntHgrSettings::default(),
+            student_from: None,
         }
     }
 }
@@ -528,6 +534,30 @@ impl RunConfig {
                 ));
             }
             self.ant_config()?;
+        }
+        if let Some(src) = &self.student_from {
+            if self.algo != Algo::Hgr || self.env.name != EnvName::Maze {
+                return Err(format!(
+                    "student_from: only for HGR on MazeBase (this run is {} on {:?})",
+                    self.algo.name(),
+                    self.env.name
+                ));
+            }
+            if src.is_empty() {
+                return Err("student_from: empty path".into());
+            }
+            let pre = self.hgr_config()?.pretrain_steps;
+            if pre != 0 {
+                return Err(format!(
+                    "hgr.pretrain_steps {pre}: must be 0 with student_from (the student is \
+                     already pretrained)"
+                ));
+            }
+            if !self.hgr.finetune {
+                return Err("hgr.finetune false: with student_from there is nothing to \
+                            train"
+                    .into());
+            }
         }
         match self.algo {
             Algo::Hrac => {

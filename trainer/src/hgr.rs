@@ -412,6 +412,40 @@ impl HgrTrainer {
         })
     }
 
+    /// The student and φ of another HGR run's checkpoint (`bytes`), for a run with `cfg`
+    /// that fine-tunes a pretrained student (`student_from` in the run config). The source
+    /// must be on a map of the same size (the observation layout) with the same target
+    /// encoder; its task may differ. Errors name the mismatch.
+    pub fn pretrained_student(cfg: &HgrConfig, bytes: &[u8]) -> Result<StudentModel, String> {
+        let ck: HgrCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
+        let (w, h) = (cfg.maze.width(), cfg.maze.height());
+        if (ck.env.width, ck.env.height) != (w, h) {
+            return Err(format!(
+                "its map is {}x{}, this run's is {w}x{h} (the observation layouts differ)",
+                ck.env.width, ck.env.height
+            ));
+        }
+        let form = EncoderForm::from(ck.hgr.encoder);
+        if form != cfg.encoder {
+            return Err(format!(
+                "its student uses the {form:?} encoder, this run's hgr.encoder is {:?}",
+                cfg.encoder
+            ));
+        }
+        let mut student = StudentModel::new(&mut Pcg32::new(0, 0));
+        load_tensors(&mut student, &ck.student, "student")?;
+        Ok(student)
+    }
+
+    /// Replaces the student and φ with [`HgrTrainer::pretrained_student`]'s and restarts
+    /// their optimiser.
+    pub fn load_student(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let student = Self::pretrained_student(&self.cfg, bytes)?;
+        self.student_opt = self.cfg.student_ppo.optimizer(&student);
+        self.student = student;
+        Ok(())
+    }
+
     /// The run's settings.
     pub fn config(&self) -> &HgrConfig {
         &self.cfg

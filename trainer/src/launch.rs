@@ -53,7 +53,18 @@ pub fn train(
             let c = cfg.hgr_config().map_err(|e| anyhow!(e))?;
             let alg = match checkpoint {
                 Some(b) => HgrTrainer::restore(c, b).map_err(ck_err)?,
-                None => HgrTrainer::new(c).map_err(|e| anyhow!(e))?,
+                None => {
+                    let mut t = HgrTrainer::new(c).map_err(|e| anyhow!(e))?;
+                    if let Some(src) = &cfg.student_from {
+                        let path = std::path::Path::new(src).join(RunDir::CHECKPOINT);
+                        let bytes = std::fs::read(&path).map_err(|e| {
+                            anyhow!("student_from: could not read {}: {e}", path.display())
+                        })?;
+                        t.load_student(&bytes)
+                            .map_err(|e| anyhow!("student_from {}: {e}", path.display()))?;
+                    }
+                    t
+                }
             };
             go(alg, dir, opts, announce)
         }

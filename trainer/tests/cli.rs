@@ -581,3 +581,129 @@ fn ant_variants_set_the_ant_sections_switches() {
     assert!(cfg.ant.pretrain && cfg.ant.finetune);
     assert!(dir.join(RunDir::BLOB).exists());
 }
+
+/// A 7×7 Task 3 student pretrained for 6000 steps, then fine-tuned on Task 1 from it.
+const SOURCE_CONFIG: &str = "\
+total_steps = 6000
+[env]
+task = 3
+width = 7
+height = 7
+[hgr]
+num_envs = 4
+pretrain_steps = 6000
+eval_every = 100
+eval_episodes = 5
+";
+
+#[test]
+fn student_from_fine_tunes_another_runs_pretrained_student() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("src.toml"), SOURCE_CONFIG).unwrap();
+    let out = trainer(
+        tmp.path(),
+        &["train", "--config", "src.toml", "--out", "src"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    // The fine-tuning run: another task, a frozen student, no pretraining budget given.
+    let ft_toml = "[env]\ntask = 1\nwidth = 7\nheight = 7\n[hgr]\nnum_envs = 4\n\
+              finetune_student = false\neval_every = 100\neval_episodes = 5\n";
+    fs::write(tmp.path().join("ft.toml"), ft_toml).unwrap();
+    let args = [
+        "train",
+        "--config",
+        "ft.toml",
+        "--steps",
+        "3000",
+        "--student-from",
+        "src",
+        "--out",
+        "ft",
+    ];
+    let out = trainer(tmp.path(), &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    let load = |run: &str| {
+        let dir = tmp.path().join(run);
+        let cfg =
+            RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
+        let ck = fs::read(dir.join(RunDir::CHECKPOINT)).unwrap();
+        (
+            cfg.clone(),
+            HgrTrainer::restore(cfg.hgr_config().unwrap(), &ck).unwrap(),
+        )
+    };
+    let (src_cfg, src) = load("src");
+    let (ft_cfg, ft) = load("ft");
+    assert_eq!(src_cfg.student_from, None);
+    let abs = tmp.path().join("src").canonicalize().unwrap();
+    assert_eq!(ft_cfg.student_from.as_deref(), abs.to_str());
+    assert_eq!(ft_cfg.hgr.pretrain_steps, Some(0));
+    // The frozen student is the source's, bit for bit; the new teacher has trained.
+    assert!(hgr_trainer::maze_nets::same_bits(
+        ft.student(),
+        src.student()
+    ));
+    assert!(!hgr_trainer::maze_nets::same_bits(
+        ft.teacher(),
+        src.teacher()
+    ));
+    // Every epoch is a fine-tuning epoch (stage 1).
+    let csv = fs::read_to_string(tmp.path().join("ft").join(RunDir::METRICS)).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let stage = header.iter().position(|c| *c == "stage").unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert!(!rows.is_empty());
+    assert!(rows.iter().all(|l| l.split(',').nth(stage) == Some("1")));
+
+    // Sources that do not fit are refused before a run folder exists.
+    let cases: &[(&[&str], &str)] = &[
+        (&["--size", "9"], "its map is 7x7, this run's is 9x9"),
+        (
+            &["--pretrain-steps", "5"],
+            "hgr.pretrain_steps 5: must be 0",
+        ),
+        (
+            &["--env", "ant"],
+            "--student-from: for HGR on MazeBase only",
+        ),
+        (
+            &["--algo", "flat"],
+            "--student-from: for HGR on MazeBase only",
+        ),
+    ];
+    for (extra, needle) in cases {
+        let mut all = vec!["train", "--config", "ft.toml", "--student-from", "src"];
+        all.extend_from_slice(extra);
+        all.extend(["--out", "bad"]);
+        let out = trainer(tmp.path(), &all);
+        assert!(!out.status.success(), "{all:?} was accepted");
+        assert!(stderr(&out).contains(needle), "{all:?}: {}", stderr(&out));
+        assert!(!tmp.path().join("bad").exists(), "{all:?} made the folder");
+    }
+    let diff = format!("{ft_toml}encoder = \"difference\"\n");
+    fs::write(tmp.path().join("diff.toml"), diff).unwrap();
+    let out = trainer(
+        tmp.path(),
+        &[
+            "train",
+            "--config",
+            "diff.toml",
+            "--student-from",
+            "src",
+            "--out",
+            "bad",
+        ],
+    );
+    assert!(stderr(&out).contains("TargetOnly encoder, this run's hgr.encoder is Difference"));
+    let out = trainer(
+        tmp.path(),
+        &["train", "--student-from", "nowhere", "--out", "bad"],
+    );
+    assert!(
+        stderr(&out).contains("no run checkpoint there"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!tmp.path().join("bad").exists());
+}
