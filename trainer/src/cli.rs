@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
 use hgr_trainer::config::{Algo, EnvName, RunConfig};
-use hgr_trainer::hgr::HgrConfig;
-use hgr_trainer::run::RunDir;
+use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::run::{Algorithm, RunDir};
 use hgr_trainer::variants::Variant;
 
 /// Train HGR agents on MazeBase and AntGather and export their weight blobs.
@@ -40,6 +40,27 @@ enum Command {
     /// ant-sweep, ant-compare, ant-ablation (Tables X-XII, HGR on AntGather; Table XI has
     /// HGR and HSP only).
     Experiment(ExperimentArgs),
+    /// Where an HGR MazeBase run's agent fails: task episodes on unseen seeds with the
+    /// student driven by the trained teacher, by planner subgoals and by uniform random
+    /// codes, each with the student greedy (as deployed) and sampling (as in training); a
+    /// Markdown table of the share of episodes that picked the key, opened the door and
+    /// completed the task, and the student's reach rate.
+    Diagnose(DiagnoseArgs),
+}
+
+#[derive(Debug, Args)]
+struct DiagnoseArgs {
+    /// The run folder (its config.json and checkpoint.bin).
+    dir: PathBuf,
+    /// The task to play (the student's skills may transfer). [default: the run's]
+    #[arg(long, value_name = "N")]
+    task: Option<u8>,
+    /// Episodes per row. [default: 1000]
+    #[arg(long, value_name = "N", default_value_t = 1000)]
+    episodes: u64,
+    /// First seed (seeds stay below 2^63, which training never uses). [default: 0]
+    #[arg(long, value_name = "S", default_value_t = 0)]
+    seed_offset: u64,
 }
 
 #[derive(Debug, Args)]
@@ -154,7 +175,95 @@ pub(crate) fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train(args) => train(args),
         Command::Experiment(args) => experiment(args),
+        Command::Diagnose(args) => diagnose(args),
     }
+}
+
+fn diagnose(args: DiagnoseArgs) -> Result<()> {
+    use hgr_trainer::oracle::{self, Proposer};
+    if args.episodes == 0 {
+        bail!("--episodes 0: must be at least 1");
+    }
+    let dir = RunDir::open(&args.dir)?;
+    let path = dir.path(RunDir::CONFIG);
+    let cfg = RunConfig::parse(&dir.read_config()?, true)
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    if cfg.algo != Algo::Hgr || cfg.env.name != EnvName::Maze {
+        bail!(
+            "{}: diagnose needs an HGR run on MazeBase (this is {} on {:?})",
+            args.dir.display(),
+            cfg.algo.name(),
+            cfg.env.name
+        );
+    }
+    let hgr = cfg
+        .hgr_config()
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let bytes = dir
+        .read_checkpoint()?
+        .ok_or_else(|| anyhow!("{}: no checkpoint yet", args.dir.display()))?;
+    let t = HgrTrainer::restore(hgr.clone(), &bytes)
+        .map_err(|e| anyhow!("{}: {e}", dir.path(RunDir::CHECKPOINT).display()))?;
+    let task = args.task.unwrap_or(cfg.env.task);
+    let maze = hgr_core::maze::Config::new(cfg.env.width, cfg.env.height, task)
+        .map_err(|e| anyhow!("--task {task}: {e}"))?;
+    let seeds = || {
+        (0..args.episodes)
+            .map(|i| args.seed_offset.wrapping_add(i) & !hgr_trainer::hgr::TRAINING_SEED_BIT)
+    };
+    let report = oracle::diagnose(
+        t.student(),
+        maze,
+        oracle::OracleSettings {
+            form: hgr.encoder,
+            horizon: hgr.game.t_monitor,
+            t_student: hgr.game.t_student,
+            t_teacher: hgr.t_teacher,
+        },
+        seeds(),
+    )?;
+    println!(
+        "{}: task {task} {}x{}, step {} of the run, {} unseen layouts (seeds from {})\n",
+        args.dir.display(),
+        cfg.env.width,
+        cfg.env.height,
+        Algorithm::global_step(&t),
+        args.episodes,
+        args.seed_offset
+    );
+    println!("| codes from | student | key picked | door opened | task completed |");
+    println!("|---|---|---|---|---|");
+    let pct = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.1} %", 100.0 * v));
+    for proposer in Proposer::ALL {
+        for greedy in [true, false] {
+            let r = oracle::phases(
+                t.student(),
+                t.teacher(),
+                hgr.encoder,
+                maze,
+                hgr.t_teacher,
+                proposer,
+                greedy,
+                seeds(),
+                hgr.seed,
+            )?;
+            println!(
+                "| {} | {} | {} | {} | {} |",
+                proposer.name(),
+                if greedy { "greedy" } else { "sampling" },
+                pct(r.key_picked),
+                pct(r.door_opened),
+                pct(Some(r.success))
+            );
+        }
+    }
+    println!(
+        "\nreach rate (targets {} optimal steps ahead, {} student steps): {:.1} %",
+        hgr.game.t_monitor,
+        hgr.game.t_student,
+        100.0 * report.reach_rate
+    );
+    Ok(())
 }
 
 fn experiment(args: ExperimentArgs) -> Result<()> {

@@ -128,7 +128,7 @@ pub fn diagnose(
     student: &StudentModel,
     maze: maze::Config,
     settings: OracleSettings,
-    seeds: std::ops::Range<u64>,
+    seeds: impl IntoIterator<Item = u64>,
 ) -> Result<OracleReport, hgr_core::Error> {
     let mut d = Driver {
         student,
@@ -193,6 +193,24 @@ impl Driver<'_> {
         Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
     }
 
+    /// The student's action drawn from its policy with `rng`.
+    fn act_sampled(
+        &mut self,
+        s: &State,
+        code: &[f32; crate::maze_nets::CODE],
+        rng: &mut hgr_core::rng::Pcg32,
+    ) -> Result<Action, hgr_core::Error> {
+        s.observe_active(&mut self.obs);
+        let g = self
+            .student
+            .code(&Goal::teacher_code(self.form, *code), self.obs.as_slice())?;
+        self.student
+            .student
+            .forward(Obs::Sparse(self.obs.as_slice()), &g, &mut self.acts)?;
+        let a = heads::sample(&self.acts.logits, rng)?;
+        Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
+    }
+
     /// Whether the greedy student matches `target` from `from` within `steps` steps
     /// (`stop` is a failure, as in the game).
     fn reach(
@@ -242,4 +260,138 @@ impl Driver<'_> {
         }
         Ok(false)
     }
+}
+
+/// Who proposes the student's codes in [`phases`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Proposer {
+    /// The trained teacher: its Gaussian's mean (greedy) or a draw from it (sampled),
+    /// through the code mapping, every `t_teacher` steps — the deployed agent when greedy.
+    Teacher,
+    /// The planner's φ of the state `t_teacher` optimal steps ahead (the oracle).
+    Planner,
+    /// A code drawn uniformly from the code box `[−5, 5]^K` (what the "without
+    /// fine-tuning" ablation deploys).
+    Uniform,
+}
+
+impl Proposer {
+    /// Every proposer, in report order.
+    pub const ALL: [Proposer; 3] = [Proposer::Teacher, Proposer::Planner, Proposer::Uniform];
+
+    /// A name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Proposer::Teacher => "trained teacher",
+            Proposer::Planner => "planner subgoals",
+            Proposer::Uniform => "uniform random codes",
+        }
+    }
+}
+
+/// How far task episodes got, in [`phases`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseRates {
+    /// Episodes played.
+    pub episodes: u64,
+    /// Share of episodes that completed the task.
+    pub success: f64,
+    /// Share of the episodes that start with a key on the map (Tasks 2 and 3) in which the
+    /// key was picked up; `None` when no episode had a key.
+    pub key_picked: Option<f64>,
+    /// Share of the episodes that start with a closed door in which it was opened.
+    pub door_opened: Option<f64>,
+}
+
+/// Plays one task episode per seed with `proposer`'s codes every `t_teacher` steps and the
+/// student acting greedily or (with `greedy` false) sampling with a stream of `sample_seed`,
+/// and reports how far the episodes got: key picked, door opened, task completed. It tells
+/// at which stage of Task 3 the hierarchy fails. The teacher proposer, greedy, is the
+/// deployed agent (the same success as `eval/success_rate` on the same seeds); the planner,
+/// greedy, is `eval/oracle_success_rate`.
+#[allow(clippy::too_many_arguments)]
+pub fn phases(
+    student: &StudentModel,
+    teacher: &crate::maze_nets::MazeTeacher,
+    form: EncoderForm,
+    maze: maze::Config,
+    t_teacher: usize,
+    proposer: Proposer,
+    greedy: bool,
+    seeds: impl IntoIterator<Item = u64>,
+    sample_seed: u64,
+) -> Result<PhaseRates, hgr_core::Error> {
+    use hgr_core::policy::{TeacherActs, code_from_action};
+    use hgr_core::rng::Pcg32;
+    let mut rng = Pcg32::for_stream(sample_seed, 0);
+    let mut d = Driver {
+        student,
+        form,
+        obs: ActiveIndices::new(),
+        target: ActiveIndices::new(),
+        acts: StudentActs::ZERO,
+    };
+    let mut t_acts = TeacherActs::ZERO;
+    let t_teacher = t_teacher.max(1);
+    let (mut episodes, mut completed) = (0u64, 0u64);
+    let (mut keys, mut picked, mut doors, mut opened) = (0u64, 0u64, 0u64, 0u64);
+    for seed in seeds {
+        let start = State::generate(maze, seed);
+        let mut s = start;
+        let mut done = false;
+        while !s.is_done() && !done {
+            let code = match proposer {
+                Proposer::Teacher => {
+                    s.observe_active(&mut d.obs);
+                    teacher.forward(Obs::Sparse(d.obs.as_slice()), &mut t_acts)?;
+                    if greedy {
+                        code_from_action(&t_acts.mean)
+                    } else {
+                        code_from_action(&teacher.sample_action(&t_acts, &mut rng))
+                    }
+                }
+                Proposer::Planner => {
+                    let Some(plan) = solve(&s) else { break };
+                    let mut target = s;
+                    for &a in plan.iter().take(t_teacher) {
+                        target = advance(&target, a).0;
+                    }
+                    d.code(&target)?
+                }
+                Proposer::Uniform => core::array::from_fn(|_| rng.next_f32() * 10.0 - 5.0),
+            };
+            for _ in 0..t_teacher {
+                if s.is_done() {
+                    break;
+                }
+                let a = if greedy {
+                    d.act(&s, &code)?
+                } else {
+                    d.act_sampled(&s, &code, &mut rng)?
+                };
+                if s.step(a)?.completed {
+                    done = true;
+                    break;
+                }
+            }
+        }
+        episodes += 1;
+        completed += u64::from(done);
+        if start.key().is_some() {
+            keys += 1;
+            picked += u64::from(s.key().is_none());
+        }
+        if start.closed_door().is_some() {
+            doors += 1;
+            opened += u64::from(s.closed_door().is_none());
+        }
+    }
+    let frac = |k: u64, n: u64| if n == 0 { 0.0 } else { k as f64 / n as f64 };
+    let part = |k: u64, n: u64| (n > 0).then(|| frac(k, n));
+    Ok(PhaseRates {
+        episodes,
+        success: frac(completed, episodes),
+        key_picked: part(picked, keys),
+        door_opened: part(opened, doors),
+    })
 }

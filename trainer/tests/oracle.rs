@@ -107,3 +107,92 @@ fn pretraining_raises_the_students_reach_rate() {
     );
     assert!((0.0..=1.0).contains(&after.oracle_success_rate));
 }
+
+#[test]
+fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
+    use hgr_trainer::oracle::{Proposer, phases};
+    let mut cfg = HgrConfig::new(maze::Config::new(5, 5, 3).unwrap(), 4, 60_000);
+    cfg.num_envs = 8;
+    cfg.pretrain_steps = 50_000;
+    cfg.eval_every = 1_000;
+    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    while !t.finished() {
+        t.iterate().unwrap();
+    }
+    let n = 150;
+    let seeds = || 0..n;
+    let rates = |p: Proposer, greedy: bool| {
+        phases(
+            t.student(),
+            t.teacher(),
+            cfg.encoder,
+            cfg.maze,
+            cfg.t_teacher,
+            p,
+            greedy,
+            seeds(),
+            9,
+        )
+        .unwrap()
+    };
+    // The greedy teacher is the deployed agent: the runtime's evaluation on the same seeds.
+    let deployed = rates(Proposer::Teacher, true);
+    assert_eq!(deployed.episodes, n);
+    assert_eq!(deployed.success, t.evaluate(n, 0).unwrap());
+    // The greedy planner row is the oracle diagnostic.
+    let planner = rates(Proposer::Planner, true);
+    assert_eq!(
+        planner.success,
+        t.diagnose(n, 0).unwrap().oracle_success_rate
+    );
+    for p in Proposer::ALL {
+        for greedy in [true, false] {
+            let r = rates(p, greedy);
+            // Task 3: the door opens only with the key, the goal lies behind the door.
+            let (key, door) = (r.key_picked.unwrap(), r.door_opened.unwrap());
+            assert!(
+                r.success <= door && door <= key && key <= 1.0,
+                "{p:?} {greedy}: {r:?}"
+            );
+            // Deterministic given the sampling seed.
+            assert_eq!(r, rates(p, greedy));
+        }
+    }
+    // Task 2 ends when the door opens: its success is the door rate, and some episodes
+    // get there.
+    let mut opened = 0.0;
+    for p in Proposer::ALL {
+        for greedy in [true, false] {
+            let r = phases(
+                t.student(),
+                t.teacher(),
+                cfg.encoder,
+                maze::Config::new(5, 5, 2).unwrap(),
+                cfg.t_teacher,
+                p,
+                greedy,
+                seeds(),
+                9,
+            )
+            .unwrap();
+            assert_eq!(Some(r.success), r.door_opened, "{p:?} {greedy}: {r:?}");
+            assert!(r.success <= r.key_picked.unwrap(), "{p:?} {greedy}: {r:?}");
+            opened += r.success;
+        }
+    }
+    assert!(opened > 0.0, "no task 2 episode opened the door");
+    // Task 1 has no key and no door.
+    let r = phases(
+        t.student(),
+        t.teacher(),
+        cfg.encoder,
+        maze::Config::new(5, 5, 1).unwrap(),
+        cfg.t_teacher,
+        Proposer::Uniform,
+        false,
+        seeds(),
+        9,
+    )
+    .unwrap();
+    assert_eq!((r.key_picked, r.door_opened), (None, None));
+}
