@@ -37,8 +37,8 @@ enum Command {
     ///
     /// NAME: compare (Tables IV-VI, Fig. 5), ablation (Tables VII-IX, Figs. 6-7), sweep
     /// (Tables I-III, Fig. 4), each also as NAME-task1..3 or table1..table9 for one table;
-    /// ant-sweep, ant-compare, ant-ablation (Tables X-XII, HGR on AntGather; Table XI has
-    /// HGR and HSP only).
+    /// ant-sweep, ant-compare, ant-ablation (Tables X-XII on AntGather; Table XI compares
+    /// HGR, HSP, HRAC and SNN4HRL).
     Experiment(ExperimentArgs),
 }
 
@@ -71,9 +71,10 @@ struct ExperimentArgs {
 
 #[derive(Debug, Args)]
 struct TrainArgs {
-    /// Environment: `maze` (MazeBase Key-Door) or `ant` (AntGather on MuJoCo, HGR only,
-    /// with the paper's T_M 50, T_S 70, T_Tea 50, 20 teacher actions per episode; its other
-    /// settings are the config file's `[ant]` section). [default: maze]
+    /// Environment: `maze` (MazeBase Key-Door) or `ant` (AntGather on MuJoCo, with the
+    /// paper's T_M 50, T_S 70, T_Tea 50, 20 teacher actions per episode; HGR and its
+    /// variants, hrac and snn4hrl, not flat; its other settings are the config file's
+    /// `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]` sections). [default: maze]
     #[arg(long, value_name = "ENV")]
     env: Option<String>,
     /// MazeBase task: 1 (reach the goal), 2 (open the door), 3 (goal behind the door).
@@ -126,7 +127,7 @@ struct TrainArgs {
     #[arg(long)]
     no_finetune: bool,
     /// Run folder; it must not hold a run already.
-    /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}, or runs/hgr-ant-seed{S}]
+    /// [default: runs/{algo}-maze-task{T}-{N}x{N}-seed{S}, or runs/{algo}-ant-seed{S}]
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Continue the run in DIR from its last checkpoint, with its saved config (only
@@ -347,9 +348,10 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         ("--no-finetune", args.no_finetune),
     ];
     // Set by the file, the pairing is the file's error (`algo flat: ...`, from validate).
-    if ant && args.env.is_some() && cfg.algo != Algo::Hgr {
+    if ant && args.env.is_some() && cfg.algo == Algo::Flat {
         bail!(
-            "--env ant: AntGather is trained with HGR only, but the run's algorithm is {}",
+            "--env ant: AntGather is trained with the hierarchical algorithms (hgr and its \
+             variants, hrac, snn4hrl), but the run's algorithm is {}",
             cfg.algo.name()
         );
     }

@@ -57,7 +57,8 @@ impl Algo {
 pub enum EnvName {
     /// MazeBase Key-Door (Tasks 1–3).
     Maze,
-    /// AntGather on MuJoCo (HGR only; its settings are the `[ant]` section).
+    /// AntGather on MuJoCo (HGR and its variants, HRAC, SNN4HRL; their settings are the
+    /// `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]` sections).
     Ant,
 }
 
@@ -391,8 +392,13 @@ pub struct RunConfig {
     pub hrac: crate::hrac::HracSettings,
     /// SNN4HRL settings (used when `algo = "snn4hrl"`).
     pub snn4hrl: crate::snn4hrl::SnnSettings,
-    /// HGR on AntGather (used when `env.name = "ant"`).
+    /// HGR on AntGather (used when `env.name = "ant"`, by HGR, its variants and HRAC).
     pub ant: AntHgrSettings,
+    /// HRAC's region on AntGather (used when `algo = "hrac"` and `env.name = "ant"`, with
+    /// `[ant]`).
+    pub ant_hrac: crate::ant::hrac::AntHracSettings,
+    /// SNN4HRL on AntGather (used when `algo = "snn4hrl"` and `env.name = "ant"`).
+    pub ant_snn4hrl: crate::ant::snn4hrl::AntSnnSettings,
 }
 
 impl Default for RunConfig {
@@ -409,6 +415,8 @@ impl Default for RunConfig {
             hrac: Default::default(),
             snn4hrl: Default::default(),
             ant: AntHgrSettings::default(),
+            ant_hrac: Default::default(),
+            ant_snn4hrl: Default::default(),
         }
     }
 }
@@ -516,18 +524,31 @@ impl RunConfig {
         at_least_one("checkpoint_every", self.checkpoint_every)?;
         at_least_one("plot_every", self.plot_every)?;
         self.maze()?;
-        // The AntGather section is checked whichever environment the run uses.
+        // The AntGather sections are checked whichever environment the run uses.
         AntHgrConfig::new(self.ant.clone(), self.seed, self.total_steps)
             .validate()
             .map_err(|e| format!("ant.{e}"))?;
+        self.ant_hrac
+            .validate()
+            .map_err(|e| format!("ant_hrac.{e}"))?;
+        self.ant_snn_config()?;
         if self.env.name == EnvName::Ant {
-            if self.algo != Algo::Hgr {
-                return Err(format!(
-                    "algo {}: AntGather is trained with HGR only (algo = \"hgr\")",
-                    self.algo.name()
-                ));
+            match self.algo {
+                Algo::Hgr => {
+                    self.ant_config()?;
+                }
+                Algo::Hrac => {
+                    self.ant_hrac_config()?;
+                }
+                Algo::Snn4hrl => {}
+                Algo::Flat => {
+                    return Err(format!(
+                        "algo {}: AntGather is trained with the hierarchical algorithms \
+                         (hgr and its variants, hrac, snn4hrl), not flat",
+                        self.algo.name()
+                    ));
+                }
             }
-            self.ant_config()?;
         }
         match self.algo {
             Algo::Hrac => {
@@ -557,6 +578,30 @@ impl RunConfig {
     pub fn ant_config(&self) -> Result<AntHgrConfig, String> {
         let cfg = AntHgrConfig::new(self.ant.clone(), self.seed, self.total_steps);
         cfg.validate().map_err(|e| format!("ant.{e}"))?;
+        Ok(cfg)
+    }
+
+    /// The AntGather HRAC trainer's config, validated (the ant's HGR from `[ant]`, the
+    /// region from `[ant_hrac]`).
+    pub fn ant_hrac_config(&self) -> Result<crate::ant::hrac::AntHracConfig, String> {
+        let hgr = self.ant_config()?;
+        self.ant_hrac
+            .validate()
+            .map_err(|e| format!("ant_hrac.{e}"))?;
+        Ok(crate::ant::hrac::AntHracConfig {
+            hgr,
+            hrac: self.ant_hrac.clone(),
+        })
+    }
+
+    /// The AntGather SNN4HRL trainer's config, validated (keys under `ant_snn4hrl.`).
+    pub fn ant_snn_config(&self) -> Result<crate::ant::snn4hrl::AntSnnConfig, String> {
+        let cfg = crate::ant::snn4hrl::AntSnnConfig {
+            seed: self.seed,
+            total_steps: self.total_steps,
+            snn: self.ant_snn4hrl.clone(),
+        };
+        cfg.validate().map_err(|e| format!("ant_snn4hrl.{e}"))?;
         Ok(cfg)
     }
 

@@ -15,10 +15,10 @@
 //!   `{table}.svg` (mean ± std curves), and `{table}.csv` (every run's task epochs); the
 //!   tables together in `DIR/{experiment}.md`.
 //!
-//! The AntGather tables (X–XII: `ant-sweep`, `ant-compare`, `ant-ablation`) run HGR on the
-//! ant (`--env ant` settings from the base config's `[ant]` section) and read the epoch's
-//! episode reward instead of a success rate; Table XI has HGR and HSP only (HRAC and
-//! SNN4HRL are MazeBase-only here).
+//! The AntGather tables (X–XII: `ant-sweep`, `ant-compare`, `ant-ablation`) run on the ant
+//! (`--env ant` settings from the base config's `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]`
+//! sections) and read the epoch's episode reward instead of a success rate; Table XI
+//! compares HGR, HSP, HRAC and SNN4HRL.
 use std::collections::VecDeque;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -109,7 +109,7 @@ pub const EXPERIMENTS: [(&str, &str); 6] = [
     ("ant-sweep", "Table X, Fig. 9: T_M/T_S on AntGather"),
     (
         "ant-compare",
-        "Table XI, Fig. 10: the algorithms on AntGather",
+        "Table XI, Fig. 10: HGR, HRAC, HSP, SNN4HRL on AntGather",
     ),
     (
         "ant-ablation",
@@ -170,15 +170,17 @@ fn maze_tables(kind: &str, tasks: &[u8]) -> Vec<TableSpec> {
         .collect()
 }
 
-/// The AntGather table of `kind` (X sweep, XI compare, XII ablation). Only HGR's own family
-/// runs on the ant: HSP and the ablations are its switches; HRAC and SNN4HRL have no
-/// AntGather version here, so Table XI compares HGR with HSP.
+/// The AntGather table of `kind` (X sweep, XI compare, XII ablation). HSP and the ablations
+/// are HGR's switches on the ant; HRAC and SNN4HRL are their ant trainers
+/// ([`crate::ant::hrac`], [`crate::ant::snn4hrl`]).
 fn ant_table(kind: &str) -> TableSpec {
     let (n, caption, rows) = match kind {
         "compare" => (
             11,
-            "Reward comparison in AntGather (HGR and HSP; HRAC and SNN4HRL are MazeBase-only here)",
-            [Variant::Hsp, Variant::Hgr].map(RowSpec::of).to_vec(),
+            "Reward comparison in AntGather",
+            [Variant::Snn4hrl, Variant::Hsp, Variant::Hrac, Variant::Hgr]
+                .map(RowSpec::of)
+                .to_vec(),
         ),
         "ablation" => (
             12,
@@ -329,8 +331,8 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
     cfg.seed = seed;
     cfg.total_steps = s.steps;
     if t.ant {
-        // HGR on the ant: the variant's switches go to the [ant] section (as `trainer train
-        // --env ant --algo ...` does).
+        // On the ant the variant's switches go to the [ant] section (as `trainer train --env
+        // ant --algo ...` does); SNN4HRL reads only [ant_snn4hrl].
         cfg.env.name = EnvName::Ant;
         cfg.ant.game.relay = cfg.hgr.game.relay;
         cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;

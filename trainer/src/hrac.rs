@@ -206,17 +206,25 @@ pub fn project(p: &[f64], c: &[f64], r: f64, lo: f64, hi: f64) -> Vec<f64> {
     project_clarabel(p, c, r, lo, hi).unwrap_or(centre_in_box)
 }
 
-/// The region's code map for HGR's fine-tuning: proposals projected onto the ball of radius
-/// `r` around φ(s_t) intersected with the code box; `moved` counts the proposals the
-/// projection changed and `total` all of them.
-fn code_map(r: f32, moved: Arc<AtomicU64>, total: Arc<AtomicU64>) -> CodeMap {
+/// The projection of the code `p` onto the ball of radius `r` around `c` intersected with
+/// the code box `[−5, 5]^K` ([`project`] in f64, rounded back to f32). A `p` already inside
+/// comes back bit for bit.
+pub fn project_code(p: &[f32; CODE], c: &[f32; CODE], r: f32) -> [f32; CODE] {
+    let (p64, c64): (Vec<f64>, Vec<f64>) = (
+        p.iter().map(|&v| f64::from(v)).collect(),
+        c.iter().map(|&v| f64::from(v)).collect(),
+    );
+    let x = project(&p64, &c64, f64::from(r), -CODE_BOUND, CODE_BOUND);
+    core::array::from_fn(|i| x[i] as f32)
+}
+
+/// The region's code map for HGR's fine-tuning (MazeBase's and the ant's, whose codes have
+/// the same size): proposals projected onto the ball of radius `r` around φ(s_t)
+/// intersected with the code box; `moved` counts the proposals the projection changed and
+/// `total` all of them.
+pub(crate) fn code_map(r: f32, moved: Arc<AtomicU64>, total: Arc<AtomicU64>) -> CodeMap {
     CodeMap(Arc::new(move |p: &[f32; CODE], c: &[f32; CODE]| {
-        let (p64, c64): (Vec<f64>, Vec<f64>) = (
-            p.iter().map(|&v| f64::from(v)).collect(),
-            c.iter().map(|&v| f64::from(v)).collect(),
-        );
-        let x = project(&p64, &c64, f64::from(r), -CODE_BOUND, CODE_BOUND);
-        let out: [f32; CODE] = core::array::from_fn(|i| x[i] as f32);
+        let out = project_code(p, c, r);
         total.fetch_add(1, Ordering::Relaxed);
         if out != *p {
             moved.fetch_add(1, Ordering::Relaxed);
@@ -373,13 +381,7 @@ impl HracTrainer {
                 if t.is_multiple_of(cfg.t_teacher) {
                     code = teacher.greedy_code(o)?;
                     if let Some(r) = r {
-                        let c = student.phi.embed(o)?;
-                        let (p64, c64): (Vec<f64>, Vec<f64>) = (
-                            code.iter().map(|&v| f64::from(v)).collect(),
-                            c.iter().map(|&v| f64::from(v)).collect(),
-                        );
-                        let x = project(&p64, &c64, f64::from(r), -CODE_BOUND, CODE_BOUND);
-                        code = core::array::from_fn(|j| x[j] as f32);
+                        code = project_code(&code, &student.phi.embed(o)?, r);
                     }
                 }
                 // The student's goal from the code in the run's encoder form (the code is a

@@ -3,6 +3,8 @@
 use anyhow::{Result, anyhow};
 
 use crate::ant::hgr::AntHgrTrainer;
+use crate::ant::hrac::AntHracTrainer;
+use crate::ant::snn4hrl::AntSnnTrainer;
 use crate::config::{Algo, EnvName, RunConfig};
 use crate::flat::FlatTrainer;
 use crate::hgr::HgrTrainer;
@@ -32,7 +34,23 @@ pub fn train(
         run::train(&mut alg, dir, opts)
     }
     match cfg.algo {
-        // AntGather is trained with HGR only (validate refuses other algorithms on it).
+        // AntGather: HGR (and its variants), HRAC and SNN4HRL; validate refuses flat on it.
+        Algo::Hrac if cfg.env.name == EnvName::Ant => {
+            let c = cfg.ant_hrac_config().map_err(|e| anyhow!(e))?;
+            let alg = match checkpoint {
+                Some(b) => AntHracTrainer::restore(c, b).map_err(ck_err)?,
+                None => AntHracTrainer::new(c).map_err(|e| anyhow!(e))?,
+            };
+            go(alg, dir, opts, announce)
+        }
+        Algo::Snn4hrl if cfg.env.name == EnvName::Ant => {
+            let c = cfg.ant_snn_config().map_err(|e| anyhow!(e))?;
+            let alg = match checkpoint {
+                Some(b) => AntSnnTrainer::restore(c, b).map_err(ck_err)?,
+                None => AntSnnTrainer::new(c).map_err(|e| anyhow!(e))?,
+            };
+            go(alg, dir, opts, announce)
+        }
         Algo::Hgr if cfg.env.name == EnvName::Ant => {
             let c = cfg.ant_config().map_err(|e| anyhow!(e))?;
             let alg = match checkpoint {

@@ -149,7 +149,18 @@ fn bad_config_values_are_rejected_by_key() {
         (
             "c.toml",
             "algo = \"flat\"\n[env]\nname = \"ant\"\n",
-            &["algo flat", "HGR only"],
+            &["algo flat", "not flat"],
+        ),
+        ("c.toml", "[ant_hrac]\nsamples = 0\n", &["ant_hrac.samples"]),
+        (
+            "c.toml",
+            "[ant_snn4hrl]\ncell_size = -1\n",
+            &["ant_snn4hrl.cell_size"],
+        ),
+        (
+            "c.toml",
+            "[ant_snn4hrl]\nmanager = 3\n",
+            &["unknown field", "manager"],
         ),
         ("c.toml", "algo = \"sac\"\n", &["unknown variant", "sac"]),
         ("c.toml", "total_steps = 0\n", &["total_steps"]),
@@ -580,4 +591,47 @@ fn ant_variants_set_the_ant_sections_switches() {
     assert!(!cfg.ant.game.relay && !cfg.ant.game.auxiliary_penalty);
     assert!(cfg.ant.pretrain && cfg.ant.finetune);
     assert!(dir.join(RunDir::BLOB).exists());
+}
+
+#[test]
+fn hrac_and_snn4hrl_train_on_the_ant_from_the_cli() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(
+        tmp.path().join("c.toml"),
+        "[ant]\nnum_envs = 1\neval_episodes = 1\n[ant_hrac]\nsamples = 2\n\
+         [ant_snn4hrl]\nnum_envs = 1\nskill_steps = 20\neval_episodes = 1\n",
+    )
+    .unwrap();
+    for (algo, column) in [("hrac", "hrac/projected"), ("snn4hrl", "skills/mi_bonus")] {
+        let args = [
+            "train", "--env", "ant", "--algo", algo, "--steps", "2500", "--config", "c.toml",
+        ];
+        let out = trainer(tmp.path(), &args);
+        assert!(out.status.success(), "{algo}: {}", stderr(&out));
+        let dir = tmp.path().join("runs").join(format!("{algo}-ant-seed1"));
+        let cfg =
+            RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
+        assert_eq!(cfg.algo.name(), algo);
+        let csv = fs::read_to_string(dir.join(RunDir::METRICS)).unwrap();
+        assert!(
+            csv.lines().next().unwrap().split(',').any(|c| c == column),
+            "{algo}"
+        );
+        // Both stages ran.
+        assert!(
+            csv.lines()
+                .skip(1)
+                .any(|l| l.split(',').nth(1) == Some("1")),
+            "{algo}"
+        );
+        assert!(dir.join(RunDir::CHECKPOINT).exists());
+        assert!(!dir.join(RunDir::BLOB).exists(), "{algo} wrote a blob");
+    }
+    // HRAC's pretraining is HSP's on the ant.
+    let cfg = RunConfig::parse(
+        &fs::read_to_string(tmp.path().join("runs/hrac-ant-seed1").join(RunDir::CONFIG)).unwrap(),
+        true,
+    )
+    .unwrap();
+    assert!(!cfg.ant.game.relay && !cfg.ant.game.auxiliary_penalty);
 }

@@ -151,8 +151,25 @@ fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
         .collect();
     assert_eq!(tm, [(30, 50), (50, 70), (70, 90), (90, 110)]);
     let cmp = by_name("ant-compare").unwrap();
-    let labels: Vec<&str> = cmp.tables[0].rows.iter().map(|r| r.key.as_str()).collect();
-    assert_eq!(labels, ["hsp", "hgr"]);
+    let keys: Vec<&str> = cmp.tables[0].rows.iter().map(|r| r.key.as_str()).collect();
+    assert_eq!(keys, ["snn4hrl", "hsp", "hrac", "hgr"]);
+    let labels: Vec<&str> = cmp.tables[0]
+        .rows
+        .iter()
+        .map(|r| r.label.as_str())
+        .collect();
+    assert_eq!(labels, ["SNN4HRL", "HSP", "HRAC", "HGR"]);
+    let runs = cmp.runs(&s).unwrap();
+    assert_eq!(runs.len(), 4 * 2);
+    let by = |f: &str| runs.iter().find(|r| r.folder == f).unwrap();
+    let hrac = &by("hrac-ant-seed2").config;
+    assert_eq!(hrac.algo, hgr_trainer::config::Algo::Hrac);
+    assert_eq!(hrac.env.name, EnvName::Ant);
+    // HRAC's pretraining is HSP's.
+    assert!(!hrac.ant.game.relay && !hrac.ant.game.auxiliary_penalty && hrac.ant.pretrain);
+    let snn = &by("snn4hrl-ant-seed1").config;
+    assert_eq!(snn.algo, hgr_trainer::config::Algo::Snn4hrl);
+    assert_eq!(snn.env.name, EnvName::Ant);
 }
 
 #[test]
@@ -165,4 +182,81 @@ fn antgather_tables_read_episode_rewards() {
     assert_eq!(c.max_reward(), 1.5);
     assert_eq!(c.average_reward(), -0.5);
     assert_eq!(c.final_success, 0.5);
+}
+
+#[test]
+fn ant_compare_reruns_resume_hrac_and_snn4hrl_bit_for_bit_and_table11_has_four_rows() {
+    use hgr_trainer::config::Algo;
+    let mut base = RunConfig::default();
+    base.ant.num_envs = 2;
+    base.ant.eval_episodes = 1;
+    base.ant_hrac.samples = 4;
+    base.ant_snn4hrl.num_envs = 2;
+    base.ant_snn4hrl.skill_steps = 50;
+    base.ant_snn4hrl.eval_episodes = 1;
+    let s = Settings {
+        seeds: 1,
+        steps: 6_000,
+        size: 9,
+        jobs: 1,
+        threads: 1,
+        base,
+    };
+    let exp = experiment::by_name("table11").unwrap();
+    let all = exp.runs(&s).unwrap();
+    assert_eq!(all.len(), 4);
+    let runs: Vec<RunSpec> = all
+        .into_iter()
+        .filter(|r| matches!(r.config.algo, Algo::Hrac | Algo::Snn4hrl))
+        .collect();
+    assert_eq!(runs.len(), 2);
+    let a = tempfile::tempdir().unwrap();
+    let st = experiment::execute(&runs, a.path(), 2, 1).unwrap();
+    assert_eq!(st, [Status::Started, Status::Started]);
+    // Stopped halfway (HRAC in fine-tuning with its radius, SNN4HRL on its manager), then
+    // resumed on another thread count.
+    let b = tempfile::tempdir().unwrap();
+    for r in &runs {
+        let dir = RunDir::create(&b.path().join(&r.folder)).unwrap();
+        dir.write_config(&r.config.to_json()).unwrap();
+        let mut opts = hgr_trainer::launch::options(&r.config, false);
+        opts.total_steps = r.config.total_steps / 2;
+        hgr_trainer::launch::train(&r.config, &dir, None, &opts, |_| {}).unwrap();
+    }
+    let st = experiment::execute(&runs, b.path(), 1, 2).unwrap();
+    assert_eq!(st, [Status::Resumed, Status::Resumed]);
+    for r in &runs {
+        let (da, db) = (a.path().join(&r.folder), b.path().join(&r.folder));
+        assert_eq!(metrics(&da), metrics(&db), "{}", r.folder);
+        assert_eq!(
+            std::fs::read(da.join(RunDir::CHECKPOINT)).unwrap(),
+            std::fs::read(db.join(RunDir::CHECKPOINT)).unwrap(),
+            "{}",
+            r.folder
+        );
+        // No blob: the runtime has neither the projection nor the manager.
+        assert!(!da.join(RunDir::BLOB).exists(), "{}", r.folder);
+        let header = metrics(&da)[0].clone();
+        let has = |c: &str| header.iter().any(|h| h == c);
+        assert!(has("eval/episode_reward") && has("charts/episode_reward"));
+        assert!(has(if r.config.algo == Algo::Hrac {
+            "hrac/radius"
+        } else {
+            "skills/mi_bonus"
+        }));
+    }
+    // The table reads the rows it has runs for.
+    let mut table = exp.tables[0].clone();
+    table.rows.retain(|r| r.key == "hrac" || r.key == "snn4hrl");
+    let part = experiment::Experiment {
+        name: "t".into(),
+        tables: vec![table],
+    };
+    let out = tempfile::tempdir().unwrap();
+    std::os::unix::fs::symlink(a.path(), out.path().join("runs")).unwrap();
+    let md = experiment::report(&part, &s, out.path()).unwrap();
+    assert!(
+        md.contains("| HRAC |") && md.contains("| SNN4HRL |"),
+        "{md}"
+    );
 }

@@ -1,5 +1,6 @@
 //! The one integration-test binary of `hgr-trainer`.
 mod ant;
+mod ant_baselines;
 mod ant_hgr;
 mod checkpoint;
 mod cli;

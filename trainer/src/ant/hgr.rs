@@ -45,6 +45,7 @@ use super::nets::{
 };
 use super::{AntState, BIN_TORQUES, DEATH_REWARD, EPSILON, N_BINS, N_HEADS, OBS_ANT};
 use crate::game::{GameConfig, RoundBook};
+use crate::hgr::CodeMap;
 use crate::loss::{self, Target};
 use crate::metrics::Row;
 use crate::optim::RmsProp;
@@ -328,6 +329,7 @@ pub struct AntHgrTrainer {
     iteration: u64,
     global_step: u64,
     last_eval: Option<f64>,
+    code_map: Option<CodeMap>,
 }
 
 /// One monitor decision of the game.
@@ -392,7 +394,10 @@ fn game_err(e: impl std::fmt::Display) -> TrainError {
 
 /// Samples the 8 heads from `logits`, one draw each, and returns the bins and log π.
 #[inline(always)]
-fn sample_bins(logits: &[f32; LOGITS], rng: &mut Pcg32) -> Result<(Bins, f32), TrainError> {
+pub(crate) fn sample_bins(
+    logits: &[f32; LOGITS],
+    rng: &mut Pcg32,
+) -> Result<(Bins, f32), TrainError> {
     let mut bins = [0u8; N_HEADS];
     nets::action_layout().sample(logits, rng, &mut bins)?;
     let logp = loss::categorical_log_prob(logits, nets::action_layout(), &bins);
@@ -443,8 +448,23 @@ impl AntHgrTrainer {
             iteration: 0,
             global_step: 0,
             last_eval: None,
+            code_map: None,
             cfg,
         })
+    }
+
+    /// Sets the map every teacher code goes through in fine-tuning and evaluation
+    /// ([`CodeMap`]: `map(proposed, φ(s_t))`; HRAC on the ant, [`super::hrac`]). It is not
+    /// part of the checkpoint: the caller sets it again after a restore. With a map,
+    /// evaluation runs the trainer's own greedy rule ([`AntHgrTrainer::greedy_action`]),
+    /// since the runtime's agent has no map.
+    pub fn set_code_map(&mut self, map: Option<CodeMap>) {
+        self.code_map = map;
+    }
+
+    /// The compiled ant model every environment shares.
+    pub fn model(&self) -> &Arc<MjModel> {
+        &self.model
     }
 
     /// The run's settings.
@@ -523,30 +543,46 @@ impl AntHgrTrainer {
     /// `step`: the teacher's mean code `z` (through HSP's mapping) every T_Tea steps, kept
     /// in `z` between them, then the student's greedy bins on `g = z − φ(s)`. This is the
     /// deployment rule the runtime implements; a test holds the two to the same actions.
+    /// With a code map ([`AntHgrTrainer::set_code_map`]) `z` goes through it first.
     pub fn greedy_action(
         &self,
         obs: &GatherObs,
         step: usize,
         z: &mut [f32; CODE],
     ) -> Result<Bins, hgr_core::Error> {
-        if step.is_multiple_of(self.cfg.settings.t_teacher) {
-            *z = self.teacher.greedy_code(Obs::Dense(obs))?;
+        greedy_bins(&self.greedy_parts(), obs, step, z)
+    }
+
+    fn greedy_parts(&self) -> GreedyParts<'_> {
+        GreedyParts {
+            student: &self.student,
+            teacher: &self.teacher,
+            t_teacher: self.cfg.settings.t_teacher,
+            code_map: self.code_map.as_ref(),
         }
-        let s = ant_part(obs);
-        let g = self.student.code(&s, &AntGoal::Code(*z))?;
-        let mut acts = StudentActs::ZERO;
-        self.student
-            .student
-            .forward(Obs::Dense(&s), &g, &mut acts)?;
-        let mut bins = [0u8; N_HEADS];
-        nets::action_layout().greedy(&acts.logits, &mut bins)?;
-        Ok(bins)
     }
 
     /// `eval/episode_reward`: the exported agent loaded into `hgr-runtime` and run greedily
     /// for `episodes` AntGather episodes with seeds `seed_offset ..` (never training's);
     /// the mean episode reward. Episodes run in parallel and are summed in seed order.
+    /// With a code map ([`AntHgrTrainer::set_code_map`]) the episodes run the trainer's
+    /// [`AntHgrTrainer::greedy_action`] instead, map included.
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, String> {
+        if self.code_map.is_some() {
+            let (parts, model) = (self.greedy_parts(), &self.model);
+            let rewards: Vec<Result<f64, String>> = (0..episodes)
+                .into_par_iter()
+                .map(|i| {
+                    let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
+                    evaluate_episode_in_trainer(&parts, model, seed)
+                })
+                .collect();
+            let mut total = 0.0;
+            for r in rewards {
+                total += r?;
+            }
+            return Ok(total / episodes.max(1) as f64);
+        }
         let blob = self.export_blob().map_err(|e| e.to_string())?;
         let mut agent = hgr_runtime::AntGatherAgent::boxed();
         agent.load(&blob).map_err(|e| e.to_string())?;
@@ -706,6 +742,7 @@ impl AntHgrTrainer {
         let (episodes, t_teacher, train) = (s.episodes_per_iteration, s.t_teacher, s.finetune);
         let student = &self.student;
         let teacher = &*self.teacher;
+        let code_map = self.code_map.as_ref();
         let batches: Vec<Result<EpisodeBatch, TrainError>> = self
             .slots
             .par_chunks_mut(ENV_GROUP)
@@ -716,7 +753,9 @@ impl AntHgrTrainer {
                         || {
                             let mut batch = EpisodeBatch::default();
                             for _ in 0..episodes {
-                                run_episode(student, teacher, t_teacher, train, slot, &mut batch)?;
+                                run_episode(
+                                    student, teacher, t_teacher, train, code_map, slot, &mut batch,
+                                )?;
                             }
                             Ok(batch)
                         },
@@ -783,6 +822,61 @@ impl AntHgrTrainer {
             eval_episode_reward: f64::NAN,
         })
     }
+}
+
+/// What the trainer's greedy rule reads.
+#[derive(Clone, Copy)]
+struct GreedyParts<'a> {
+    student: &'a AntStudentModel,
+    teacher: &'a AntTeacher,
+    t_teacher: usize,
+    code_map: Option<&'a CodeMap>,
+}
+
+/// The trainer's greedy action ([`AntHgrTrainer::greedy_action`]).
+fn greedy_bins(
+    p: &GreedyParts<'_>,
+    obs: &GatherObs,
+    step: usize,
+    z: &mut [f32; CODE],
+) -> Result<Bins, hgr_core::Error> {
+    let s = ant_part(obs);
+    if step.is_multiple_of(p.t_teacher) {
+        *z = p.teacher.greedy_code(Obs::Dense(obs))?;
+        if let Some(map) = p.code_map {
+            let now = p.student.phi.embed(Obs::Dense(&s))?;
+            *z = (map.0)(z, &now);
+        }
+    }
+    let g = p.student.code(&s, &AntGoal::Code(*z))?;
+    let mut acts = StudentActs::ZERO;
+    p.student.student.forward(Obs::Dense(&s), &g, &mut acts)?;
+    let mut bins = [0u8; N_HEADS];
+    nets::action_layout().greedy(&acts.logits, &mut bins)?;
+    Ok(bins)
+}
+
+/// One greedy episode of the trainer's rule on seed `seed`: its reward.
+fn evaluate_episode_in_trainer(
+    p: &GreedyParts<'_>,
+    model: &Arc<MjModel>,
+    seed: u64,
+) -> Result<f64, String> {
+    let mut env = AntGather::new(Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
+    let mut obs = [0.0f32; OBS_GATHER];
+    let mut z = [0.0f32; CODE];
+    let mut total = 0.0f64;
+    let mut step = 0usize;
+    while !env.done() {
+        env.observe(&mut obs);
+        let bins = greedy_bins(p, &obs, step, &mut z).map_err(|e| e.to_string())?;
+        let tr = env
+            .step(&super::action_of(&bins))
+            .map_err(|e| e.to_string())?;
+        total += f64::from(tr.reward);
+        step += 1;
+    }
+    Ok(total)
 }
 
 /// One greedy AntGather episode of a loaded agent through the runtime's controller.
@@ -949,14 +1043,15 @@ fn play_game(
 }
 
 /// One AntGather episode: the teacher proposes a code every `t_teacher` steps (or, when
-/// nothing is trained, a uniformly random code in [−5, 5]^K), the student samples its
-/// actions on `g = z − φ(s)`.
+/// nothing is trained, a uniformly random code in [−5, 5]^K), the proposal goes through
+/// `code_map` if one is set, and the student samples its actions on `g = z − φ(s)`.
 #[inline(always)]
 fn run_episode(
     student: &AntStudentModel,
     teacher: &AntTeacher,
     t_teacher: usize,
     train: bool,
+    code_map: Option<&CodeMap>,
     slot: &mut Slot,
     batch: &mut EpisodeBatch,
 ) -> Result<(), TrainError> {
@@ -972,7 +1067,12 @@ fn run_episode(
         let (raw, z) = if train {
             teacher.forward(Obs::Dense(&full), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            (raw, code_from_action(&raw))
+            let mut z = code_from_action(&raw);
+            if let Some(map) = code_map {
+                let now = student.phi.embed(Obs::Dense(&ant_part(&full)))?;
+                z = (map.0)(&z, &now);
+            }
+            (raw, z)
         } else {
             let z: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (z, z)

@@ -16,7 +16,9 @@ use mujoco_rs::prelude::*;
 
 pub mod gather;
 pub mod hgr;
+pub mod hrac;
 pub mod nets;
+pub mod snn4hrl;
 
 /// The ant and arena, as MJCF.
 pub const ANT_XML: &str = include_str!("../../assets/ant_gather.xml");

@@ -307,3 +307,137 @@ impl PpoModel for AntTeacher {
         Ok(())
     }
 }
+
+/// Skills of SNN4HRL on the ant (SNN4HRL's 6, as on MazeBase).
+pub const SKILLS: usize = crate::snn4hrl::SKILLS;
+
+/// SNN4HRL's manager on the ant: the monitor's shape (two tanh layers) over all 145 values
+/// and the fraction of the episode used, one logit per skill.
+pub type AntManager = Monitor<{ OBS_GATHER + 1 }, HIDDEN, SKILLS>;
+
+/// The manager's single head over the skills.
+pub fn skill_layout() -> HeadLayout {
+    match HeadLayout::new(1, SKILLS) {
+        Ok(l) => l,
+        Err(_) => unreachable!("one head of 6 skills is a valid layout"),
+    }
+}
+
+/// A freshly initialised manager.
+pub fn new_manager(rng: &mut Pcg32) -> Box<AntManager> {
+    let mut net = Box::new(AntManager::ZERO);
+    init::uniform(&mut net.l1, OBS_GATHER + 1, 1.0, rng);
+    init::uniform(&mut net.l2, HIDDEN, 1.0, rng);
+    init::uniform(&mut net.pi, HIDDEN, 0.01, rng);
+    init::uniform(&mut net.v, HIDDEN, 1.0, rng);
+    net
+}
+
+/// One manager sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntManagerInput {
+    /// The full observation.
+    pub obs: GatherObs,
+    /// Fraction of the episode used before choosing.
+    pub time: f32,
+    /// The skill chosen.
+    pub skill: u8,
+}
+
+impl PpoModel for AntManager {
+    type Input = AntManagerInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(AntManager::ZERO)
+    }
+
+    #[inline(always)]
+    fn sample_grad(
+        &self,
+        input: &AntManagerInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let obs = Obs::Dense(&input.obs);
+        let mut acts = MonitorActs::ZERO;
+        self.forward(obs, input.time, &mut acts)?;
+        let mut d_logits = [0.0f32; SKILLS];
+        let d_value = loss::categorical(
+            &acts.logits,
+            skill_layout(),
+            &[input.skill],
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_logits,
+            stats,
+        );
+        grad::monitor_backward(self, obs, input.time, &acts, &d_logits, d_value, grad);
+        Ok(())
+    }
+}
+
+/// A freshly initialised skill network: the student alone (no φ: a skill's code is fixed).
+pub fn new_skills(rng: &mut Pcg32) -> Box<AntStudent> {
+    let mut student = Box::new(AntStudent::ZERO);
+    init::uniform(&mut student.w1, OBS_ANT, 1.0, rng);
+    init::uniform(&mut student.w2, HIDDEN, 1.0, rng);
+    init::uniform(&mut student.wg, CODE, 1.0, rng);
+    init::uniform(&mut student.pi, HIDDEN, 0.01, rng);
+    init::uniform(&mut student.v, HIDDEN, 1.0, rng);
+    student
+}
+
+/// One skill sample: the student on the skill's one-hot code.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntSkillInput {
+    /// State (the ant's 125 values).
+    pub obs: AntObs,
+    /// The skill (its code is [`crate::snn4hrl::skill_code`]).
+    pub skill: u8,
+    /// Bins taken.
+    pub action: Bins,
+}
+
+impl PpoModel for AntStudent {
+    type Input = AntSkillInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(AntStudent::ZERO)
+    }
+
+    #[inline(always)]
+    fn sample_grad(
+        &self,
+        input: &AntSkillInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let obs = Obs::Dense(&input.obs);
+        let code = crate::snn4hrl::skill_code(usize::from(input.skill));
+        let mut acts = StudentActs::ZERO;
+        self.forward(obs, &code, &mut acts)?;
+        let mut d_logits = [0.0f32; LOGITS];
+        let d_value = loss::categorical(
+            &acts.logits,
+            action_layout(),
+            &input.action,
+            acts.value,
+            target,
+            coefs,
+            scale,
+            &mut d_logits,
+            stats,
+        );
+        // The code is a constant: its gradient is dropped.
+        let _ = grad::student_backward(self, obs, &code, &acts, &d_logits, d_value, grad);
+        Ok(())
+    }
+}
