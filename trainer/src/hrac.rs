@@ -1,6 +1,8 @@
 //! HRAC on MazeBase: the teacher's subgoals restricted to the k-step adjacent region of the
 //! current state (Zhang et al., "Generating adjacency-constrained subgoals in hierarchical
 //! reinforcement learning"), on the same student, teacher and self-play pretraining as HSP.
+//! The projection here ([`project`], [`project_code`], the code map) is also the ant's:
+//! HRAC on AntGather is [`crate::ant::hrac`].
 //!
 //! # What is built
 //! - **Pretraining**: HSP's asymmetric self-play (HGR's game with relay and penalty off, the

@@ -667,8 +667,9 @@ pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Resu
             summary.blob_written = true;
         }
         None => say(format!(
-            "{}: no weight blob exported (the runtime deploys teacher + student + phi; this \
-             algorithm trains none of them)",
+            "{}: no weight blob exported (the runtime deploys teacher + student + phi and \
+             nothing else; this algorithm's agent is not that: flat PPO has no hierarchy, \
+             HRAC projects its subgoals, SNN4HRL has a manager over skills)",
             alg.name()
         )),
     }

@@ -1,5 +1,6 @@
 //! SNN4HRL on MazeBase (Florensa et al., "Stochastic neural networks for hierarchical
-//! reinforcement learning"), kept small on the existing PPO engine and networks.
+//! reinforcement learning"), kept small on the existing PPO engine and networks. SNN4HRL on
+//! AntGather is [`crate::ant::snn4hrl`], which shares [`mi_bonus`] and [`skill_code`].
 //!
 //! # What is built
 //! - **Skills**: S = 6 skills share one network, the student π_S(a | s, g) conditioned on a

@@ -106,13 +106,11 @@ impl RunCurve {
         })
     }
 
-    /// The highest reward of any task epoch (0 without any).
+    /// The highest reward of any task epoch (0 without any). Not clamped at 0: AntGather's
+    /// epoch rewards are negative while the ant still dies in most episodes.
     pub fn max_reward(&self) -> f64 {
-        self.epochs
-            .iter()
-            .map(|e| e.1)
-            .fold(f64::NAN, f64::max)
-            .max(0.0)
+        let m = self.epochs.iter().map(|e| e.1).fold(f64::NAN, f64::max);
+        if m.is_nan() { 0.0 } else { m }
     }
 
     /// Total reward / number of task epochs (0 without any).
