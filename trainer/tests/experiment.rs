@@ -183,8 +183,8 @@ fn antgather_tables_read_episode_rewards() {
     // All-negative epochs keep their maximum (the ant dies in most early episodes).
     let csv = "global_step,stage,charts/episode_reward,eval/episode_reward\n\
                10,1,-9.5,-10\n20,1,-7.25,-8\n";
-    let c = RunCurve::parse_measure(csv, &Measure::ANT).unwrap();
-    assert_eq!(c.max_reward(), -7.25);
+    let neg = RunCurve::parse_measure(csv, &Measure::ANT).unwrap();
+    assert_eq!(neg.max_reward(), -7.25);
     assert_eq!(c.average_reward(), -0.5);
     assert_eq!(c.final_success, 0.5);
 }
