@@ -182,15 +182,7 @@ impl Driver<'_> {
         s: &State,
         code: &[f32; crate::maze_nets::CODE],
     ) -> Result<Action, hgr_core::Error> {
-        s.observe_active(&mut self.obs);
-        let g = self
-            .student
-            .code(&Goal::teacher_code(self.form, *code), self.obs.as_slice())?;
-        self.student
-            .student
-            .forward(Obs::Sparse(self.obs.as_slice()), &g, &mut self.acts)?;
-        let a = heads::greedy(&self.acts.logits)?;
-        Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
+        self.act_by(s, code, heads::greedy)
     }
 
     /// The student's action drawn from its policy with `rng`.
@@ -200,6 +192,16 @@ impl Driver<'_> {
         code: &[f32; crate::maze_nets::CODE],
         rng: &mut hgr_core::rng::Pcg32,
     ) -> Result<Action, hgr_core::Error> {
+        self.act_by(s, code, |logits| heads::sample(logits, rng))
+    }
+
+    /// The student's action in `s` on `code`, chosen from its logits by `choose`.
+    fn act_by(
+        &mut self,
+        s: &State,
+        code: &[f32; crate::maze_nets::CODE],
+        choose: impl FnOnce(&[f32]) -> Result<usize, hgr_core::Error>,
+    ) -> Result<Action, hgr_core::Error> {
         s.observe_active(&mut self.obs);
         let g = self
             .student
@@ -207,7 +209,7 @@ impl Driver<'_> {
         self.student
             .student
             .forward(Obs::Sparse(self.obs.as_slice()), &g, &mut self.acts)?;
-        let a = heads::sample(&self.acts.logits, rng)?;
+        let a = choose(&self.acts.logits)?;
         Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
     }
 
