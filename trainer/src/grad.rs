@@ -13,6 +13,35 @@ use hgr_core::policy::{
     Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
 };
 
+/// A network's tensors as owned vectors, in [`Tensors`] order (for checkpoints).
+pub fn tensors_of<T: Tensors + ?Sized>(net: &T) -> Vec<Vec<f32>> {
+    net.tensors().iter().map(|t| t.to_vec()).collect()
+}
+
+/// Copies saved tensors into a network, checking shapes and finiteness; `what` names the
+/// network in the error.
+pub fn load_tensors<T: Tensors + ?Sized>(
+    net: &mut T,
+    saved: &[Vec<f32>],
+    what: &str,
+) -> Result<(), String> {
+    {
+        let mut tensors = net.tensors_mut();
+        if tensors.len() != saved.len()
+            || tensors.iter().zip(saved).any(|(a, b)| a.len() != b.len())
+        {
+            return Err(format!("checkpoint {what} shapes do not match the model"));
+        }
+        for (dst, src) in tensors.iter_mut().zip(saved) {
+            dst.copy_from_slice(src);
+        }
+    }
+    if !net.all_finite() {
+        return Err(format!("checkpoint {what} has a NaN or infinite weight"));
+    }
+    Ok(())
+}
+
 /// A parameter set seen as a fixed-order list of flat tensors.
 pub trait Tensors {
     /// The tensors, in a fixed order.

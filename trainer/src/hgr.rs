@@ -28,6 +28,7 @@ use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
 use crate::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
+use crate::grad::{load_tensors, tensors_of};
 use crate::loss::{self, Target};
 use crate::maze_nets::{
     self, CODE, Goal, MazeMonitor, MazeTeacher, MonitorInput, SparseObs, StudentInput,
@@ -1096,34 +1097,6 @@ struct SlotCheckpoint {
     failures: u32,
     /// The slot's policy-sampling stream.
     rng: (u64, u64),
-}
-
-/// Copies saved tensors into a network, checking shapes and finiteness; `what` names the
-/// network in the error.
-fn load_tensors<T: crate::grad::Tensors + ?Sized>(
-    net: &mut T,
-    saved: &[Vec<f32>],
-    what: &str,
-) -> Result<(), String> {
-    {
-        let mut tensors = net.tensors_mut();
-        if tensors.len() != saved.len()
-            || tensors.iter().zip(saved).any(|(a, b)| a.len() != b.len())
-        {
-            return Err(format!("checkpoint {what} shapes do not match the model"));
-        }
-        for (dst, src) in tensors.iter_mut().zip(saved) {
-            dst.copy_from_slice(src);
-        }
-    }
-    if !net.all_finite() {
-        return Err(format!("checkpoint {what} has a NaN or infinite weight"));
-    }
-    Ok(())
-}
-
-fn tensors_of<T: crate::grad::Tensors + ?Sized>(net: &T) -> Vec<Vec<f32>> {
-    net.tensors().iter().map(|t| t.to_vec()).collect()
 }
 
 impl HgrTrainer {

@@ -39,7 +39,7 @@ use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::grad::Tensors;
+use crate::grad::{load_tensors, tensors_of};
 use crate::loss::{self, Target};
 use crate::maze_nets::{
     self, CODE, Goal, MazeMonitor, MonitorInput, SparseObs, StudentInput, StudentModel,
@@ -694,24 +694,6 @@ struct SnnCheckpoint {
     last_eval: Option<f64>,
 }
 
-fn tensors_of<T: Tensors + ?Sized>(net: &T) -> Vec<Vec<f32>> {
-    net.tensors().iter().map(|t| t.to_vec()).collect()
-}
-
-fn load<T: Tensors + ?Sized>(net: &mut T, saved: &[Vec<f32>], what: &str) -> Result<(), String> {
-    let mut t = net.tensors_mut();
-    if t.len() != saved.len() || t.iter().zip(saved).any(|(a, b)| a.len() != b.len()) {
-        return Err(format!("checkpoint {what} shapes do not match the model"));
-    }
-    for (d, s) in t.iter_mut().zip(saved) {
-        if s.iter().any(|v| !v.is_finite()) {
-            return Err(format!("checkpoint {what} has a NaN or infinite weight"));
-        }
-        d.copy_from_slice(s);
-    }
-    Ok(())
-}
-
 impl SnnTrainer {
     /// Everything to continue bit for bit.
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
@@ -744,8 +726,8 @@ impl SnnTrainer {
             &(cfg.seed, cfg.total_steps, &cfg.snn),
         )?;
         let mut t = SnnTrainer::new(cfg)?;
-        load(&mut t.skills, &ck.skills, "skills")?;
-        load(&mut *t.manager, &ck.manager, "manager")?;
+        load_tensors(&mut t.skills, &ck.skills, "skills")?;
+        load_tensors(&mut *t.manager, &ck.manager, "manager")?;
         t.skills_opt
             .set_state(ck.skills_opt)
             .map_err(|e| format!("checkpoint skills optimiser: {e}"))?;

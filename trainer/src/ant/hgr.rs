@@ -45,6 +45,7 @@ use super::nets::{
 };
 use super::{AntState, BIN_TORQUES, DEATH_REWARD, EPSILON, N_BINS, N_HEADS, OBS_ANT};
 use crate::game::{GameConfig, RoundBook};
+use crate::grad::{load_tensors, tensors_of};
 use crate::hgr::CodeMap;
 use crate::loss::{self, Target};
 use crate::metrics::Row;
@@ -1205,32 +1206,6 @@ struct SlotCheckpoint {
     seeds: (u64, u64),
     /// The game's count of consecutive student failures.
     failures: u32,
-}
-
-fn tensors_of<T: crate::grad::Tensors + ?Sized>(net: &T) -> Vec<Vec<f32>> {
-    net.tensors().iter().map(|t| t.to_vec()).collect()
-}
-
-fn load_tensors<T: crate::grad::Tensors + ?Sized>(
-    net: &mut T,
-    saved: &[Vec<f32>],
-    what: &str,
-) -> Result<(), String> {
-    {
-        let mut tensors = net.tensors_mut();
-        if tensors.len() != saved.len()
-            || tensors.iter().zip(saved).any(|(a, b)| a.len() != b.len())
-        {
-            return Err(format!("checkpoint {what} shapes do not match the model"));
-        }
-        for (dst, src) in tensors.iter_mut().zip(saved) {
-            dst.copy_from_slice(src);
-        }
-    }
-    if !net.all_finite() {
-        return Err(format!("checkpoint {what} has a NaN or infinite weight"));
-    }
-    Ok(())
 }
 
 impl AntHgrTrainer {

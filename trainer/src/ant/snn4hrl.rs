@@ -52,7 +52,7 @@ use super::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
 use super::hgr::sample_bins;
 use super::nets::{self, AntManager, AntManagerInput, AntObs, AntSkillInput, AntStudent, SKILLS};
 use super::{DEATH_REWARD, N_HEADS, OBS_ANT};
-use crate::grad::Tensors;
+use crate::grad::{load_tensors, tensors_of};
 use crate::loss::{self, Target};
 use crate::metrics::Row;
 use crate::optim::RmsProp;
@@ -795,24 +795,6 @@ struct AntSnnCheckpoint {
     last_eval: Option<f64>,
 }
 
-fn tensors_of<T: Tensors + ?Sized>(net: &T) -> Vec<Vec<f32>> {
-    net.tensors().iter().map(|t| t.to_vec()).collect()
-}
-
-fn load<T: Tensors + ?Sized>(net: &mut T, saved: &[Vec<f32>], what: &str) -> Result<(), String> {
-    let mut t = net.tensors_mut();
-    if t.len() != saved.len() || t.iter().zip(saved).any(|(a, b)| a.len() != b.len()) {
-        return Err(format!("checkpoint {what} shapes do not match the model"));
-    }
-    for (d, s) in t.iter_mut().zip(saved) {
-        if s.iter().any(|v| !v.is_finite()) {
-            return Err(format!("checkpoint {what} has a NaN or infinite weight"));
-        }
-        d.copy_from_slice(s);
-    }
-    Ok(())
-}
-
 impl AntSnnTrainer {
     /// Everything to continue bit for bit.
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
@@ -845,8 +827,8 @@ impl AntSnnTrainer {
             &(cfg.seed, cfg.total_steps, &cfg.snn),
         )?;
         let mut t = AntSnnTrainer::new(cfg)?;
-        load(&mut *t.skills, &ck.skills, "skills")?;
-        load(&mut *t.manager, &ck.manager, "manager")?;
+        load_tensors(&mut *t.skills, &ck.skills, "skills")?;
+        load_tensors(&mut *t.manager, &ck.manager, "manager")?;
         t.skills_opt
             .set_state(ck.skills_opt)
             .map_err(|e| format!("checkpoint skills optimiser: {e}"))?;
