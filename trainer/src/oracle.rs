@@ -177,6 +177,23 @@ impl Driver<'_> {
         self.student.phi.embed(Obs::Sparse(self.target.as_slice()))
     }
 
+    /// φ of the state `steps` optimal steps ahead of `s` on the task's shortest solution
+    /// (the planner's subgoal); `None` when the task cannot be completed from `s`.
+    fn planner_code(
+        &mut self,
+        s: &State,
+        steps: usize,
+    ) -> Result<Option<[f32; crate::maze_nets::CODE]>, hgr_core::Error> {
+        let Some(plan) = solve(s) else {
+            return Ok(None);
+        };
+        let mut target = *s;
+        for &a in plan.iter().take(steps) {
+            target = advance(&target, a).0;
+        }
+        self.code(&target).map(Some)
+    }
+
     fn act(
         &mut self,
         s: &State,
@@ -242,14 +259,9 @@ impl Driver<'_> {
     /// One task episode with the planner's codes; whether it completed the task.
     fn episode(&mut self, mut s: State, t_teacher: usize) -> Result<bool, hgr_core::Error> {
         while !s.is_done() {
-            let Some(plan) = solve(&s) else {
+            let Some(code) = self.planner_code(&s, t_teacher)? else {
                 return Ok(false);
             };
-            let mut target = s;
-            for &a in plan.iter().take(t_teacher) {
-                target = advance(&target, a).0;
-            }
-            let code = self.code(&target)?;
             for _ in 0..t_teacher {
                 if s.is_done() {
                     break;
@@ -353,12 +365,10 @@ pub fn phases(
                     }
                 }
                 Proposer::Planner => {
-                    let Some(plan) = solve(&s) else { break };
-                    let mut target = s;
-                    for &a in plan.iter().take(t_teacher) {
-                        target = advance(&target, a).0;
-                    }
-                    d.code(&target)?
+                    let Some(code) = d.planner_code(&s, t_teacher)? else {
+                        break;
+                    };
+                    code
                 }
                 Proposer::Uniform => core::array::from_fn(|_| rng.next_f32() * 10.0 - 5.0),
             };
