@@ -205,6 +205,9 @@ pub struct HgrFile {
     pub finetune: bool,
     /// Fine-tuning trains the student too (the paper: on); off trains only the teacher.
     pub finetune_student: bool,
+    /// How fine-tuning trains the student: `ent_coef` (0) and `norm_adv` (false); its
+    /// other PPO settings are `student_ppo`'s.
+    pub student_finetune: crate::hgr::StudentFinetune,
     /// Steps between teacher decisions, T_Tea (paper: 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
@@ -221,11 +224,32 @@ pub struct HgrFile {
     pub monitor_ppo: PpoFile,
     /// PPO of the student and φ.
     pub student_ppo: PpoFile,
-    /// PPO of the teacher.
+    /// PPO of the teacher (its entropy bonus is 0, the others' 0.01). A partial section
+    /// fills its other keys from the teacher's defaults.
+    #[serde(deserialize_with = "teacher_ppo_section")]
     pub teacher_ppo: PpoFile,
     /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
     /// g = φ(s*)) or `difference` (g = φ(s*) − φ(s), the paper's AntGather choice).
     pub encoder: EncoderFile,
+}
+
+/// `[hgr.teacher_ppo]` over the teacher's own defaults: serde fills a partial section
+/// from [`PpoFile::default`], whose entropy bonus (0.01) is the monitor's and the
+/// student's, not the teacher's (0). Binary formats (the checkpoint's copy of the config)
+/// hold every key and read as they are.
+fn teacher_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoFile, D::Error> {
+    use serde::de::Error;
+    if !d.is_human_readable() {
+        return PpoFile::deserialize(d);
+    }
+    let given = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+    let defaults = HgrConfig::new(placeholder_maze(), 0, 0).teacher_ppo;
+    let mut merged = match serde_json::to_value(defaults) {
+        Ok(serde_json::Value::Object(m)) => m,
+        other => return Err(D::Error::custom(format!("teacher_ppo defaults: {other:?}"))),
+    };
+    merged.extend(given);
+    serde_json::from_value(serde_json::Value::Object(merged)).map_err(D::Error::custom)
 }
 
 /// The target-encoder form as a config value.
@@ -285,6 +309,7 @@ impl From<&HgrConfig> for HgrFile {
             pretrain,
             finetune,
             finetune_student,
+            student_finetune,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -305,6 +330,7 @@ impl From<&HgrConfig> for HgrFile {
             pretrain,
             finetune,
             finetune_student,
+            student_finetune,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -331,6 +357,7 @@ impl HgrFile {
             pretrain,
             finetune,
             finetune_student,
+            student_finetune,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -353,6 +380,7 @@ impl HgrFile {
             pretrain,
             finetune,
             finetune_student,
+            student_finetune,
             t_teacher,
             teacher_decisions,
             episodes_per_iteration,
@@ -673,10 +701,34 @@ mod tests {
         for (name, p) in [
             ("monitor_ppo", &d.monitor_ppo),
             ("student_ppo", &d.student_ppo),
-            ("teacher_ppo", &d.teacher_ppo),
         ] {
             assert_eq!(*p, PpoFile::default(), "{name}");
         }
+        // The teacher's differ (no entropy bonus), so its section is read over its own.
+        assert_eq!(
+            d.teacher_ppo,
+            PpoFile {
+                ent_coef: 0.0,
+                ..PpoFile::default()
+            }
+        );
+        for json in [false, true] {
+            let text = if json {
+                r#"{"hgr": {"teacher_ppo": {"lr": 0.002}}}"#
+            } else {
+                "[hgr.teacher_ppo]\nlr = 0.002\n"
+            };
+            let c = RunConfig::parse(text, json).unwrap();
+            assert_eq!(c.hgr.teacher_ppo.lr, 0.002);
+            assert_eq!(c.hgr.teacher_ppo.ent_coef, 0.0, "json {json}");
+            assert_eq!(c.hgr.teacher_ppo.epochs, d.teacher_ppo.epochs);
+        }
+        let c = RunConfig::parse("[hgr.teacher_ppo]\nent_coef = 0.02\n", false).unwrap();
+        assert_eq!(c.hgr.teacher_ppo.ent_coef, 0.02);
+        let e = RunConfig::parse("[hgr.teacher_ppo]\nlearning_rate = 1\n", false).unwrap_err();
+        assert!(e.contains("learning_rate"), "{e}");
+        let e = RunConfig::parse("[hgr.teacher_ppo]\nlr = \"fast\"\n", false).unwrap_err();
+        assert!(e.contains("fast") || e.contains("f32"), "{e}");
         assert_eq!(d.game, GameFile::default());
     }
 

@@ -59,6 +59,47 @@ impl std::fmt::Debug for CodeMap {
     }
 }
 
+/// How fine-tuning trains the student on the task's reward (its other PPO and RMSProp
+/// settings are `student_ppo`'s). The paper says only that "an external reward is used to
+/// fine-tune teacher's policy and train student"; these two settings decide whether that
+/// sharpens the pretrained student or unlearns it, because the task reward is rare (about
+/// 1% of Task 3 9×9 episodes when fine-tuning begins). With the pretraining's settings
+/// (entropy 0.01, normalised advantages) the student forgets its goal-following within a
+/// million steps and Task 3 9×9 ends near 9% at 50 M steps; with these defaults it keeps it
+/// and the run passes 75% (the README's learning-target table).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StudentFinetune {
+    /// Entropy bonus of the student's fine-tuning updates (0: the paper gives an entropy
+    /// bonus only to the monitor, β). With no task reward in a batch the bonus is the only
+    /// signal left, and it flattens the pretrained policy.
+    pub ent_coef: f32,
+    /// Normalise the student's advantages per minibatch (off). In a batch without a
+    /// success the advantages are only the value head's errors; normalised to unit size,
+    /// that noise becomes full-size policy updates.
+    pub norm_adv: bool,
+}
+
+impl Default for StudentFinetune {
+    fn default() -> Self {
+        StudentFinetune {
+            ent_coef: 0.0,
+            norm_adv: false,
+        }
+    }
+}
+
+impl StudentFinetune {
+    /// The student's PPO settings in fine-tuning: `base` with these overrides.
+    pub fn ppo(&self, base: &PpoConfig) -> PpoConfig {
+        PpoConfig {
+            ent_coef: self.ent_coef,
+            norm_adv: self.norm_adv,
+            ..base.clone()
+        }
+    }
+}
+
 /// Every setting of an HGR run on MazeBase. Defaults are the paper's where it gives them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HgrConfig {
@@ -89,6 +130,8 @@ pub struct HgrConfig {
     /// it is; with a rare task reward, the student's fine-tuning updates mostly unlearn its
     /// pretrained skill (`eval/reach_rate` falls within the first million steps).
     pub finetune_student: bool,
+    /// How fine-tuning trains the student (when `finetune_student` is on).
+    pub student_finetune: StudentFinetune,
     /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
@@ -135,6 +178,7 @@ impl HgrConfig {
             pretrain: true,
             finetune: true,
             finetune_student: true,
+            student_finetune: StudentFinetune::default(),
             t_teacher: 5,
             teacher_decisions: 8,
             episodes_per_iteration: 2,
@@ -143,7 +187,14 @@ impl HgrConfig {
                 ..PpoConfig::default()
             },
             student_ppo: PpoConfig::default(),
-            teacher_ppo: PpoConfig::default(),
+            // No entropy bonus (the paper gives one only to the monitor): the teacher's is
+            // a Gaussian's, unbounded, and its codes are clipped to [−5, 5], so a bonus
+            // widens the Gaussian without limit (11 → 37 nats in 10 M steps of Task 3 9×9)
+            // and the codes become random corners of the box.
+            teacher_ppo: PpoConfig {
+                ent_coef: 0.0,
+                ..PpoConfig::default()
+            },
             eval_every: 10,
             eval_episodes: 200,
             eval_seed_offset: 0,
@@ -233,6 +284,10 @@ impl HgrConfig {
         ] {
             p.validate().map_err(|e| format!("{name}.{e}"))?;
         }
+        self.student_finetune
+            .ppo(&self.student_ppo)
+            .validate()
+            .map_err(|e| format!("student_finetune.{e}"))?;
         Ok(())
     }
 }
@@ -441,10 +496,16 @@ impl HgrTrainer {
     /// Replaces the student and φ with [`HgrTrainer::pretrained_student`]'s and restarts
     /// their optimiser.
     pub fn load_student(&mut self, bytes: &[u8]) -> Result<(), String> {
-        let student = Self::pretrained_student(&self.cfg, bytes)?;
-        self.student_opt = self.cfg.student_ppo.optimizer(&student);
-        self.student = student;
+        self.student = Self::pretrained_student(&self.cfg, bytes)?;
+        self.begin_finetuning();
         Ok(())
+    }
+
+    /// The student's optimiser restarts between the stages, after this run's own
+    /// pretraining as after [`HgrTrainer::load_student`] (RMSProp's running means belong
+    /// to the game's gradients), so both ways of fine-tuning a pretrained student are one.
+    fn begin_finetuning(&mut self) {
+        self.student_opt = self.cfg.student_ppo.optimizer(&self.student);
     }
 
     /// The run's settings.
@@ -571,11 +632,16 @@ impl HgrTrainer {
     /// last, also an evaluation ([`HgrStats::eval_success_rate`]).
     pub fn iterate(&mut self) -> Result<HgrStats, TrainError> {
         let start = Instant::now();
-        let mut stats = match self.stage() {
+        let stage = self.stage();
+        let mut stats = match stage {
             Stage::Pretrain => self.pretrain_iteration()?,
             Stage::Finetune => self.finetune_iteration()?,
         };
         self.iteration += 1;
+        if stage == Stage::Pretrain && self.stage() == Stage::Finetune {
+            // Before the checkpoint of this iteration, so a resumed run has it too.
+            self.begin_finetuning();
+        }
         stats.global_step = self.global_step;
         stats.sps /= start.elapsed().as_secs_f64().max(1e-9);
         // Evaluating after the first iteration means every row has a real value (no NaN
@@ -826,7 +892,7 @@ impl HgrTrainer {
                     &mut self.student_opt,
                     &s_inputs,
                     &s_targets,
-                    &self.cfg.student_ppo,
+                    &self.cfg.student_finetune.ppo(&self.cfg.student_ppo),
                     &mut self.rng,
                     self.iteration,
                 )?;

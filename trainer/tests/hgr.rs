@@ -83,6 +83,13 @@ fn bad_configs_are_rejected_by_name() {
     let mut cfg = small(1);
     cfg.student_ppo.lr = f32::NAN;
     assert!(HgrTrainer::new(cfg).unwrap_err().contains("student_ppo.lr"));
+    let mut cfg = small(1);
+    cfg.student_finetune.ent_coef = -0.1;
+    assert!(
+        HgrTrainer::new(cfg)
+            .unwrap_err()
+            .contains("student_finetune.ent_coef")
+    );
 }
 
 #[test]
@@ -204,4 +211,36 @@ fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
     cfg.finetune_student = true;
     let (paper, _) = run(cfg, 2);
     assert!(!same_bits(paper.student(), &pretrained));
+}
+
+#[test]
+fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
+    // `student_finetune` (entropy 0, raw advantages by default) is the student's PPO in
+    // fine-tuning only: two runs that differ in it pretrain the same bits and then part.
+    let cfg = small(6);
+    let ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
+    assert_eq!((ppo.ent_coef, ppo.norm_adv), (0.0, false));
+    assert_eq!(ppo.lr, cfg.student_ppo.lr);
+    assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
+    let mut other = cfg.clone();
+    other.student_finetune.norm_adv = true;
+    other.student_finetune.ent_coef = 0.01;
+    let (mut a, mut b) = (
+        HgrTrainer::new(cfg).unwrap(),
+        HgrTrainer::new(other).unwrap(),
+    );
+    while a.stage() == Stage::Pretrain {
+        a.iterate().unwrap();
+        b.iterate().unwrap();
+        assert!(same_bits(a.student(), b.student()));
+    }
+    while !a.finished() {
+        a.iterate().unwrap();
+        b.iterate().unwrap();
+    }
+    assert!(!same_bits(a.student(), b.student()));
+    assert!(
+        same_bits(a.monitor(), b.monitor()),
+        "the monitor only pretrains"
+    );
 }
