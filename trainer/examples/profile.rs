@@ -2,7 +2,9 @@
 //! --collect-atstart=no --toggle-collect='*iterate*'`): flat PPO or HGR pretraining on 9×9
 //! Task 3 with the default settings, two threads, a few iterations after one warm-up.
 //!
-//! `cargo run --release -p hgr-trainer --example profile -- flat|hgr [iterations]`
+//! `cargo run --release -p hgr-trainer --example profile -- flat|hgr [iterations] [threads]`
+//! (threads: 2 by default; one thread gives counts free of the pool's idle spinning, and the
+//! same weights)
 use hgr_core::maze;
 use hgr_trainer::flat::{FlatConfig, FlatTrainer};
 use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
@@ -11,8 +13,11 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let which = args.next().unwrap_or_else(|| "flat".into());
     let iterations: usize = args.next().map_or(2, |s| s.parse().expect("a count"));
+    let threads: usize = args
+        .next()
+        .map_or(2, |s| s.parse().expect("a thread count"));
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
+        .num_threads(threads)
         .build()
         .expect("thread pool");
     let maze = maze::Config::new(9, 9, 3).expect("valid maze");

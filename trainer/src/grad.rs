@@ -458,30 +458,35 @@ pub mod batch {
         let xs: [&[f32]; C] = core::array::from_fn(|c| &x[(s0 + c) * k..(s0 + c + 1) * k]);
         let mut r0 = 0;
         while r0 + R <= rows {
-            matmul_tile::<R, C>(w, rows, &xs, out, s0, r0);
+            matmul_tile::<R, C>(w, rows, k, &xs, out, s0, r0);
             r0 += R;
         }
         while r0 + 8 <= rows {
-            matmul_tile::<8, C>(w, rows, &xs, out, s0, r0);
+            matmul_tile::<8, C>(w, rows, k, &xs, out, s0, r0);
             r0 += 8;
         }
         while r0 < rows {
-            matmul_tile::<1, C>(w, rows, &xs, out, s0, r0);
+            matmul_tile::<1, C>(w, rows, k, &xs, out, s0, r0);
             r0 += 1;
         }
     }
 
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn matmul_tile<const R: usize, const C: usize>(
         w: &[f32],
         rows: usize,
+        k: usize,
         xs: &[&[f32]; C],
         out: &mut [f32],
         s0: usize,
         r0: usize,
     ) {
+        // Every input slice is re-cut to exactly `k` values and the loop runs over at most
+        // `k` columns, so the compiler sees `t < k` and drops the checks from the loop.
+        let xs: [&[f32]; C] = core::array::from_fn(|c| &xs[c][..k]);
         let mut acc = [[0.0f32; R]; C];
-        for (t, column) in w.chunks_exact(rows).enumerate() {
+        for (t, column) in w.chunks_exact(rows).take(k).enumerate() {
             let Some(wc) = column[r0..].first_chunk::<R>() else {
                 unreachable!("r0 + R <= rows")
             };
@@ -620,6 +625,23 @@ pub struct Columns {
 }
 
 impl Columns {
+    /// The columns that may be nonzero (`None`: any column).
+    fn written(&self) -> Option<&[u32]> {
+        (!self.all).then_some(self.dirty.as_slice())
+    }
+
+    /// Records that column `j` may be nonzero.
+    fn touch(&mut self, j: usize) {
+        if let Some(m) = self.marked.get_mut(j) {
+            if !*m {
+                *m = true;
+                self.dirty.push(j as u32);
+            }
+        } else {
+            self.all = true;
+        }
+    }
+
     /// Zeroes the gradient `g` (`rows` per column) where it may be nonzero.
     fn clear(&mut self, g: &mut [f32], rows: usize) {
         let cols = g.len() / rows.max(1);
@@ -697,6 +719,8 @@ pub struct ChunkScratch {
     heads_t: Vec<f32>,
     /// Their gradients in the same layout.
     heads_grad: Vec<f32>,
+    /// The policy head padded to 8 rows (empty when it has more).
+    pi_pad: Vec<f32>,
     /// φ (student): hidden activations, codes, `dL/dcode`, `dL/dhidden`, `l2` transposed.
     phi_h: Vec<f32>,
     phi_d_code: Vec<f32>,
@@ -705,6 +729,10 @@ pub struct ChunkScratch {
     /// The first layer's written columns (the monitor's or student's, and φ's).
     first: Columns,
     phi_first: Columns,
+    /// Where `first` and `phi_first` are in the model's [`Tensors`] order (tensor index,
+    /// rows a column), when the model says so ([`ChunkScratch::track`]).
+    first_at: Option<(usize, usize)>,
+    phi_first_at: Option<(usize, usize)>,
 }
 
 impl ChunkScratch {
@@ -714,6 +742,27 @@ impl ChunkScratch {
     pub fn mark_all_written(&mut self) {
         self.first.all = true;
         self.phi_first.all = true;
+    }
+
+    /// Says which tensors of the model (indices in its [`Tensors`] order, with `rows`
+    /// elements a column) the batched pass's first layer and φ's first layer are, so that
+    /// [`ChunkScratch::written_columns`] can report them.
+    pub fn track(&mut self, first: Option<(usize, usize)>, phi_first: Option<(usize, usize)>) {
+        self.first_at = first;
+        self.phi_first_at = phi_first;
+    }
+
+    /// The tracked tensors with the columns the last pass may have written in them
+    /// (`None`: any column): `(tensor index, rows a column, columns)`. Every other element
+    /// of a tracked tensor is `+0` in this chunk's buffer.
+    pub fn written_columns(&self) -> impl Iterator<Item = (usize, usize, Option<&[u32]>)> {
+        [
+            self.first_at.map(|(t, r)| (t, r, self.first.written())),
+            self.phi_first_at
+                .map(|(t, r)| (t, r, self.phi_first.written())),
+        ]
+        .into_iter()
+        .flatten()
     }
 }
 
@@ -747,11 +796,49 @@ fn heads_block_backward(
     }
 }
 
-/// The core's policy and value heads for one sample.
+/// Rows of the padded policy head ([`pad_policy`]).
+const PAD_ROWS: usize = 8;
+
+/// The policy head's columns (`a` rows each, `h` columns) padded to [`PAD_ROWS`] rows with
+/// zeros, into `out` (`h · PAD_ROWS` values), for [`heads_forward`]; nothing when `a` is
+/// not in `2..=PAD_ROWS` (then the core's kernel runs on the head as it is).
 #[inline(always)]
-fn heads_forward(pi: &[f32], v: &[f32], h: &[f32], logits: &mut [f32]) -> f32 {
+fn pad_policy(pi: &[f32], a: usize, h: usize, out: &mut Vec<f32>) {
+    out.clear();
+    if !(2..=PAD_ROWS).contains(&a) {
+        return;
+    }
+    out.resize(h * PAD_ROWS, 0.0);
+    for (dst, src) in out.chunks_exact_mut(PAD_ROWS).zip(pi.chunks_exact(a)) {
+        dst[..a].copy_from_slice(src);
+    }
+}
+
+/// The core's policy and value heads for one sample, with the core's bits. With a padded
+/// head (`pi_pad` from [`pad_policy`], non-empty) the policy logits are one 8-lane chain per
+/// column: each logit still adds `w_ta · h_t` in increasing `t` from `+0.0`, the order of the
+/// core's small-output kernel, and the padding rows are dropped.
+#[inline(always)]
+fn heads_forward(pi: &[f32], pi_pad: &[f32], v: &[f32], h: &[f32], logits: &mut [f32]) -> f32 {
     use hgr_core::nn::kernels as core_k;
-    core_k::dense(pi, h, logits);
+    if pi_pad.is_empty() {
+        core_k::dense(pi, h, logits);
+    } else {
+        let mut acc = [0.0f32; PAD_ROWS];
+        for (column, &x) in pi_pad.chunks_exact(PAD_ROWS).zip(h) {
+            let Some(w) = column.first_chunk::<PAD_ROWS>() else {
+                unreachable!("PAD_ROWS values a column")
+            };
+            for r in 0..PAD_ROWS {
+                acc[r] += w[r] * x;
+            }
+        }
+        // The barrier keeps all eight lanes live, so the loop is one 8-lane multiply and add
+        // a column (without it LLVM drops the padding lanes and splits the rest 4 + 2).
+        let acc = core::hint::black_box(acc);
+        let a = logits.len().min(PAD_ROWS);
+        logits[..a].copy_from_slice(&acc[..a]);
+    }
     let mut value = [0.0f32];
     core_k::dense(v, h, &mut value);
     value[0]
@@ -788,15 +875,14 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
     ensure(&mut sc.heads_t, (A + 1) * H);
     sc.heads_grad.clear();
     sc.heads_grad.resize((A + 1) * H, 0.0);
-    {
-        let (obs_cols, time_col) = grad.l1.as_mut_slice().split_at_mut(n_obs * H);
-        sc.first.clear(obs_cols, H);
-        time_col.fill(0.0);
-    }
+    // The first layer's columns, the time column (the last) included, are tracked whole.
+    sc.first.clear(grad.l1.as_mut_slice(), H);
+    sc.first.touch(n_obs);
     grad.l2.as_mut_slice().fill(0.0);
     batch::transpose(net.l2.as_slice(), H, H, &mut sc.l2_t);
     batch::transpose(net.pi.as_slice(), A, H, &mut sc.heads_t[..A * H]);
     sc.heads_t[A * H..(A + 1) * H].copy_from_slice(net.v.as_slice());
+    pad_policy(net.pi.as_slice(), A, H, &mut sc.pi_pad);
     let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
     let mut s0 = 0;
     while s0 < n {
@@ -833,6 +919,7 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
             core_k::tanh_in_place(h);
             sc.values[i] = heads_forward(
                 net.pi.as_slice(),
+                &sc.pi_pad,
                 net.v.as_slice(),
                 h,
                 &mut sc.logits[i * A..(i + 1) * A],
@@ -928,6 +1015,7 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     batch::transpose(&sc.l2[..H * x_len], H, x_len, &mut sc.l2_t);
     batch::transpose(student.pi.as_slice(), A, H, &mut sc.heads_t[..A * H]);
     sc.heads_t[A * H..(A + 1) * H].copy_from_slice(student.v.as_slice());
+    pad_policy(student.pi.as_slice(), A, H, &mut sc.pi_pad);
     batch::transpose(phi.l2.as_slice(), K, H, &mut sc.phi_l2_t);
     let mut s0 = 0;
     while s0 < n {
@@ -966,6 +1054,7 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
             core_k::tanh_in_place(h);
             sc.values[i] = heads_forward(
                 student.pi.as_slice(),
+                &sc.pi_pad,
                 student.v.as_slice(),
                 h,
                 &mut sc.logits[i * A..(i + 1) * A],

@@ -146,6 +146,8 @@ impl PpoModel for MazeMonitor {
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error> {
         let input = |k: usize| &inputs[idx[k] as usize];
+        // `l1` is the first of the monitor's tensors.
+        scratch.track(Some((0, HIDDEN)), None);
         grad::monitor_chunk_grad(
             self,
             idx.len().min(targets.len()),
@@ -388,6 +390,8 @@ impl PpoModel for StudentModel {
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error> {
         let input = |k: usize| &inputs[idx[k] as usize];
+        // The tensors are φ's `l1`, `l2`, then the student's `w1`, ...
+        scratch.track(Some((2, HIDDEN)), Some((0, HIDDEN)));
         // The batched pass covers the target-only form (eq. 8, MazeBase's); a chunk with a
         // difference-form goal takes the per-sample passes.
         let n = idx.len().min(targets.len());

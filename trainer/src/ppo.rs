@@ -366,8 +366,13 @@ pub fn update<M: PpoModel>(
                 stats.add(&r?);
             }
             let grad = &mut *total;
+            for (_, scratch) in &buffers[..used] {
+                for (tensor, rows, columns) in scratch.written_columns() {
+                    opt.note_written(tensor, rows, columns);
+                }
+            }
             // The reduction also gives the global norm (the same sums as `global_norm`).
-            let norm = reduce_into(grad, &buffers[..used]);
+            let norm = reduce_into(grad, &buffers[..used], &opt.live_runs());
             if !stats.is_finite() {
                 return Err(TrainError::NonFinite {
                     update,
@@ -482,39 +487,77 @@ pub const BLOCK: usize = 8192;
 /// fixed blocks of elements; returns the global L2 norm of `total`, summed as
 /// [`global_norm`] sums it (each block's f64 squares in element order, blocks and tensors
 /// in order), while each block is still in cache.
-fn reduce_into<M: Tensors + Sync + Send>(total: &mut M, parts: &[(Box<M>, ChunkScratch)]) -> f64 {
+///
+/// A tensor with `live` runs is reduced on those only: elsewhere every part holds `+0`, so
+/// `total` (zero from its creation) already holds the sum there, and the squares skipped are
+/// `+0`, which leaves every partial sum of the norm as it was.
+fn reduce_into<M: Tensors + Sync + Send>(
+    total: &mut M,
+    parts: &[(Box<M>, ChunkScratch)],
+    live: &[Option<&[std::ops::Range<usize>]>],
+) -> f64 {
     let sources: Vec<Vec<&[f32]>> = parts.iter().map(|(b, _)| b.tensors()).collect();
     let mut sq = 0.0f64;
     for (t, dst) in total.tensors_mut().into_iter().enumerate() {
+        let runs = live.get(t).copied().flatten();
         let partial: Vec<f64> = dst
             .par_chunks_mut(BLOCK)
             .enumerate()
             .map(|(k, block)| {
-                let range = k * BLOCK..k * BLOCK + block.len();
-                match sources.as_slice() {
-                    [] => block.fill(0.0),
-                    [only] => block.copy_from_slice(&only[t][range.clone()]),
-                    [first, second, rest @ ..] => {
-                        for ((x, a), b) in block
-                            .iter_mut()
-                            .zip(&first[t][range.clone()])
-                            .zip(&second[t][range.clone()])
-                        {
-                            *x = *a + *b;
-                        }
-                        for src in rest {
-                            for (x, y) in block.iter_mut().zip(&src[t][range.clone()]) {
-                                *x += *y;
-                            }
-                        }
-                    }
-                }
-                block_sq(block)
+                crate::simd::widest(
+                    #[inline(always)]
+                    || {
+                        let start = k * BLOCK;
+                        let mut block_sum = 0.0f64;
+                        crate::optim::for_live_parts(start..start + block.len(), runs, |r| {
+                            let range = start + r.start..start + r.end;
+                            let block = &mut block[r];
+                            reduce_part(block, &sources, t, range);
+                            block_sum = block_sq_from(block_sum, block);
+                        });
+                        block_sum
+                    },
+                )
             })
             .collect();
         sq += partial.iter().sum::<f64>();
     }
     sq.sqrt()
+}
+
+/// `block = Σ_p sources[p][t][range]`, in part order.
+#[inline(always)]
+fn reduce_part(
+    block: &mut [f32],
+    sources: &[Vec<&[f32]>],
+    t: usize,
+    range: std::ops::Range<usize>,
+) {
+    match sources {
+        [] => block.fill(0.0),
+        [only] => block.copy_from_slice(&only[t][range]),
+        [first, second, rest @ ..] => {
+            for ((x, a), b) in block
+                .iter_mut()
+                .zip(&first[t][range.clone()])
+                .zip(&second[t][range.clone()])
+            {
+                *x = *a + *b;
+            }
+            for src in rest {
+                for (x, y) in block.iter_mut().zip(&src[t][range.clone()]) {
+                    *x += *y;
+                }
+            }
+        }
+    }
+}
+
+/// `acc` plus the f64 squares of `part`, in element order.
+#[inline(always)]
+fn block_sq_from(acc: f64, part: &[f32]) -> f64 {
+    part.iter()
+        .fold(acc, |s, &v| s + f64::from(v) * f64::from(v))
 }
 
 /// The f64 sum of squares of one block, in element order.

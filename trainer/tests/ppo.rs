@@ -1,8 +1,9 @@
 //! The PPO update: errors on non-finite losses without touching the weights.
 use hgr_core::rng::Pcg32;
-use hgr_trainer::loss::Target;
+use hgr_trainer::grad::{ChunkScratch, Tensors};
+use hgr_trainer::loss::{LossCoefs, LossStats, Target};
 use hgr_trainer::maze_nets::{self, MonitorInput, SparseObs, same_bits};
-use hgr_trainer::ppo::{self, PpoConfig, TrainError};
+use hgr_trainer::ppo::{self, PpoConfig, PpoModel, TrainError};
 
 fn batch(n: usize) -> (Vec<MonitorInput>, Vec<Target>) {
     let inputs = (0..n)
@@ -121,4 +122,150 @@ fn config_validation_names_the_field() {
         ..PpoConfig::default()
     };
     assert!(cfg.validate().unwrap_err().contains("epochs"));
+}
+
+/// The monitor with its batched chunk passes, but reporting no written columns, so that the
+/// PPO update reduces and steps every element: the reference of the live-column passes.
+struct Untracked(Box<maze_nets::MazeMonitor>);
+
+impl Tensors for Untracked {
+    fn tensors(&self) -> Vec<&[f32]> {
+        self.0.tensors()
+    }
+    fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        self.0.tensors_mut()
+    }
+}
+
+impl PpoModel for Untracked {
+    type Input = MonitorInput;
+
+    fn zeroed(&self) -> Box<Self> {
+        Box::new(Untracked(self.0.zeroed()))
+    }
+
+    fn sample_grad(
+        &self,
+        input: &MonitorInput,
+        target: &Target,
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        self.0
+            .sample_grad(input, target, coefs, scale, &mut grad.0, stats)
+    }
+
+    fn chunk_grad(
+        &self,
+        inputs: &[MonitorInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let r = self.0.chunk_grad(
+            inputs,
+            idx,
+            targets,
+            coefs,
+            scale,
+            &mut grad.0,
+            scratch,
+            stats,
+        );
+        scratch.track(None, None);
+        r
+    }
+}
+
+/// A batch whose observations use only the input columns below `cols` (as a small map uses
+/// the first columns of the capacity), with a varied action, time and advantage.
+fn narrow_batch(n: usize, cols: u16, rng: &mut Pcg32) -> (Vec<MonitorInput>, Vec<Target>) {
+    let inputs = (0..n)
+        .map(|_| {
+            let mut active: Vec<u16> = (0..12).map(|_| rng.below(u32::from(cols)) as u16).collect();
+            active.sort_unstable();
+            active.dedup();
+            MonitorInput {
+                obs: SparseObs::new(&active).unwrap(),
+                time: rng.next_f32(),
+                action: rng.below(6) as u8,
+            }
+        })
+        .collect();
+    let targets = (0..n)
+        .map(|_| Target {
+            logp_old: -1.79,
+            advantage: rng.next_f32() * 2.0 - 1.0,
+            ret: rng.next_f32(),
+            w_ppo: 1.0,
+            w_bc: 0.0,
+        })
+        .collect();
+    (inputs, targets)
+}
+
+/// The reduction and RMSProp over the live first-layer columns only (those some chunk wrote
+/// or whose running mean is nonzero) give the weights, optimiser state and statistics of the
+/// passes over every element, bit for bit: while the live set grows from batch to batch, and
+/// after the optimiser state is restored (its live columns derived again from the means).
+#[test]
+fn live_column_passes_match_the_passes_over_every_element() {
+    let mut rng = Pcg32::new(11, 3);
+    let net = maze_nets::new_monitor(&mut rng);
+    let mut tracked = net.clone();
+    let mut dense = Untracked(net);
+    // A short last minibatch, and fewer chunks in it than buffers.
+    let cfg = PpoConfig {
+        epochs: 2,
+        ..PpoConfig::default()
+    };
+    let mut opt_t = cfg.optimizer(&*tracked);
+    let mut opt_d = cfg.optimizer(&dense);
+    let (mut rng_t, mut rng_d) = (Pcg32::new(5, 5), Pcg32::new(5, 5));
+    let mut data = Pcg32::new(9, 9);
+    for (u, (n, cols)) in [(1000usize, 60u16), (700, 200), (1100, 200), (900, 567)]
+        .into_iter()
+        .enumerate()
+    {
+        if u == 2 {
+            // Resume: a fresh optimiser with the saved means.
+            let mut restored = cfg.optimizer(&*tracked);
+            restored.set_state(opt_t.state().to_vec()).unwrap();
+            opt_t = restored;
+        }
+        let (inputs, targets) = narrow_batch(n, cols, &mut data);
+        let st = ppo::update(
+            &mut *tracked,
+            &mut opt_t,
+            &inputs,
+            &targets,
+            &cfg,
+            &mut rng_t,
+            u as u64,
+        )
+        .unwrap();
+        let sd = ppo::update(
+            &mut dense, &mut opt_d, &inputs, &targets, &cfg, &mut rng_d, u as u64,
+        )
+        .unwrap();
+        assert_eq!(st, sd, "update {u}: statistics");
+        assert!(same_bits(&*tracked, &*dense.0), "update {u}: weights");
+        let bits = |o: &hgr_trainer::optim::RmsProp| -> Vec<Vec<u32>> {
+            o.state()
+                .iter()
+                .map(|v| v.iter().map(|x| x.to_bits()).collect())
+                .collect()
+        };
+        assert_eq!(bits(&opt_t), bits(&opt_d), "update {u}: optimiser state");
+    }
+    // The columns no sample ever activated are untouched: no gradient, no running mean.
+    let h = maze_nets::HIDDEN;
+    let dead = &opt_t.state()[0][567 * h..maze_nets::OBS_CAP * h];
+    assert!(dead.iter().all(|&v| v.to_bits() == 0));
 }
