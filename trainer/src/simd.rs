@@ -4,20 +4,34 @@
 //! The arithmetic does not change with the vector width: the kernels fix every sum's order,
 //! and Rust never fuses a multiply and an add on its own, so the AVX-512, AVX2 and baseline
 //! builds of a loop give the same bits (the determinism tests run whichever this machine
-//! picks, and `force_baseline` lets a test compare against the baseline build).
-use std::sync::atomic::{AtomicBool, Ordering};
+//! picks, and [`baseline_pool`] lets a test compare against the baseline build).
+//!
+//! The baseline switch belongs to the threads of one pool, not to the process: a test
+//! that runs the baseline build must not change what a test running beside it computes
+//! (the test binary runs tests in parallel; a process-wide switch once made an unrelated
+//! AntGather resume test flaky, see [`baseline_pool`]).
+use std::cell::Cell;
 
-static FORCE_BASELINE: AtomicBool = AtomicBool::new(false);
-
-/// Makes [`widest`] run the baseline build from now on (for tests comparing the builds).
-pub fn force_baseline(on: bool) {
-    FORCE_BASELINE.store(on, Ordering::Relaxed);
+thread_local! {
+    /// This thread runs the baseline build ([`baseline_pool`]'s workers).
+    static BASELINE: Cell<bool> = const { Cell::new(false) };
 }
 
-/// The instruction set [`widest`] uses on this machine.
+/// A rayon pool of `threads` workers on which [`widest`] runs the baseline build (for tests
+/// comparing the builds): run the work with `pool.install`. Every other thread keeps the
+/// widest build, so runs on other pools, at the same time, are unaffected.
+pub fn baseline_pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .start_handler(|_| BASELINE.with(|b| b.set(true)))
+        .build()
+        .expect("baseline thread pool")
+}
+
+/// The instruction set [`widest`] uses on this thread.
 pub fn selected() -> &'static str {
     #[cfg(target_arch = "x86_64")]
-    if !FORCE_BASELINE.load(Ordering::Relaxed) {
+    if !BASELINE.with(Cell::get) {
         if std::arch::is_x86_feature_detected!("avx512f") {
             return "avx512f";
         }

@@ -57,21 +57,35 @@ fn one_and_two_threads_give_identical_weights() {
 fn vector_builds_give_the_baseline_bits() {
     // The hot loops run compiled for AVX-512 or AVX2 where the CPU has them; the baseline
     // build must give the same weights.
-    let run = || {
+    let run = |pool: rayon::ThreadPool| {
         let mut cfg = FlatConfig::new(maze::Config::new(7, 7, 2).unwrap(), 11);
         cfg.num_envs = 16;
         cfg.n_steps = 32;
         let mut trainer = FlatTrainer::new(cfg).unwrap();
-        pool(2).install(|| {
+        pool.install(|| {
             for _ in 0..3 {
                 trainer.iterate().unwrap();
             }
         });
         trainer
     };
-    let widest = run();
-    hgr_trainer::simd::force_baseline(true);
-    let baseline = run();
-    hgr_trainer::simd::force_baseline(false);
+    let widest = run(pool(2));
+    let baseline = run(hgr_trainer::simd::baseline_pool(2));
     assert!(same_bits(widest.net(), baseline.net()));
+}
+
+#[test]
+fn the_baseline_build_is_chosen_per_pool_not_for_the_process() {
+    // A test running the baseline build must leave the tests beside it alone: a
+    // process-wide switch made the AntGather resume test fail whenever it overlapped one.
+    let widest = hgr_trainer::simd::selected();
+    let inside = hgr_trainer::simd::baseline_pool(2).install(|| {
+        let here = hgr_trainer::simd::selected();
+        let (a, b) = rayon::join(hgr_trainer::simd::selected, hgr_trainer::simd::selected);
+        // Meanwhile another pool and this test's own thread keep the widest build.
+        let other = pool(1).install(hgr_trainer::simd::selected);
+        (here, a, b, other)
+    });
+    assert_eq!(inside, ("baseline", "baseline", "baseline", widest));
+    assert_eq!(hgr_trainer::simd::selected(), widest);
 }

@@ -19,9 +19,13 @@ fn pool(threads: usize) -> rayon::ThreadPool {
 }
 
 fn run(cfg: HgrConfig, threads: usize) -> (HgrTrainer, Vec<Stage>) {
+    run_on(cfg, pool(threads))
+}
+
+fn run_on(cfg: HgrConfig, pool: rayon::ThreadPool) -> (HgrTrainer, Vec<Stage>) {
     let mut t = HgrTrainer::new(cfg).unwrap();
     let mut stages = vec![];
-    pool(threads).install(|| {
+    pool.install(|| {
         while !t.finished() {
             stages.push(t.iterate().unwrap().stage);
         }
@@ -125,9 +129,7 @@ fn every_row_reports_the_latest_evaluation_on_unseen_seeds() {
 #[test]
 fn hgr_vector_builds_give_the_baseline_bits() {
     let (widest, _) = run(small(8), 2);
-    hgr_trainer::simd::force_baseline(true);
-    let (baseline, _) = run(small(8), 2);
-    hgr_trainer::simd::force_baseline(false);
+    let (baseline, _) = run_on(small(8), hgr_trainer::simd::baseline_pool(2));
     assert!(same_bits(widest.student(), baseline.student()));
     assert!(same_bits(widest.teacher(), baseline.teacher()));
     assert!(same_bits(widest.monitor(), baseline.monitor()));
