@@ -183,8 +183,8 @@ pub type GameFile = GameConfig;
 /// HGR settings (`[hgr]`): [`HgrConfig`] without the maze, the seed and the step budget,
 /// which are the run's ([`RunConfig::env`], [`RunConfig::seed`], [`RunConfig::total_steps`]).
 ///
-/// A partial `[hgr.monitor_ppo]` section fills its other keys from [`PpoFile::default`];
-/// that equals the monitor's own defaults (a unit test keeps it so).
+/// A partial `[hgr.monitor_ppo]` (or student, teacher) section fills its other keys from
+/// that network's own defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HgrFile {
@@ -220,12 +220,15 @@ pub struct HgrFile {
     pub eval_episodes: u64,
     /// First evaluation seed (evaluation seeds stay below 2^63; training's never do).
     pub eval_seed_offset: u64,
-    /// PPO of the monitor (entropy β = 0.01).
+    /// PPO of the monitor (entropy β = 0.01). A partial section, like the other two,
+    /// fills its other keys from this network's defaults.
+    #[serde(deserialize_with = "monitor_ppo_section")]
     pub monitor_ppo: PpoFile,
-    /// PPO of the student and φ.
+    /// PPO of the student and φ (entropy 0.01 in pretraining; fine-tuning's overrides are
+    /// `student_finetune`).
+    #[serde(deserialize_with = "student_ppo_section")]
     pub student_ppo: PpoFile,
-    /// PPO of the teacher (its entropy bonus is 0, the others' 0.01). A partial section
-    /// fills its other keys from the teacher's defaults.
+    /// PPO of the teacher (no entropy bonus).
     #[serde(deserialize_with = "teacher_ppo_section")]
     pub teacher_ppo: PpoFile,
     /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
@@ -233,23 +236,37 @@ pub struct HgrFile {
     pub encoder: EncoderFile,
 }
 
-/// `[hgr.teacher_ppo]` over the teacher's own defaults: serde fills a partial section
-/// from [`PpoFile::default`], whose entropy bonus (0.01) is the monitor's and the
-/// student's, not the teacher's (0). Binary formats (the checkpoint's copy of the config)
+/// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
+/// a partial section from [`PpoFile::default`], and the networks' defaults differ (the
+/// teacher has no entropy bonus). Binary formats (the checkpoint's copy of the config)
 /// hold every key and read as they are.
-fn teacher_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoFile, D::Error> {
+fn ppo_section_over<'de, D: serde::Deserializer<'de>>(
+    d: D,
+    defaults: PpoFile,
+) -> Result<PpoFile, D::Error> {
     use serde::de::Error;
     if !d.is_human_readable() {
         return PpoFile::deserialize(d);
     }
     let given = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
-    let defaults = HgrConfig::new(placeholder_maze(), 0, 0).teacher_ppo;
     let mut merged = match serde_json::to_value(defaults) {
         Ok(serde_json::Value::Object(m)) => m,
-        other => return Err(D::Error::custom(format!("teacher_ppo defaults: {other:?}"))),
+        other => return Err(D::Error::custom(format!("PPO defaults: {other:?}"))),
     };
     merged.extend(given);
     serde_json::from_value(serde_json::Value::Object(merged)).map_err(D::Error::custom)
+}
+
+fn monitor_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoFile, D::Error> {
+    ppo_section_over(d, HgrFile::default().monitor_ppo)
+}
+
+fn student_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoFile, D::Error> {
+    ppo_section_over(d, HgrFile::default().student_ppo)
+}
+
+fn teacher_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoFile, D::Error> {
+    ppo_section_over(d, HgrFile::default().teacher_ppo)
 }
 
 /// The target-encoder form as a config value.
@@ -694,34 +711,35 @@ mod tests {
 
     #[test]
     fn partial_hgr_ppo_sections_fill_in_the_networks_own_defaults() {
-        // serde fills a partial `[hgr.monitor_ppo]` from `PpoFile::default()`, not from
-        // `HgrFile::default().monitor_ppo`; the two must agree or a one-key section would
-        // silently reset the others.
+        // A one-key section keeps the network's own other defaults, which differ (the
+        // teacher has no entropy bonus), in TOML and in JSON.
         let d = HgrFile::default();
-        for (name, p) in [
+        assert_eq!(d.monitor_ppo.ent_coef, 0.01);
+        assert_eq!(d.student_ppo.ent_coef, 0.01);
+        assert_eq!(d.teacher_ppo.ent_coef, 0.0);
+        for (name, own) in [
             ("monitor_ppo", &d.monitor_ppo),
             ("student_ppo", &d.student_ppo),
+            ("teacher_ppo", &d.teacher_ppo),
         ] {
-            assert_eq!(*p, PpoFile::default(), "{name}");
-        }
-        // The teacher's differ (no entropy bonus), so its section is read over its own.
-        assert_eq!(
-            d.teacher_ppo,
-            PpoFile {
-                ent_coef: 0.0,
-                ..PpoFile::default()
+            for json in [false, true] {
+                let text = if json {
+                    format!(r#"{{"hgr": {{"{name}": {{"lr": 0.002}}}}}}"#)
+                } else {
+                    format!("[hgr.{name}]\nlr = 0.002\n")
+                };
+                let c = RunConfig::parse(&text, json).unwrap();
+                let got = match name {
+                    "monitor_ppo" => &c.hgr.monitor_ppo,
+                    "student_ppo" => &c.hgr.student_ppo,
+                    _ => &c.hgr.teacher_ppo,
+                };
+                let want = PpoFile {
+                    lr: 0.002,
+                    ..own.clone()
+                };
+                assert_eq!(*got, want, "{name}, json {json}");
             }
-        );
-        for json in [false, true] {
-            let text = if json {
-                r#"{"hgr": {"teacher_ppo": {"lr": 0.002}}}"#
-            } else {
-                "[hgr.teacher_ppo]\nlr = 0.002\n"
-            };
-            let c = RunConfig::parse(text, json).unwrap();
-            assert_eq!(c.hgr.teacher_ppo.lr, 0.002);
-            assert_eq!(c.hgr.teacher_ppo.ent_coef, 0.0, "json {json}");
-            assert_eq!(c.hgr.teacher_ppo.epochs, d.teacher_ppo.epochs);
         }
         let c = RunConfig::parse("[hgr.teacher_ppo]\nent_coef = 0.02\n", false).unwrap();
         assert_eq!(c.hgr.teacher_ppo.ent_coef, 0.02);
