@@ -58,6 +58,14 @@ where
         .install(f)
 }
 
+/// [`on_threads`] on a pool whose workers run the baseline build.
+fn on_baseline<T>(threads: usize, f: impl FnOnce() -> T + Send) -> T
+where
+    T: Send,
+{
+    hgr_trainer::simd::baseline_pool(threads).install(f)
+}
+
 /// Pretraining, then fine-tuning with the region.
 fn hrac_two_iterations(threads: usize) -> (AntHracTrainer, Row) {
     on_threads(threads, || {
@@ -190,7 +198,12 @@ fn small_snn(seed: u64) -> AntSnnConfig {
 }
 
 fn snn_two_iterations(threads: usize) -> (AntSnnTrainer, Row, Row) {
-    on_threads(threads, || {
+    on_threads(threads, snn_two_iterations_here)
+}
+
+/// [`snn_two_iterations`] on the current pool.
+fn snn_two_iterations_here() -> (AntSnnTrainer, Row, Row) {
+    {
         let mut t = AntSnnTrainer::new(small_snn(8)).unwrap();
         assert!(t.pretraining());
         let fresh = (bits(t.skills()), bits(t.manager()));
@@ -207,7 +220,16 @@ fn snn_two_iterations(threads: usize) -> (AntSnnTrainer, Row, Row) {
         );
         assert_ne!(bits(t.manager()), fresh.1, "the manager did not learn");
         (t, pre, manager)
-    })
+    }
+}
+
+#[test]
+fn ant_snn4hrl_vector_builds_give_the_baseline_bits() {
+    let (widest, _, _) = snn_two_iterations(1);
+    let (baseline, _, _) = on_baseline(1, snn_two_iterations_here);
+    assert_eq!(bits(widest.skills()), bits(baseline.skills()));
+    assert_eq!(bits(widest.manager()), bits(baseline.manager()));
+    assert_eq!(widest.checkpoint().unwrap(), baseline.checkpoint().unwrap());
 }
 
 #[test]

@@ -31,6 +31,11 @@ fn two_iterations(cfg: AntHgrConfig, threads: usize) -> AntHgrTrainer {
         .num_threads(threads)
         .build()
         .unwrap();
+    two_iterations_on(cfg, pool)
+}
+
+/// [`two_iterations`] on `pool`.
+fn two_iterations_on(cfg: AntHgrConfig, pool: rayon::ThreadPool) -> AntHgrTrainer {
     let mut t = AntHgrTrainer::new(cfg).unwrap();
     pool.install(|| {
         assert_eq!(t.stage(), Stage::Pretrain);
@@ -64,6 +69,18 @@ fn ant_hgr_weights_do_not_depend_on_the_thread_count() {
     assert_ne!(bits(one.monitor()), bits(fresh.monitor()));
     assert_ne!(bits(one.student()), bits(fresh.student()));
     assert_ne!(bits(one.teacher()), bits(fresh.teacher()));
+}
+
+#[test]
+fn ant_hgr_vector_builds_give_the_baseline_bits() {
+    // The ant's dense 125/145-value inputs and 8 × 5 heads run the same `simd::widest`
+    // paths as the maze's networks: the baseline build must give the same checkpoint.
+    let widest = two_iterations(small(4), 1);
+    let baseline = two_iterations_on(small(4), hgr_trainer::simd::baseline_pool(1));
+    assert_eq!(bits(widest.monitor()), bits(baseline.monitor()));
+    assert_eq!(bits(widest.student()), bits(baseline.student()));
+    assert_eq!(bits(widest.teacher()), bits(baseline.teacher()));
+    assert_eq!(widest.checkpoint().unwrap(), baseline.checkpoint().unwrap());
 }
 
 #[test]

@@ -269,3 +269,68 @@ fn live_column_passes_match_the_passes_over_every_element() {
     let dead = &opt_t.state()[0][567 * h..maze_nets::OBS_CAP * h];
     assert!(dead.iter().all(|&v| v.to_bits() == 0));
 }
+
+/// `loss::categorical` on the ant's 8 × 5 heads, compiled into `simd::widest` (the closure
+/// must be `#[inline(always)]`, as the PPO update's is: a closure that is not inlined is
+/// compiled without the vector features, and the comparison would prove nothing).
+fn ant_categorical(logits: &[[f32; 40]], actions: &[[u8; 8]]) -> Vec<u32> {
+    use hgr_trainer::ant::nets::action_layout;
+    let coefs = PpoConfig::default().coefs();
+    let t = Target {
+        logp_old: -8.0,
+        advantage: 0.7,
+        ret: 0.3,
+        w_ppo: 1.0,
+        w_bc: 0.0,
+    };
+    let mut out = Vec::new();
+    for (l, a) in logits.iter().zip(actions) {
+        let mut d = [0.0f32; 40];
+        let mut stats = LossStats::default();
+        let v = hgr_trainer::simd::widest(
+            #[inline(always)]
+            || {
+                hgr_trainer::loss::categorical(
+                    l,
+                    action_layout(),
+                    a,
+                    0.1,
+                    &t,
+                    &coefs,
+                    1.0 / 150.0,
+                    &mut d,
+                    &mut stats,
+                )
+            },
+        );
+        out.extend(d.iter().map(|x| x.to_bits()));
+        out.extend([v.to_bits(), (stats.entropy as f32).to_bits()]);
+    }
+    out
+}
+
+#[test]
+fn categorical_on_the_ant_heads_gives_the_baseline_bits() {
+    // The AVX-512 build of `fold(NEG_INFINITY, f32::max)` over a 5-value head once left
+    // out the head's last value: the softmax was shifted by the wrong maximum, which moved
+    // the gradient by an ulp or two, and turned it into NaN when the last logit was large.
+    let mut rng = Pcg32::new(3, 5);
+    let mut logits: Vec<[f32; 40]> = (0..2000)
+        .map(|_| core::array::from_fn(|_| (rng.next_f32() - 0.5) * 0.2))
+        .collect();
+    let mut last_largest = [0.0f32; 40];
+    for head in last_largest.chunks_exact_mut(5) {
+        head[4] = 100.0;
+    }
+    logits.push(last_largest);
+    let actions: Vec<[u8; 8]> = logits
+        .iter()
+        .map(|_| core::array::from_fn(|_| (rng.next_u32() % 5) as u8))
+        .collect();
+    let widest = ant_categorical(&logits, &actions);
+    let baseline =
+        hgr_trainer::simd::baseline_pool(1).install(|| ant_categorical(&logits, &actions));
+    let differing = widest.iter().zip(&baseline).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "{differing} of {} values differ", widest.len());
+    assert!(widest.iter().all(|&b| f32::from_bits(b).is_finite()));
+}
