@@ -102,13 +102,35 @@ pub fn greedy(logits: &[f32]) -> Result<usize, Error> {
     Ok(best)
 }
 
+/// The largest of `logits` (`-∞` for none; a NaN is passed over), by plain comparisons in
+/// index order.
+///
+/// Not `fold(f32::NEG_INFINITY, f32::max)`: LLVM turns that fold over a 5-value head,
+/// compiled for AVX-512 (the trainer's `simd::widest`), into a 4-lane `vmaxps` that leaves
+/// out the fifth value (Rust 1.95, LLVM 22.1; the baseline and AVX2 builds are right: the
+/// shortcut taken when the first four hold no NaN skips the scalar pass over the fifth). The softmax is
+/// then shifted by the wrong maximum, which changes the bits of every term computed from it
+/// and overflows when the left-out logit is large. A `>` comparison is not `maxnum`, so it
+/// is not lowered that way; for finite values it gives the same maximum.
+#[inline(always)]
+#[must_use]
+pub fn max_logit(logits: &[f32]) -> f32 {
+    let mut max = f32::NEG_INFINITY;
+    for &l in logits {
+        if l > max {
+            max = l;
+        }
+    }
+    max
+}
+
 /// Samples an index with probability `softmax(logits)`, using one `next_f32` draw.
 ///
 /// The weights `exp(l - max)` are summed in index order and the draw is scaled by the
 /// total, so no division and no normalised probability vector is needed.
 pub fn sample(logits: &[f32], rng: &mut Pcg32) -> Result<usize, Error> {
     check_logits(logits)?;
-    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let max = max_logit(logits);
     let mut total = 0.0f32;
     for &l in logits {
         total += libm::expf(l - max);
@@ -139,7 +161,7 @@ pub fn log_softmax(logits: &[f32], out: &mut [f32]) -> Result<(), Error> {
             found: out.len(),
         });
     }
-    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let max = max_logit(logits);
     let mut total = 0.0f32;
     for &l in logits {
         total += libm::expf(l - max);

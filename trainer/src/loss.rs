@@ -11,7 +11,7 @@
 //! samples with imitation samples (the student's α1 term on the monitor's trajectory): an
 //! imitation sample has `w_ppo = 0` and `w_bc = α1`. For categorical heads `log π(a)` and `H`
 //! are summed over the heads; for the teacher's Gaussian over the code components.
-use hgr_core::heads::HeadLayout;
+use hgr_core::heads::{HeadLayout, max_logit};
 
 /// The PPO coefficients that shape the loss.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -228,7 +228,7 @@ impl HeadTerms {
         if head.len() <= MAX_CACHED {
             return Self::with_weights(head, &mut weights[..head.len()]);
         }
-        let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let max = max_logit(head);
         let (mut total, mut weighted) = (0.0f32, 0.0f32);
         for &l in head {
             let w = libm::expf(l - max);
@@ -241,7 +241,7 @@ impl HeadTerms {
     /// [`HeadTerms::new`], also writing each logit's weight `exp(l − max)`.
     #[inline(always)]
     fn with_weights(head: &[f32], weights: &mut [f32]) -> Self {
-        let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let max = max_logit(head);
         let (mut total, mut weighted) = (0.0f32, 0.0f32);
         for (&l, w) in head.iter().zip(weights.iter_mut()) {
             *w = libm::expf(l - max);
@@ -311,7 +311,7 @@ pub fn categorical_log_prob(logits: &[f32], layout: HeadLayout, actions: &[u8]) 
     let bins = layout.bins();
     let mut logp = 0.0f32;
     for (head, &a) in logits.chunks_exact(bins).zip(actions) {
-        let max = head.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let max = max_logit(head);
         let mut total = 0.0f32;
         for &l in head {
             total += libm::expf(l - max);

@@ -331,6 +331,11 @@ fn categorical_on_the_ant_heads_gives_the_baseline_bits() {
     let baseline =
         hgr_trainer::simd::baseline_pool(1).install(|| ant_categorical(&logits, &actions));
     let differing = widest.iter().zip(&baseline).filter(|(a, b)| a != b).count();
-    assert_eq!(differing, 0, "{differing} of {} values differ", widest.len());
+    assert_eq!(
+        differing,
+        0,
+        "{differing} of {} values differ",
+        widest.len()
+    );
     assert!(widest.iter().all(|&b| f32::from_bits(b).is_finite()));
 }
