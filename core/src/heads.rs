@@ -105,13 +105,13 @@ pub fn greedy(logits: &[f32]) -> Result<usize, Error> {
 /// The largest of `logits` (`-∞` for none; a NaN is passed over), by plain comparisons in
 /// index order.
 ///
-/// Not `fold(f32::NEG_INFINITY, f32::max)`: LLVM turns that fold over a 5-value head,
-/// compiled for AVX-512 (the trainer's `simd::widest`), into a 4-lane `vmaxps` that leaves
-/// out the fifth value (Rust 1.95, LLVM 22.1; the baseline and AVX2 builds are right: the
-/// shortcut taken when the first four hold no NaN skips the scalar pass over the fifth). The softmax is
-/// then shifted by the wrong maximum, which changes the bits of every term computed from it
-/// and overflows when the left-out logit is large. A `>` comparison is not `maxnum`, so it
-/// is not lowered that way; for finite values it gives the same maximum.
+/// Not `fold(f32::NEG_INFINITY, f32::max)`: compiled for AVX-512 (the trainer's
+/// `simd::widest`, Rust 1.95 with LLVM 22.1), that fold over a 5-value head becomes a
+/// 4-lane `vmaxps` and a shortcut, taken when the first four hold no NaN, that skips the
+/// fifth value; the baseline build is right. The softmax was then shifted by the wrong
+/// maximum, which changed the bits of every term computed from it and overflowed when the
+/// left-out logit was large. A `>` comparison is not `maxnum`, so it is not lowered that
+/// way; for finite values it gives the same maximum.
 #[inline(always)]
 #[must_use]
 pub fn max_logit(logits: &[f32]) -> f32 {
