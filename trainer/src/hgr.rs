@@ -64,9 +64,9 @@ impl std::fmt::Debug for CodeMap {
 /// fine-tune teacher's policy and train student"; these two settings decide whether that
 /// sharpens the pretrained student or unlearns it, because the task reward is rare (about
 /// 1% of Task 3 9×9 episodes when fine-tuning begins). With the pretraining's settings
-/// (entropy 0.01, normalised advantages) the student forgets its goal-following within a
-/// million steps and Task 3 9×9 ends near 9% at 50 M steps; with these defaults it keeps it
-/// and the run passes 75% (the README's learning-target table).
+/// (entropy 0.01, normalised advantages, and the teacher's entropy bonus) the student
+/// unlearns its pretraining and Task 3 9×9 ends at 9% ± 1% eval at 50 M steps; with these
+/// defaults (and none for the teacher) at 49% ± 25% (3 seeds; the README's learning curves).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
