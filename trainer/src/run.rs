@@ -19,7 +19,7 @@
 //! - `agent.blob`: the deployed agent's weight blob (runtime format), written at the end by
 //!   algorithms that have a deployable agent.
 //!
-//! # Checkpoint envelope (format 1)
+//! # Checkpoint envelope (format 2)
 //! | offset | size | field |
 //! | --- | --- | --- |
 //! | 0 | 8 | magic `HGR-CKPT` |
@@ -76,8 +76,12 @@ pub fn check_same_run<C: PartialEq + std::fmt::Debug>(saved: &C, cfg: &C) -> Res
 
 /// Magic bytes at the start of every checkpoint.
 pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
-/// The envelope's format version.
-pub const CHECKPOINT_VERSION: u16 = 1;
+/// The checkpoint format version: the envelope's and the payloads' layout. Bump it when any
+/// checkpointed struct changes shape (a config field added, say), so an old checkpoint is
+/// refused by its version instead of failing to decode; the integration test
+/// `checkpoint::config_layout_is_pinned_to_the_format_version` fails until it is bumped.
+/// History: 1, the first; 2, `[hgr.student_finetune]` joined the HGR config.
+pub const CHECKPOINT_VERSION: u16 = 2;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {
@@ -107,7 +111,12 @@ pub fn unseal<'a>(bytes: &'a [u8], algo: &str) -> Result<&'a [u8], String> {
     if version != CHECKPOINT_VERSION {
         return Err(format!(
             "checkpoint format version {version} is not supported (this build reads \
-             {CHECKPOINT_VERSION})"
+             {CHECKPOINT_VERSION}): it was written by an {} build of hgr",
+            if version < CHECKPOINT_VERSION {
+                "older"
+            } else {
+                "newer"
+            }
         ));
     }
     let n = usize::from(bytes[10]);
@@ -153,8 +162,12 @@ pub fn encode<T: Serialize>(algo: &str, value: &T) -> Result<Vec<u8>> {
 /// The value [`encode`] wrote, checked by [`unseal`]; trailing payload bytes are an error.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8], algo: &str) -> Result<T, String> {
     let payload = unseal(bytes, algo)?;
-    let (value, rest) = postcard::take_from_bytes(payload)
-        .map_err(|e| format!("checkpoint payload does not decode: {e}"))?;
+    let (value, rest) = postcard::take_from_bytes(payload).map_err(|e| {
+        format!(
+            "checkpoint payload does not decode ({e}): the file is damaged, or a build of \
+                 hgr with another checkpoint layout wrote it under the same format version"
+        )
+    })?;
     if !rest.is_empty() {
         return Err(format!(
             "checkpoint payload has {} unexpected trailing bytes",
@@ -698,9 +711,14 @@ mod tests {
         flipped[24] ^= 1; // inside the payload (the header is 23 bytes)
         assert!(unseal(&flipped, "flat").unwrap_err().contains("corrupt"));
         assert!(unseal(b"junk", "flat").unwrap_err().contains("magic"));
-        let mut v2 = sealed;
-        v2[8] = 2;
-        assert!(unseal(&v2, "flat").unwrap_err().contains("version 2"));
+        let mut older = sealed.clone();
+        older[8] = 1;
+        let e = unseal(&older, "flat").unwrap_err();
+        assert!(e.contains("version 1") && e.contains("older build"), "{e}");
+        let mut newer = sealed;
+        newer[8] = 3;
+        let e = unseal(&newer, "flat").unwrap_err();
+        assert!(e.contains("version 3") && e.contains("newer build"), "{e}");
     }
 
     #[test]

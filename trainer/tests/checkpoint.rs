@@ -136,3 +136,23 @@ fn hgr_checkpoint_of_another_run_or_algorithm_is_refused() {
     let payload = run::unseal(&saved, "hgr").unwrap();
     assert!(err(&run::seal("hgr", &payload[..20]), small_hgr(3)).contains("does not decode"));
 }
+
+/// Every checkpoint payload embeds config sections of [`RunConfig`] (HGR's `[env]` and
+/// `[hgr]`, the baselines' own), and postcard has no field names: a field added to any of
+/// them makes old checkpoints undecodable. This pins the layout of the default config to
+/// the format version, so such a change fails here until `CHECKPOINT_VERSION` is bumped
+/// (and the pinned checksum with it); an old checkpoint is then refused by its version. A
+/// changed default value trips it too: bump then as well, or re-pin if the layout is the same.
+#[test]
+fn config_layout_is_pinned_to_the_format_version() {
+    let bytes = postcard::to_allocvec(&hgr_trainer::config::RunConfig::default()).unwrap();
+    let crc = hgr_runtime::crc32::crc32(&bytes);
+    let pinned: (u16, u32) = (2, 0x7bcd_3f6a);
+    assert_eq!(
+        (run::CHECKPOINT_VERSION, crc),
+        pinned,
+        "the checkpointed default config changed, in layout or in a default ({} bytes, CRC-32 {crc:#010x}): bump \
+         hgr_trainer::run::CHECKPOINT_VERSION and pin the new pair here",
+        bytes.len()
+    );
+}
