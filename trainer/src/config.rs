@@ -212,7 +212,8 @@ pub struct HgrFile {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
     pub teacher_decisions: usize,
-    /// Episodes per environment per fine-tuning iteration.
+    /// Episodes per environment per fine-tuning iteration (4; fewer leave too few task
+    /// successes per update while fine-tuning starts).
     pub episodes_per_iteration: usize,
     /// Evaluate after the first epoch, every this many epochs and after the last.
     pub eval_every: u64,

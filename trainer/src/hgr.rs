@@ -78,6 +78,14 @@ pub struct StudentFinetune {
     /// success the advantages are only the value head's errors; normalised to unit size,
     /// that noise becomes full-size policy updates.
     pub norm_adv: bool,
+    /// Discount of the student's task return (0.95; pretraining keeps `student_ppo`'s
+    /// 0.99). The deployed student acts greedily, and a greedy memoryless policy whose best
+    /// action in some state changes nothing (a move into a wall, `pick` off the key) stays
+    /// there for the rest of the episode; most failed Task 3 9×9 evaluation episodes end
+    /// that way. A shorter horizon makes a wasted step cost more (5% of the return instead
+    /// of 1%): from one 20 M-step pretrained student, 30 M fine-tuning steps, the greedy
+    /// success on 1000 unseen layouts was 0.828 with 0.99 and 0.861 with 0.95.
+    pub gamma: f32,
 }
 
 impl Default for StudentFinetune {
@@ -85,6 +93,7 @@ impl Default for StudentFinetune {
         StudentFinetune {
             ent_coef: 0.0,
             norm_adv: false,
+            gamma: 0.95,
         }
     }
 }
@@ -95,6 +104,7 @@ impl StudentFinetune {
         PpoConfig {
             ent_coef: self.ent_coef,
             norm_adv: self.norm_adv,
+            gamma: self.gamma,
             ..base.clone()
         }
     }
@@ -136,7 +146,12 @@ pub struct HgrConfig {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
     pub teacher_decisions: usize,
-    /// Episodes per environment per fine-tuning iteration.
+    /// Episodes per environment per fine-tuning iteration (4: with 64 environments, 256
+    /// episodes, 10,240 student steps and 2,048 teacher decisions per update). The task
+    /// reward is rare when fine-tuning begins (about 2% of Task 3 9×9 episodes), and a
+    /// smaller batch holds too few successes for its updates to be more than noise: from
+    /// one 20 M-step pretrained student, 10 M fine-tuning steps gave eval 0.145 / 0.080 (two
+    /// seeds) with 2, 0.340 with 4, 0.300 / 0.210 with 8 and 0.085 with 16.
     pub episodes_per_iteration: usize,
     /// PPO of the monitor (entropy β = 0.01).
     pub monitor_ppo: PpoConfig,
@@ -181,7 +196,7 @@ impl HgrConfig {
             student_finetune: StudentFinetune::default(),
             t_teacher: 5,
             teacher_decisions: 8,
-            episodes_per_iteration: 2,
+            episodes_per_iteration: 4,
             monitor_ppo: PpoConfig {
                 ent_coef: 0.01,
                 ..PpoConfig::default()
@@ -849,6 +864,7 @@ impl HgrTrainer {
                     .collect()
             })
             .collect();
+        let student_ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
         let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
         let (mut t_inputs, mut t_targets) = (Vec::new(), Vec::new());
         let (mut n_episodes, mut successes, mut reward, mut steps) = (0u64, 0u64, 0.0f64, 0u64);
@@ -861,7 +877,7 @@ impl HgrTrainer {
                 push_episode_targets(
                     &b.student,
                     |s| (s.reward, s.value, s.done, s.logp),
-                    &cfg.student_ppo,
+                    &student_ppo,
                     &mut s_targets,
                 );
                 s_inputs.extend(b.student.iter().map(|s| s.input));
@@ -892,7 +908,7 @@ impl HgrTrainer {
                     &mut self.student_opt,
                     &s_inputs,
                     &s_targets,
-                    &self.cfg.student_finetune.ppo(&self.cfg.student_ppo),
+                    &student_ppo,
                     &mut self.rng,
                     self.iteration,
                 )?;

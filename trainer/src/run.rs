@@ -80,7 +80,8 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// checkpointed struct changes shape (a config field added, say), so an old checkpoint is
 /// refused by its version instead of failing to decode; the integration test
 /// `checkpoint::config_layout_is_pinned_to_the_format_version` fails until it is bumped.
-/// History: 1, the first; 2, `[hgr.student_finetune]` joined the HGR config.
+/// History: 1, the first; 2, `[hgr.student_finetune]` (entropy, advantage normalisation and
+/// discount of the student in fine-tuning) joined the HGR config.
 pub const CHECKPOINT_VERSION: u16 = 2;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).

@@ -1,7 +1,7 @@
 //! HGR on MazeBase: both stages run, the stage switches, and the same seed gives the same
 //! weights on one thread or two.
 use hgr_core::maze;
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer, Stage};
+use hgr_trainer::hgr::{HgrConfig, HgrTrainer, Stage, StudentFinetune};
 use hgr_trainer::maze_nets::same_bits;
 
 fn small(seed: u64) -> HgrConfig {
@@ -93,6 +93,13 @@ fn bad_configs_are_rejected_by_name() {
         HgrTrainer::new(cfg)
             .unwrap_err()
             .contains("student_finetune.ent_coef")
+    );
+    let mut cfg = small(1);
+    cfg.student_finetune.gamma = 1.5;
+    assert!(
+        HgrTrainer::new(cfg)
+            .unwrap_err()
+            .contains("student_finetune.gamma")
     );
 }
 
@@ -217,32 +224,54 @@ fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
 
 #[test]
 fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
-    // `student_finetune` (entropy 0, raw advantages by default) is the student's PPO in
-    // fine-tuning only: two runs that differ in it pretrain the same bits and then part.
+    // `student_finetune` (entropy 0, raw advantages, discount 0.95 by default) is the
+    // student's PPO in fine-tuning only: a run that differs from the default in any one of
+    // them pretrains the same bits and then parts.
     let cfg = small(6);
     let ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
-    assert_eq!((ppo.ent_coef, ppo.norm_adv), (0.0, false));
+    assert_eq!((ppo.ent_coef, ppo.norm_adv, ppo.gamma), (0.0, false, 0.95));
     assert_eq!(ppo.lr, cfg.student_ppo.lr);
-    assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
-    let mut other = cfg.clone();
-    other.student_finetune.norm_adv = true;
-    other.student_finetune.ent_coef = 0.01;
-    let (mut a, mut b) = (
-        HgrTrainer::new(cfg).unwrap(),
-        HgrTrainer::new(other).unwrap(),
+    assert_eq!(
+        (cfg.student_ppo.ent_coef, cfg.student_ppo.gamma),
+        (0.01, 0.99),
+        "pretraining keeps its own"
     );
+    type Tweak = (&'static str, fn(&mut StudentFinetune));
+    let tweaks: [Tweak; 3] = [
+        ("ent_coef", |f| f.ent_coef = 0.01),
+        ("norm_adv", |f| f.norm_adv = true),
+        ("gamma", |f| f.gamma = 0.99),
+    ];
+    let mut a = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut others: Vec<HgrTrainer> = tweaks
+        .iter()
+        .map(|(_, tweak)| {
+            let mut other = cfg.clone();
+            tweak(&mut other.student_finetune);
+            HgrTrainer::new(other).unwrap()
+        })
+        .collect();
     while a.stage() == Stage::Pretrain {
         a.iterate().unwrap();
-        b.iterate().unwrap();
-        assert!(same_bits(a.student(), b.student()));
+        for b in &mut others {
+            b.iterate().unwrap();
+            assert!(same_bits(a.student(), b.student()));
+        }
     }
     while !a.finished() {
         a.iterate().unwrap();
-        b.iterate().unwrap();
+        for b in &mut others {
+            b.iterate().unwrap();
+        }
     }
-    assert!(!same_bits(a.student(), b.student()));
-    assert!(
-        same_bits(a.monitor(), b.monitor()),
-        "the monitor only pretrains"
-    );
+    for ((name, _), b) in tweaks.iter().zip(&others) {
+        assert!(
+            !same_bits(a.student(), b.student()),
+            "student_finetune.{name} does not reach fine-tuning"
+        );
+        assert!(
+            same_bits(a.monitor(), b.monitor()),
+            "the monitor only pretrains"
+        );
+    }
 }
