@@ -61,12 +61,13 @@ impl std::fmt::Debug for CodeMap {
 
 /// How fine-tuning trains the student on the task's reward (its other PPO and RMSProp
 /// settings are `student_ppo`'s). The paper says only that "an external reward is used to
-/// fine-tune teacher's policy and train student"; these two settings decide whether that
-/// sharpens the pretrained student or unlearns it, because the task reward is rare (about
-/// 1% of Task 3 9×9 episodes when fine-tuning begins). With the pretraining's settings
-/// (entropy 0.01, normalised advantages, and the teacher's entropy bonus) the student
-/// unlearns its pretraining and Task 3 9×9 ends at 9% ± 1% eval at 50 M steps; with these
-/// defaults (and none for the teacher) at 49% ± 25% (3 seeds; the README's learning curves).
+/// fine-tune teacher's policy and train student"; the entropy bonus and the advantage
+/// normalisation decide whether that sharpens the pretrained student or unlearns it,
+/// because the task reward is rare (about 1% of Task 3 9×9 episodes when fine-tuning
+/// begins). With the pretraining's settings (entropy 0.01, normalised advantages, and the
+/// teacher's entropy bonus) the student unlearns its pretraining and Task 3 9×9 ends at
+/// 9% ± 1% eval at 50 M steps; with these defaults (and none for the teacher) at 49% ± 25%
+/// with 2 episodes per update, 84% ± 2% with 4 (3 seeds; the README's learning curves).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
@@ -78,13 +79,14 @@ pub struct StudentFinetune {
     /// success the advantages are only the value head's errors; normalised to unit size,
     /// that noise becomes full-size policy updates.
     pub norm_adv: bool,
-    /// Discount of the student's task return (0.95; pretraining keeps `student_ppo`'s
-    /// 0.99). The deployed student acts greedily, and a greedy memoryless policy whose best
-    /// action in some state changes nothing (a move into a wall, `pick` off the key) stays
-    /// there for the rest of the episode; most failed Task 3 9×9 evaluation episodes end
-    /// that way. A shorter horizon makes a wasted step cost more (5% of the return instead
-    /// of 1%): from one 20 M-step pretrained student, 30 M fine-tuning steps, the greedy
-    /// success on 1000 unseen layouts was 0.828 with 0.99 and 0.861 with 0.95.
+    /// Discount of the student's task return in fine-tuning (0.99, as in pretraining). The
+    /// deployed student acts greedily, and a greedy memoryless policy whose best action in
+    /// some state changes nothing (a move into a wall, `pick` off the key) stays there for
+    /// the rest of the episode; most failed Task 3 9×9 evaluation episodes end that way, and
+    /// a shorter horizon makes a wasted step cost more. It did not pay on the whole: 3 seeds
+    /// × 50 M steps, greedy success on 1000 unseen layouts 0.777 ± 0.027 with 0.95 against
+    /// 0.845 ± 0.022 with 0.99 (fine-tuning one pretrained student with 0.95 had looked
+    /// better, 0.924 and 0.861 against 0.828, on two seeds).
     pub gamma: f32,
 }
 
@@ -93,7 +95,7 @@ impl Default for StudentFinetune {
         StudentFinetune {
             ent_coef: 0.0,
             norm_adv: false,
-            gamma: 0.95,
+            gamma: 0.99,
         }
     }
 }

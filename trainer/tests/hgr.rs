@@ -224,23 +224,19 @@ fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
 
 #[test]
 fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
-    // `student_finetune` (entropy 0, raw advantages, discount 0.95 by default) is the
+    // `student_finetune` (entropy 0, raw advantages, discount 0.99 by default) is the
     // student's PPO in fine-tuning only: a run that differs from the default in any one of
     // them pretrains the same bits and then parts.
     let cfg = small(6);
     let ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
-    assert_eq!((ppo.ent_coef, ppo.norm_adv, ppo.gamma), (0.0, false, 0.95));
+    assert_eq!((ppo.ent_coef, ppo.norm_adv, ppo.gamma), (0.0, false, 0.99));
     assert_eq!(ppo.lr, cfg.student_ppo.lr);
-    assert_eq!(
-        (cfg.student_ppo.ent_coef, cfg.student_ppo.gamma),
-        (0.01, 0.99),
-        "pretraining keeps its own"
-    );
+    assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
     type Tweak = (&'static str, fn(&mut StudentFinetune));
     let tweaks: [Tweak; 3] = [
         ("ent_coef", |f| f.ent_coef = 0.01),
         ("norm_adv", |f| f.norm_adv = true),
-        ("gamma", |f| f.gamma = 0.99),
+        ("gamma", |f| f.gamma = 0.95),
     ];
     let mut a = HgrTrainer::new(cfg.clone()).unwrap();
     let mut others: Vec<HgrTrainer> = tweaks
