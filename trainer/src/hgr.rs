@@ -63,7 +63,7 @@ impl std::fmt::Debug for CodeMap {
 /// settings are `student_ppo`'s). The paper says only that "an external reward is used to
 /// fine-tune teacher's policy and train student"; the entropy bonus and the advantage
 /// normalisation decide whether that sharpens the pretrained student or unlearns it,
-/// because the task reward is rare (about 1% of Task 3 9×9 episodes when fine-tuning
+/// because the task reward is rare (1–2% of Task 3 9×9 episodes when fine-tuning
 /// begins). With the pretraining's settings (entropy 0.01, normalised advantages, and the
 /// teacher's entropy bonus) the student unlearns its pretraining and Task 3 9×9 ends at
 /// 9% ± 1% eval at 50 M steps; with these defaults (and none for the teacher) at 49% ± 25%
@@ -150,7 +150,7 @@ pub struct HgrConfig {
     pub teacher_decisions: usize,
     /// Episodes per environment per fine-tuning iteration (4: with 64 environments, 256
     /// episodes, 10,240 student steps and 2,048 teacher decisions per update). The task
-    /// reward is rare when fine-tuning begins (about 2% of Task 3 9×9 episodes), and a
+    /// reward is rare when fine-tuning begins (1–2% of Task 3 9×9 episodes), and a
     /// smaller batch holds too few successes for its updates to be more than noise: from
     /// one 20 M-step pretrained student, 10 M fine-tuning steps gave eval 0.145 / 0.080 (two
     /// seeds) with 2, 0.340 with 4, 0.300 / 0.210 with 8 and 0.085 with 16.
