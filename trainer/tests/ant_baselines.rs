@@ -203,24 +203,22 @@ fn snn_two_iterations(threads: usize) -> (AntSnnTrainer, Row, Row) {
 
 /// [`snn_two_iterations`] on the current pool.
 fn snn_two_iterations_here() -> (AntSnnTrainer, Row, Row) {
-    {
-        let mut t = AntSnnTrainer::new(small_snn(8)).unwrap();
-        assert!(t.pretraining());
-        let fresh = (bits(t.skills()), bits(t.manager()));
-        let pre = t.iterate().unwrap();
-        assert!(!t.pretraining());
-        let skills = bits(t.skills());
-        assert_ne!(skills, fresh.0, "pretraining left the skills as they were");
-        assert_eq!(bits(t.manager()), fresh.1, "pretraining moved the manager");
-        let manager = t.iterate().unwrap();
-        assert_eq!(
-            bits(t.skills()),
-            skills,
-            "the manager stage moved the frozen skills"
-        );
-        assert_ne!(bits(t.manager()), fresh.1, "the manager did not learn");
-        (t, pre, manager)
-    }
+    let mut t = AntSnnTrainer::new(small_snn(8)).unwrap();
+    assert!(t.pretraining());
+    let fresh = (bits(t.skills()), bits(t.manager()));
+    let pre = t.iterate().unwrap();
+    assert!(!t.pretraining());
+    let skills = bits(t.skills());
+    assert_ne!(skills, fresh.0, "pretraining left the skills as they were");
+    assert_eq!(bits(t.manager()), fresh.1, "pretraining moved the manager");
+    let manager = t.iterate().unwrap();
+    assert_eq!(
+        bits(t.skills()),
+        skills,
+        "the manager stage moved the frozen skills"
+    );
+    assert_ne!(bits(t.manager()), fresh.1, "the manager did not learn");
+    (t, pre, manager)
 }
 
 #[test]
