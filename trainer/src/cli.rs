@@ -243,6 +243,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
                 hgr.encoder,
                 maze,
                 hgr.t_teacher,
+                hgr.clock(),
                 proposer,
                 greedy,
                 seeds(),
