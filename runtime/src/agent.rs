@@ -14,12 +14,12 @@ use hgr_core::policy::{Phi, Student, Teacher};
 
 use crate::Error;
 use crate::format::{LAYER_COUNT, LayerId};
-use crate::spec::{MAX_TEACHER_CLOCK, Spec};
+use crate::spec::Spec;
 
 /// A deployed hierarchical agent with capacities `OBS` (observation values, student and
 /// teacher), `H` (hidden width), `K` (code size) and `A` (logits).
 ///
-/// It is large (the 9×9 MazeBase agent is about 450 KiB), so it lives in storage the caller
+/// It is large (the 9×9 MazeBase agent is about 435 KiB), so it lives in storage the caller
 /// owns: a `static` initialised with [`Agent::ZERO`] on a device, or [`Agent::boxed`] on a
 /// host. [`Agent::load`] fills it from a blob in place.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,12 +30,10 @@ pub struct Agent<const OBS: usize, const H: usize, const K: usize, const A: usiz
     pub(crate) teacher: Teacher<OBS, H, K>,
 }
 
-/// The paper's 7×7 MazeBase agent: observation 7·7·7 = 343 and room for the largest
-/// teacher clock ([`MAX_TEACHER_CLOCK`] features), hidden 64, K 8, 6 actions.
-pub type Maze7Agent = Agent<{ 343 + MAX_TEACHER_CLOCK as usize }, 64, 8, 6>;
-/// The paper's 9×9 MazeBase agent: observation 9·9·7 = 567 and room for the largest
-/// teacher clock, hidden 64, K 8, 6 actions.
-pub type Maze9Agent = Agent<{ 567 + MAX_TEACHER_CLOCK as usize }, 64, 8, 6>;
+/// The paper's 7×7 MazeBase agent: observation 7·7·7 = 343, hidden 64, K 8, 6 actions.
+pub type Maze7Agent = Agent<343, 64, 8, 6>;
+/// The paper's 9×9 MazeBase agent: observation 9·9·7 = 567, hidden 64, K 8, 6 actions.
+pub type Maze9Agent = Agent<567, 64, 8, 6>;
 /// The paper's AntGather agent: teacher observation 145 (student 125), hidden 64, K 8,
 /// 8 heads × 5 bins.
 pub type AntGatherAgent = Agent<145, 64, 8, 40>;
@@ -124,7 +122,7 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Agent<OBS
     /// An agent with nothing loaded, on the heap.
     ///
     /// `Box::new` of a constant: optimised builds write it straight into the allocation;
-    /// an unoptimised build may pass it through the stack once (about 450 KiB for the 9×9 agent),
+    /// an unoptimised build may pass it through the stack once (435 KiB for the 9×9 agent),
     /// which the main thread's stack holds. Avoiding that would need `unsafe`
     /// (`Box::new_zeroed`), which this crate forbids.
     #[cfg(feature = "alloc")]

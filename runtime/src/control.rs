@@ -6,7 +6,6 @@
 //! [`EncoderForm::TargetOnly`] and `g_t = z − φ(s_t)`, recomputed every step, for
 //! [`EncoderForm::Difference`] (`z` plays the role of `φ(s*)`).
 use hgr_core::heads::HeadLayout;
-use hgr_core::maze::MAX_ACTIVE;
 use hgr_core::policy::{EncoderForm, Obs, StudentActs};
 
 use crate::Error;
@@ -71,13 +70,10 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
         self.g.get(..self.spec.k()).unwrap_or(&[])
     }
 
-    /// One step: the teacher's observation ([`Spec::observation`] values dense, or the
-    /// ascending active indices of a binary one) in, one greedy action per head into
-    /// `actions[..heads]`.
+    /// One step: the teacher's observation (`teacher_obs` values dense, or the ascending
+    /// active indices of a binary one) in, one greedy action per head into `actions[..heads]`.
     ///
-    /// The student and φ see the first `student_obs` values of the observation; a teacher
-    /// with a clock ([`Spec::with_teacher_clock`]) also sees its decision's clock feature,
-    /// which the controller adds from its step count.
+    /// The student and φ see the first `student_obs` values of the observation.
     pub fn act(&mut self, obs: Obs<'_>, actions: &mut [u8]) -> Result<Decision, Error> {
         let heads = self.spec.heads();
         let Some(actions) = actions.get_mut(..heads) else {
@@ -87,7 +83,7 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
                 available: actions.len(),
             });
         };
-        let (n_teacher, n_student) = (self.spec.observation(), self.spec.student_obs());
+        let (n_teacher, n_student) = (self.spec.teacher_obs(), self.spec.student_obs());
         // Dense observations are padded with +0.0 to the capacity, which leaves every
         // product unchanged (see `agent`'s module docs).
         let mut padded = [0.0f32; OBS];
@@ -123,43 +119,10 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
 
         let teacher_acted = self.step.is_multiple_of(self.spec.t_teacher());
         if teacher_acted {
-            // The clock feature of this decision (the last one for a longer episode) comes
-            // after the observation's values, so it is the last active index.
-            let clock = self.spec.teacher_clock();
-            let tick = (self.step / self.spec.t_teacher()).min(clock.saturating_sub(1) as u32);
-            let tick = n_teacher + tick as usize;
             self.z = match input {
                 Input::Dense(x) => {
                     copy_padded(&mut padded, x);
-                    if clock > 0 {
-                        let Some(slot) = padded.get_mut(tick) else {
-                            return Err(Error::CapacityExceeded {
-                                what: "teacher observation",
-                                needed: tick + 1,
-                                capacity: OBS,
-                            });
-                        };
-                        *slot = 1.0;
-                    }
                     self.agent.teacher.greedy_code(Obs::Dense(&padded))?
-                }
-                Input::Sparse { all, .. } if clock > 0 => {
-                    let mut with_clock = [0u16; MAX_ACTIVE + 1];
-                    let Some(active) = with_clock.get_mut(..=all.len()) else {
-                        return Err(Error::CapacityExceeded {
-                            what: "active indices of a clocked teacher",
-                            needed: all.len() + 1,
-                            capacity: MAX_ACTIVE + 1,
-                        });
-                    };
-                    let (observed, last) = active.split_at_mut(all.len());
-                    observed.copy_from_slice(all);
-                    // `tick` < teacher_obs ≤ 12·12·7 + 16 (`validate`): it fits a u16.
-                    for t in last {
-                        *t = tick as u16;
-                    }
-                    let active = &*active;
-                    self.agent.teacher.greedy_code(Obs::Sparse(active))?
                 }
                 Input::Sparse { all, .. } => self.agent.teacher.greedy_code(Obs::Sparse(all))?,
             };

@@ -9,13 +9,11 @@ use hgr_core::policy::{EncoderForm, Phi, Student, Teacher};
 use crate::Error;
 use crate::agent::{layer_views, storage_index};
 use crate::crc32::Crc32;
-use crate::format::{
-    EncoderV1, EnvV1, HeaderV1, LayerShapeV1, MAGIC, Preamble, VERSION, VERSION_V1,
-};
+use crate::format::{EncoderV1, EnvV1, HeaderV1, LayerShapeV1, MAGIC, Preamble, VERSION};
 use crate::spec::{Env, Spec};
 
-/// The largest header a blob can have: the environment, seven varints, 32 bin values, 12
-/// layer shapes and (v2) the clock, with room to spare.
+/// The largest header a v1 blob can have: the environment, seven varints, 32 bin values and
+/// 12 layer shapes, with room to spare.
 const MAX_HEADER: usize = 512;
 
 /// The v1 header of `spec`.
@@ -85,10 +83,9 @@ fn varint_len(mut n: usize) -> usize {
 
 /// The encoded preamble and header, in a stack buffer (they are a few hundred bytes).
 fn head_bytes(spec: &Spec, buf: &mut [u8; MAX_HEADER]) -> Result<usize, Error> {
-    let clock = spec.teacher_clock();
     let preamble = Preamble {
         magic: MAGIC,
-        version: if clock == 0 { VERSION_V1 } else { VERSION },
+        version: VERSION,
     };
     let header = header(spec)?;
     let overflow = |_| Error::InvalidHeader {
@@ -100,14 +97,7 @@ fn head_bytes(spec: &Spec, buf: &mut [u8; MAX_HEADER]) -> Result<usize, Error> {
     let m = postcard::to_slice(&header, &mut buf[n..])
         .map_err(overflow)?
         .len();
-    if clock == 0 {
-        return Ok(n + m);
-    }
-    // `validate` keeps the clock at most 16.
-    let c = postcard::to_slice(&(clock as u32), &mut buf[n + m..])
-        .map_err(overflow)?
-        .len();
-    Ok(n + m + c)
+    Ok(n + m)
 }
 
 /// The exact length of the blob of an agent with this spec.

@@ -1,5 +1,4 @@
-//! The versioned wire types of the weight blob (formats v1 and v2; `FORMAT.md` is the
-//! spec).
+//! The versioned wire types of the weight blob (format v1; `FORMAT.md` is the spec).
 //!
 //! These types exist only to be serialized: the core's networks never derive `Serialize`.
 //! postcard is not self-describing, so the header records every size and every layer's
@@ -10,12 +9,8 @@ use serde::{Deserialize, Serialize};
 
 /// The four bytes every blob starts with.
 pub const MAGIC: [u8; 4] = *b"HGRB";
-/// The newest format version this runtime reads and writes. v2 is v1 with one more header
-/// field after the layer shapes, the teacher clock (a varint); a blob whose agent has no
-/// clock is written as v1, so older runtimes keep reading it.
-pub const VERSION: u32 = 2;
-/// The version of a blob without a teacher clock.
-pub const VERSION_V1: u32 = 1;
+/// The format version this runtime writes, and the newest it reads.
+pub const VERSION: u32 = 1;
 /// Most action bin values a blob may carry (AntGather uses 5).
 pub const MAX_BIN_VALUES: usize = 32;
 /// Layers in a v1 blob.

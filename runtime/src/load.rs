@@ -10,9 +10,7 @@ use hgr_core::policy::EncoderForm;
 use crate::Error;
 use crate::agent::{Agent, layer_views_mut, storage_index};
 use crate::crc32::crc32;
-use crate::format::{
-    EncoderV1, EnvV1, HeaderV1, LAYER_COUNT, MAGIC, Preamble, VERSION, VERSION_V1,
-};
+use crate::format::{EncoderV1, EnvV1, HeaderV1, LAYER_COUNT, MAGIC, Preamble, VERSION};
 use crate::spec::{Env, Spec};
 
 /// A blob that passed every check: its spec and each layer's weight bytes.
@@ -30,8 +28,8 @@ fn decode_error(e: postcard::Error, what: &'static str) -> Error {
     }
 }
 
-/// The spec a v1 header (and, from v2, a teacher clock) describes, validated.
-fn spec_from_header(header: &HeaderV1, clock: u32) -> Result<Spec, Error> {
+/// The spec a v1 header describes, validated.
+fn spec_from_header(header: &HeaderV1) -> Result<Spec, Error> {
     let env = match header.env {
         EnvV1::MazeBase {
             width,
@@ -68,8 +66,7 @@ fn spec_from_header(header: &HeaderV1, clock: u32) -> Result<Spec, Error> {
         size(header.heads)?,
         size(header.bins)?,
         &header.bin_values,
-    )?
-    .with_teacher_clock(size(clock)?)
+    )
 }
 
 /// Checks a blob completely without touching any agent (see the module docs for the order).
@@ -84,19 +81,14 @@ pub(crate) fn check(blob: &[u8]) -> Result<Checked<'_>, Error> {
     }
     let (preamble, rest) =
         postcard::take_from_bytes::<Preamble>(blob).map_err(|e| decode_error(e, "preamble"))?;
-    if !(VERSION_V1..=VERSION).contains(&preamble.version) {
+    if preamble.version != VERSION {
         return Err(Error::UnsupportedVersion {
             found: preamble.version,
             supported: VERSION,
         });
     }
-    let (header, rest) =
+    let (header, mut rest) =
         postcard::take_from_bytes::<HeaderV1>(rest).map_err(|e| decode_error(e, "header"))?;
-    let (clock, mut rest) = if preamble.version == VERSION_V1 {
-        (0, rest)
-    } else {
-        postcard::take_from_bytes::<u32>(rest).map_err(|e| decode_error(e, "teacher clock"))?
-    };
 
     // Walk the layers the header lists, to find the checksum; their number and shapes are
     // checked after the checksum, so that a corrupt file is reported as corrupt.
@@ -122,7 +114,7 @@ pub(crate) fn check(blob: &[u8]) -> Result<Checked<'_>, Error> {
         });
     }
 
-    let spec = spec_from_header(&header, clock)?;
+    let spec = spec_from_header(&header)?;
     if header.layers.len() != LAYER_COUNT {
         return Err(Error::LayerCount {
             expected: LAYER_COUNT,

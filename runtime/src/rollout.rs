@@ -70,7 +70,7 @@ pub fn obs_trace<const OBS: usize, const H: usize, const K: usize, const A: usiz
             capacity: MAX_HEADS,
         });
     }
-    let n_obs = spec.observation();
+    let n_obs = spec.teacher_obs();
     if n_obs > OBS {
         return Err(Error::CapacityExceeded {
             what: "teacher observation",

@@ -9,8 +9,6 @@ use crate::format::{LAYER_COUNT, LAYERS_V1, LayerId, MAX_BIN_VALUES};
 pub const MAZE_CHANNELS: usize = 7;
 /// MazeBase actions (`up, down, left, right, pick, stop`).
 pub const MAZE_ACTIONS: usize = 6;
-/// Most teacher clock features a spec may have ([`Spec::with_teacher_clock`]).
-pub const MAX_TEACHER_CLOCK: u32 = 16;
 /// Smallest and largest MazeBase grid side.
 pub const MAZE_SIDES: core::ops::RangeInclusive<u8> = 5..=12;
 
@@ -61,7 +59,6 @@ pub struct Spec {
     bins: usize,
     bin_values: [f32; MAX_BIN_VALUES],
     n_bin_values: usize,
-    clock: u32,
 }
 
 impl Spec {
@@ -80,7 +77,6 @@ impl Spec {
         bins: 0,
         bin_values: [0.0; MAX_BIN_VALUES],
         n_bin_values: 0,
-        clock: 0,
     };
 
     /// A spec from its parts, validated. `bin_values` is empty for discrete environments and
@@ -115,25 +111,7 @@ impl Spec {
             bins,
             bin_values: values,
             n_bin_values: bin_values.len(),
-            clock: 0,
         };
-        spec.validate()?;
-        Ok(spec)
-    }
-
-    /// This spec with a teacher clock of `decisions` features (0: none; format v2). The
-    /// MazeBase teacher then also sees which of its decisions it is making: its input is
-    /// the observation followed by `decisions` binary values, the one of decision
-    /// `min(step / T_Tea, decisions − 1)` set, so its deployed code can change while the
-    /// state does not. Only MazeBase agents have one.
-    pub fn with_teacher_clock(self, decisions: usize) -> Result<Spec, Error> {
-        let clock = u32::try_from(decisions)
-            .ok()
-            .filter(|&c| c <= MAX_TEACHER_CLOCK)
-            .ok_or(Error::InvalidHeader {
-                what: "the teacher clock has at most 16 features",
-            })?;
-        let spec = Spec { clock, ..self };
         spec.validate()?;
         Ok(spec)
     }
@@ -209,13 +187,7 @@ impl Spec {
                 if self.n_bin_values != self.bins {
                     return bad("a continuous environment needs one value per action bin");
                 }
-                if self.clock != 0 {
-                    return bad("only MazeBase teachers have a clock");
-                }
             }
-        }
-        if self.clock > MAX_TEACHER_CLOCK {
-            return bad("the teacher clock has at most 16 features");
         }
         if self.hidden == 0 || self.k == 0 {
             return bad("hidden size and K must be positive");
@@ -307,24 +279,11 @@ impl Spec {
         }
     }
 
-    /// Observation values a host passes to [`crate::Controller::act`]: the teacher's view
-    /// without its clock, which the controller adds.
-    #[must_use]
-    pub const fn observation(&self) -> usize {
-        self.teacher_obs() - self.clock as usize
-    }
-
-    /// Teacher clock features (0: none; [`Spec::with_teacher_clock`]).
-    #[must_use]
-    pub const fn teacher_clock(&self) -> usize {
-        self.clock as usize
-    }
-
-    /// Input values of the teacher's first layer: the observation it sees, then its clock.
+    /// Observation values the teacher sees.
     #[must_use]
     pub const fn teacher_obs(&self) -> usize {
         match self.env {
-            Env::MazeBase { .. } => self.student_obs() + self.clock as usize,
+            Env::MazeBase { .. } => self.student_obs(),
             Env::AntGather { teacher_obs, .. } => teacher_obs as usize,
         }
     }

@@ -199,12 +199,12 @@ fn bad_magic_is_reported() {
 #[test]
 fn unknown_version_is_reported() {
     let mut blob = TINY_BYTES.to_vec();
-    blob[4] = 3;
+    blob[4] = 2;
     assert_eq!(
         load_tiny(&blob),
         Err(Error::UnsupportedVersion {
-            found: 3,
-            supported: 2
+            found: 2,
+            supported: 1
         })
     );
 }
@@ -310,7 +310,7 @@ fn sizes_beyond_capacity_are_reported() {
         Err(Error::CapacityExceeded {
             what: "student observation",
             needed: 567,
-            capacity: 343 + 16
+            capacity: 343
         })
     );
     assert_eq!(*small.spec().unwrap(), tiny_spec());
@@ -330,99 +330,4 @@ fn every_error_displays_one_line() {
         let text = e.to_string();
         assert!(!text.is_empty() && !text.contains('\n'), "{text:?}");
     }
-}
-
-#[test]
-fn a_teacher_clock_is_format_v2_and_changes_the_code_with_the_decision() {
-    use hgr_core::maze::{ActiveIndices, Config, State};
-    let plain = Spec::maze_base(7, 7, Some(3)).unwrap();
-    let clocked = plain.with_teacher_clock(8).unwrap();
-    assert_eq!(
-        (clocked.observation(), clocked.teacher_obs()),
-        (343, 343 + 8)
-    );
-    assert_eq!((plain.observation(), plain.teacher_obs()), (343, 343));
-    let mut agent = Maze7Agent::boxed();
-    agent.init_random(&plain, 3).unwrap();
-    let v1 = agent.to_vec().unwrap();
-    agent.init_random(&clocked, 3).unwrap();
-    let v2 = agent.to_vec().unwrap();
-    // Without a clock the blob stays v1, which older runtimes read; with one it is v2.
-    assert_eq!((v1[4], v2[4]), (1, 2));
-    assert_eq!(hgr_runtime::inspect(&v2).unwrap(), clocked);
-    let mut again = Maze7Agent::boxed();
-    again.load(&v2).unwrap();
-    assert_eq!(again.to_vec().unwrap(), v2);
-
-    // One state shown at every step: the clocked teacher's code changes at each of its
-    // 8 decisions and stays at the last one's after them; the plain teacher's never does.
-    let state = State::generate(Config::new(7, 7, 3).unwrap(), 11);
-    let mut active = ActiveIndices::new();
-    state.observe_active(&mut active);
-    let mut dense = [0.0f32; 343];
-    for &i in active.as_slice() {
-        dense[usize::from(i)] = 1.0;
-    }
-    let codes = |blob: &[u8], sparse: bool| {
-        let mut a = Maze7Agent::boxed();
-        a.load(blob).unwrap();
-        let mut c = Controller::new(&*a).unwrap();
-        let mut out = Vec::new();
-        for _ in 0..50 {
-            let obs = if sparse {
-                Obs::Sparse(active.as_slice())
-            } else {
-                Obs::Dense(&dense)
-            };
-            if c.act(obs, &mut [0]).unwrap().teacher_acted {
-                out.push(c.code().iter().map(|v| v.to_bits()).collect::<Vec<_>>());
-            }
-        }
-        out
-    };
-    let timed = codes(&v2, true);
-    assert_eq!(timed.len(), 10);
-    for d in 1..8 {
-        assert_ne!(timed[d], timed[d - 1], "decision {d}");
-    }
-    assert_eq!(timed[8], timed[7]);
-    assert_eq!(timed[9], timed[7]);
-    assert_eq!(codes(&v2, false), timed, "dense and sparse agree");
-    let still = codes(&v1, true);
-    assert!(still.iter().all(|c| *c == still[0]));
-
-    // The clock is the controller's to add: an observation index in its place is refused.
-    let mut c = Controller::new(&*again).unwrap();
-    assert_eq!(
-        c.act(Obs::Sparse(&[343]), &mut [0]).map(|_| ()),
-        Err(Error::ActiveIndices {
-            index: 343,
-            observation: 343
-        })
-    );
-    // Only MazeBase teachers have one, of at most 16 features.
-    assert!(Spec::ant_gather().unwrap().with_teacher_clock(1).is_err());
-    assert!(plain.with_teacher_clock(17).is_err());
-    assert_eq!(plain.with_teacher_clock(0).unwrap(), plain);
-}
-
-#[test]
-fn a_v1_blob_relabelled_v2_is_refused() {
-    let spec = Spec::maze_base(7, 7, Some(3))
-        .unwrap()
-        .with_teacher_clock(8)
-        .unwrap();
-    let mut agent = Maze7Agent::boxed();
-    agent.init_random(&spec, 3).unwrap();
-    let blob = agent.to_vec().unwrap();
-    // A v1 blob relabelled v2 reads its first layer length as the clock, and fails.
-    let mut agent = Maze7Agent::boxed();
-    agent
-        .init_random(&Spec::maze_base(7, 7, Some(3)).unwrap(), 3)
-        .unwrap();
-    let mut relabelled = agent.to_vec().unwrap();
-    relabelled[4] = 2;
-    fix_crc(&mut relabelled);
-    assert!(hgr_runtime::inspect(&relabelled).is_err());
-    assert!(hgr_runtime::inspect(&blob).is_ok());
 }

@@ -243,7 +243,6 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
                 hgr.encoder,
                 maze,
                 hgr.t_teacher,
-                hgr.clock(),
                 proposer,
                 greedy,
                 seeds(),

@@ -212,10 +212,6 @@ pub struct HgrFile {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
     pub teacher_decisions: usize,
-    /// The teacher also sees which of its decisions it is making (one binary input per
-    /// decision after the observation), so its deployed code can change while the state
-    /// does not.
-    pub teacher_clock: bool,
     /// Episodes per environment per fine-tuning iteration (4; fewer leave too few task
     /// successes per update while fine-tuning starts).
     pub episodes_per_iteration: usize,
@@ -334,7 +330,6 @@ impl From<&HgrConfig> for HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
-            teacher_clock,
             episodes_per_iteration,
             ref monitor_ppo,
             ref student_ppo,
@@ -356,7 +351,6 @@ impl From<&HgrConfig> for HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
-            teacher_clock,
             episodes_per_iteration,
             eval_every,
             eval_episodes,
@@ -384,7 +378,6 @@ impl HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
-            teacher_clock,
             episodes_per_iteration,
             eval_every,
             eval_episodes,
@@ -408,7 +401,6 @@ impl HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
-            teacher_clock,
             episodes_per_iteration,
             eval_every,
             eval_episodes,

@@ -155,13 +155,6 @@ pub struct HgrConfig {
     /// one 20 M-step pretrained student, 10 M fine-tuning steps gave eval 0.145 / 0.080 (two
     /// seeds) with 2, 0.340 with 4, 0.300 / 0.210 with 8 and 0.085 with 16.
     pub episodes_per_iteration: usize,
-    /// The teacher also sees which of its `teacher_decisions` decisions it is making: one
-    /// binary input per decision after the observation (blob format v2, read by the
-    /// runtime's controller from its step count). Without it the deployed agent is a
-    /// deterministic function of the state, and a state in which the greedy student's move
-    /// changes nothing (a wall, `pick` off the key) repeats to the end of the episode; with
-    /// it the teacher's code, and so the student's input, changes every T_Tea steps.
-    pub teacher_clock: bool,
     /// PPO of the monitor (entropy β = 0.01).
     pub monitor_ppo: PpoConfig,
     /// PPO of the student and φ.
@@ -206,7 +199,6 @@ impl HgrConfig {
             t_teacher: 5,
             teacher_decisions: 8,
             episodes_per_iteration: 4,
-            teacher_clock: false,
             monitor_ppo: PpoConfig {
                 ent_coef: 0.01,
                 ..PpoConfig::default()
@@ -237,14 +229,6 @@ impl HgrConfig {
     /// The episode step limit of fine-tuning and evaluation.
     pub fn episode_steps(&self) -> usize {
         self.t_teacher * self.teacher_decisions
-    }
-
-    /// The teacher's clock, if it has one ([`HgrConfig::teacher_clock`]).
-    pub fn clock(&self) -> Option<maze_nets::TeacherClock> {
-        self.teacher_clock.then(|| maze_nets::TeacherClock {
-            obs_len: self.maze.obs_len(),
-            decisions: self.teacher_decisions,
-        })
     }
 
     /// Checks every value, naming the first bad one by its field path (`num_envs`,
@@ -286,27 +270,6 @@ impl HgrConfig {
                 self.episode_steps(),
                 u16::MAX
             ));
-        }
-        if let Some(clock) = self.clock() {
-            let most = hgr_runtime::spec::MAX_TEACHER_CLOCK as usize;
-            if clock.decisions > most {
-                return Err(format!(
-                    "teacher_clock: the runtime's teacher clock has at most {most} features, \
-                     and teacher_decisions is {}",
-                    clock.decisions
-                ));
-            }
-            if clock.obs_len + clock.decisions > maze_nets::OBS_CAP {
-                return Err(format!(
-                    "teacher_clock: a {}x{} observation ({} values) and {} clock features \
-                     exceed the teacher's {} inputs; use a smaller map or turn it off",
-                    self.maze.width(),
-                    self.maze.height(),
-                    clock.obs_len,
-                    clock.decisions,
-                    maze_nets::OBS_CAP
-                ));
-            }
         }
         if !(self.imitation.is_finite() && self.imitation >= 0.0) {
             return Err(format!(
@@ -623,8 +586,7 @@ impl HgrTrainer {
             1,
             maze::N_ACTIONS,
             &[],
-        )?
-        .with_teacher_clock(self.cfg.clock().map_or(0, |c| c.decisions))
+        )
     }
 
     /// The weight blob of the deployed agent (φ, student, teacher), in the runtime's format.
@@ -876,7 +838,6 @@ impl HgrTrainer {
         let cfg = &self.cfg;
         let episodes = cfg.episodes_per_iteration;
         let (t_teacher, train, form) = (cfg.t_teacher, cfg.finetune, cfg.encoder);
-        let clock = cfg.clock();
         let student = &self.student;
         let teacher = &*self.teacher;
         let code_map = self.code_map.as_ref();
@@ -894,8 +855,8 @@ impl HgrTrainer {
                                 for _ in 0..episodes {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
-                                        student, teacher, form, state, t_teacher, clock, train,
-                                        code_map, slot, &mut batch,
+                                        student, teacher, form, state, t_teacher, train, code_map,
+                                        slot, &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -1111,7 +1072,6 @@ fn run_episode(
     form: EncoderForm,
     mut state: State,
     t_teacher: usize,
-    clock: Option<maze_nets::TeacherClock>,
     train_teacher: bool,
     code_map: Option<&CodeMap>,
     slot: &mut Slot,
@@ -1121,21 +1081,15 @@ fn run_episode(
     let mut s_acts = StudentActs::ZERO;
     let mut total = 0.0f32;
     let mut completed = false;
-    let mut decision = 0;
     while !state.is_done() {
         state.observe_active(&mut slot.obs);
-        let seen = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
-        let obs = match clock {
-            Some(c) => c.input(seen, decision).map_err(TrainError::Game)?,
-            None => seen,
-        };
-        decision += 1;
+        let obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
         let (raw, code) = if train_teacher {
             teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
             let mut code = code_from_action(&raw);
             if let Some(map) = code_map {
-                let current = student.phi.embed(Obs::Sparse(seen.as_slice()))?;
+                let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
                 code = (map.0)(&code, &current);
             }
             (raw, code)

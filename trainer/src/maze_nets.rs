@@ -76,37 +76,6 @@ impl SparseObs {
     }
 }
 
-/// The teacher's clock ([`crate::hgr::HgrConfig::teacher_clock`]): which of its `decisions`
-/// decisions per episode it is making, as one more active input right after the map's
-/// `obs_len` observation values — where the deployed agent's controller puts it
-/// (`hgr_runtime::Spec::with_teacher_clock`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TeacherClock {
-    /// The map's observation length, `W·H·7`.
-    pub obs_len: usize,
-    /// Clock features: teacher decisions per episode.
-    pub decisions: usize,
-}
-
-impl TeacherClock {
-    /// The teacher's input for decision `decision` (the last feature for any later one).
-    pub fn input(self, obs: SparseObs, decision: usize) -> Result<SparseObs, String> {
-        let tick = self.obs_len + decision.min(self.decisions.saturating_sub(1));
-        let n = usize::from(obs.len);
-        match (u16::try_from(tick), n < ACTIVE_CAP) {
-            (Ok(tick), true) if obs.as_slice().last().is_none_or(|&l| l < tick) => {
-                let mut out = obs;
-                out.active[n] = tick;
-                out.len += 1;
-                Ok(out)
-            }
-            _ => Err(format!(
-                "the teacher clock's input {tick} does not fit a sample after {n} active indices"
-            )),
-        }
-    }
-}
-
 /// One monitor/flat-agent sample: observation, time fraction, action taken.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MonitorInput {

@@ -25,7 +25,7 @@ use hgr_core::heads;
 use hgr_core::maze::{self, Action, ActiveIndices, State};
 use hgr_core::policy::{EncoderForm, Obs, StudentActs};
 
-use crate::maze_nets::{Goal, SparseObs, StudentModel};
+use crate::maze_nets::{Goal, StudentModel};
 
 /// The moves a plan may use (`stop` never helps).
 const MOVES: [Action; 5] = [
@@ -330,12 +330,11 @@ pub fn phases(
     form: EncoderForm,
     maze: maze::Config,
     t_teacher: usize,
-    clock: Option<crate::maze_nets::TeacherClock>,
     proposer: Proposer,
     greedy: bool,
     seeds: impl IntoIterator<Item = u64>,
     sample_seed: u64,
-) -> anyhow::Result<PhaseRates> {
+) -> Result<PhaseRates, hgr_core::Error> {
     use hgr_core::policy::{TeacherActs, code_from_action};
     use hgr_core::rng::Pcg32;
     let mut rng = Pcg32::for_stream(sample_seed, 0);
@@ -354,19 +353,11 @@ pub fn phases(
         let start = State::generate(maze, seed);
         let mut s = start;
         let mut done = false;
-        let mut decision = 0;
         while !s.is_done() && !done {
             let code = match proposer {
                 Proposer::Teacher => {
                     s.observe_active(&mut d.obs);
-                    let with_clock = clock
-                        .map(|c| c.input(SparseObs::from_buffer(&d.obs)?, decision))
-                        .transpose()
-                        .map_err(anyhow::Error::msg)?;
-                    let obs = with_clock
-                        .as_ref()
-                        .map_or(d.obs.as_slice(), SparseObs::as_slice);
-                    teacher.forward(Obs::Sparse(obs), &mut t_acts)?;
+                    teacher.forward(Obs::Sparse(d.obs.as_slice()), &mut t_acts)?;
                     if greedy {
                         code_from_action(&t_acts.mean)
                     } else {
@@ -381,7 +372,6 @@ pub fn phases(
                 }
                 Proposer::Uniform => core::array::from_fn(|_| rng.next_f32() * 10.0 - 5.0),
             };
-            decision += 1;
             for _ in 0..t_teacher {
                 if s.is_done() {
                     break;

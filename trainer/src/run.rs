@@ -81,9 +81,8 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// refused by its version instead of failing to decode; the integration test
 /// `checkpoint::config_layout_is_pinned_to_the_format_version` fails until it is bumped.
 /// History: 1, the first; 2, `[hgr.student_finetune]` (entropy, advantage normalisation and
-/// discount of the student in fine-tuning) joined the HGR config; 3, the teacher clock
-/// (`hgr.teacher_clock`).
-pub const CHECKPOINT_VERSION: u16 = 3;
+/// discount of the student in fine-tuning) joined the HGR config.
+pub const CHECKPOINT_VERSION: u16 = 2;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {

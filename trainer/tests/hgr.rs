@@ -94,13 +94,6 @@ fn bad_configs_are_rejected_by_name() {
             .unwrap_err()
             .contains("student_finetune.ent_coef")
     );
-    let mut cfg = HgrConfig::new(maze::Config::new(12, 12, 3).unwrap(), 1, 6_000);
-    cfg.teacher_clock = true;
-    assert!(HgrTrainer::new(cfg).unwrap_err().contains("teacher_clock"));
-    let mut cfg = small(1);
-    cfg.teacher_clock = true;
-    cfg.teacher_decisions = 17;
-    assert!(HgrTrainer::new(cfg).unwrap_err().contains("teacher_clock"));
     let mut cfg = small(1);
     cfg.student_finetune.gamma = 1.5;
     assert!(
@@ -277,59 +270,4 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
             "the monitor only pretrains"
         );
     }
-}
-
-#[test]
-fn the_clocked_teacher_trains_on_the_codes_the_runtime_deploys() {
-    use hgr_core::maze::{ActiveIndices, State};
-    use hgr_core::policy::{Obs, TeacherActs, code_from_action};
-    use hgr_runtime::maze::{MazeEvent, maze_rollout};
-    use hgr_trainer::maze_nets::{OBS_CAP, SparseObs};
-    let mut cfg = small(5);
-    cfg.teacher_clock = true;
-    let (t, _) = run(cfg.clone(), 2);
-    let blob = t.export_blob().unwrap();
-    let spec = hgr_runtime::inspect(&blob).unwrap();
-    assert_eq!(spec.teacher_clock(), cfg.teacher_decisions);
-    assert_eq!(spec.teacher_obs(), 7 * 7 * 7 + cfg.teacher_decisions);
-    let mut agent = hgr_runtime::Agent::<{ OBS_CAP + 16 }, 64, 8, 6>::boxed();
-    agent.load(&blob).unwrap();
-    let clock = cfg.clock().unwrap();
-    let teacher_code = |state: &State, decision: usize| {
-        let mut active = ActiveIndices::new();
-        state.observe_active(&mut active);
-        let obs = clock
-            .input(SparseObs::new(active.as_slice()).unwrap(), decision)
-            .unwrap();
-        let mut acts = TeacherActs::ZERO;
-        t.teacher()
-            .forward(Obs::Sparse(obs.as_slice()), &mut acts)
-            .unwrap();
-        code_from_action(&acts.mean).map(f32::to_bits)
-    };
-    let mut decisions = 0;
-    for seed in 0..20 {
-        let (mut states, mut codes) = (Vec::new(), Vec::new());
-        maze_rollout(&*agent, seed, None, &mut |event| {
-            match event {
-                MazeEvent::Start(s) => states.push(*s),
-                MazeEvent::Step { state, .. } => states.push(*state),
-                MazeEvent::Teacher { step, code } => {
-                    codes.push((step, code.iter().map(|v| v.to_bits()).collect::<Vec<_>>()))
-                }
-            }
-            Ok(())
-        })
-        .unwrap();
-        for (step, code) in codes {
-            // `states[k]` is the state before step `k`.
-            let d = step as usize / cfg.t_teacher;
-            assert_eq!(teacher_code(&states[step as usize], d).to_vec(), code);
-            decisions += 1;
-        }
-    }
-    assert!(decisions > 20);
-    // The clock reaches the trained teacher: one state, two decisions, two codes.
-    let state = State::generate(cfg.maze, 3);
-    assert_ne!(teacher_code(&state, 0), teacher_code(&state, 1));
 }

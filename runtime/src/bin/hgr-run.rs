@@ -18,10 +18,9 @@ use clap::{Parser, Subcommand};
 use hgr_core::maze::TRAINING_SEED_BIT;
 use hgr_runtime::{Agent, Env};
 
-/// Storage for any blob this CLI replays: MazeBase up to 12×12 (1008 inputs) with a teacher
-/// clock, AntGather, hidden 64, K 8, up to 64 logits. A larger blob is refused with a
-/// capacity error.
-type CliAgent = Agent<{ 1008 + hgr_runtime::spec::MAX_TEACHER_CLOCK as usize }, 64, 8, 64>;
+/// Storage for any blob this CLI replays: MazeBase up to 12×12 (1008 inputs), AntGather,
+/// hidden 64, K 8, up to 64 logits. A larger blob is refused with a capacity error.
+type CliAgent = Agent<1008, 64, 8, 64>;
 
 #[derive(Debug, Parser)]
 #[command(
