@@ -112,11 +112,11 @@ pub fn unseal<'a>(bytes: &'a [u8], algo: &str) -> Result<&'a [u8], String> {
     if version != CHECKPOINT_VERSION {
         return Err(format!(
             "checkpoint format version {version} is not supported (this build reads \
-             {CHECKPOINT_VERSION}): it was written by an {} build of hgr",
+             {CHECKPOINT_VERSION}): it was written by {} build of hgr",
             if version < CHECKPOINT_VERSION {
-                "older"
+                "an older"
             } else {
-                "newer"
+                "a newer"
             }
         ));
     }

@@ -135,6 +135,14 @@ fn hgr_checkpoint_of_another_run_or_algorithm_is_refused() {
     assert!(err(&flat, small_hgr(3)).contains("`flat`"));
     let payload = run::unseal(&saved, "hgr").unwrap();
     assert!(err(&run::seal("hgr", &payload[..20]), small_hgr(3)).contains("does not decode"));
+    // A checkpoint of another format version names which side is older.
+    for (delta, says) in [(1i32, "a newer build"), (-1, "an older build")] {
+        let mut other = saved.clone();
+        let v = (i32::from(run::CHECKPOINT_VERSION) + delta) as u16;
+        other[8..10].copy_from_slice(&v.to_le_bytes());
+        let e = run::unseal(&other, "hgr").unwrap_err();
+        assert!(e.contains(says) && e.contains(&format!("version {v}")), "{e}");
+    }
 }
 
 /// Every checkpoint payload embeds config sections of [`RunConfig`] (HGR's `[env]` and
