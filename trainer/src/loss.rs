@@ -155,9 +155,9 @@ pub fn categorical(
     // H = ln Z − Σ w (l − max) / Z. The weights and each head's terms are kept for pass 2
     // when they fit the fixed scratch (they always do for the maze's one head of 6); else
     // pass 2 recomputes them, which gives the same values.
-    let cached = logits.len() <= MAX_CACHED && layout.heads() <= MAX_CACHED;
+    let cached = logits.len() <= MAX_CACHED && layout.heads() <= MAX_CACHED_HEADS;
     let mut weights = [0.0f32; MAX_CACHED];
-    let mut terms_cache = [HeadTerms::EMPTY; MAX_CACHED];
+    let mut terms_cache = [HeadTerms::EMPTY; MAX_CACHED_HEADS];
     let mut logp = 0.0f32;
     let mut entropy = 0.0f32;
     for (d, (head, &a)) in logits.chunks_exact(bins).zip(actions).enumerate() {
@@ -203,8 +203,12 @@ pub fn categorical(
     scale * value_grad(value, t, c, stats)
 }
 
-/// Logits (and heads) whose softmax weights [`categorical`] keeps between its passes.
+/// Logits whose softmax weights [`categorical`] keeps between its passes.
 const MAX_CACHED: usize = 64;
+
+/// Heads whose terms [`categorical`] keeps between its passes (the ant's 8; the scratch is
+/// cleared for every sample, so it is kept small).
+const MAX_CACHED_HEADS: usize = 8;
 
 /// A head's softmax normaliser and entropy.
 #[derive(Clone, Copy)]

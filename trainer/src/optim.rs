@@ -241,13 +241,18 @@ impl RmsProp {
                         #[inline(always)]
                         || {
                             let block = k * BLOCK..k * BLOCK + p.len();
-                            for_live_parts(block, runs, |r| {
-                                let (p, v, g) = (&mut p[r.clone()], &mut v[r.clone()], &g[r]);
-                                match scale {
-                                    None => rmsprop_block(p, v, g, 1.0, false, alpha, lr, eps),
-                                    Some(s) => rmsprop_block(p, v, g, s, true, alpha, lr, eps),
-                                }
-                            })
+                            for_live_parts(
+                                block,
+                                runs,
+                                #[inline(always)]
+                                |r| {
+                                    let (p, v, g) = (&mut p[r.clone()], &mut v[r.clone()], &g[r]);
+                                    match scale {
+                                        None => rmsprop_block(p, v, g, 1.0, false, alpha, lr, eps),
+                                        Some(s) => rmsprop_block(p, v, g, s, true, alpha, lr, eps),
+                                    }
+                                },
+                            )
                         },
                     )
                 });

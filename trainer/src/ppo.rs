@@ -509,12 +509,17 @@ fn reduce_into<M: Tensors + Sync + Send>(
                     || {
                         let start = k * BLOCK;
                         let mut block_sum = 0.0f64;
-                        crate::optim::for_live_parts(start..start + block.len(), runs, |r| {
-                            let range = start + r.start..start + r.end;
-                            let block = &mut block[r];
-                            reduce_part(block, &sources, t, range);
-                            block_sum = block_sq_from(block_sum, block);
-                        });
+                        crate::optim::for_live_parts(
+                            start..start + block.len(),
+                            runs,
+                            #[inline(always)]
+                            |r| {
+                                let range = start + r.start..start + r.end;
+                                let block = &mut block[r];
+                                reduce_part(block, &sources, t, range);
+                                block_sum = block_sq_from(block_sum, block);
+                            },
+                        );
                         block_sum
                     },
                 )
