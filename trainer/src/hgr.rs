@@ -612,8 +612,29 @@ impl HgrTrainer {
         >::boxed();
         agent.load(&blob)?;
         // The same function `hgr-run eval` calls, so the two figures are one figure.
-        let seeds = (0..episodes).map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT);
-        Ok(hgr_runtime::maze::evaluate(&*agent, None, seeds)?.success_rate())
+        let seeds: Vec<u64> = (0..episodes)
+            .map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT)
+            .collect();
+        // Blocks of seeds in parallel, their episode and success counts added (integers: the
+        // same figure as one call over every seed).
+        let agent = &*agent;
+        let parts: Vec<Result<hgr_runtime::maze::MazeEval, hgr_runtime::Error>> = seeds
+            .par_chunks(crate::oracle::EVAL_BLOCK)
+            .map(|block| {
+                crate::simd::widest(
+                    #[inline(always)]
+                    || hgr_runtime::maze::evaluate(agent, None, block.iter().copied()),
+                )
+            })
+            .collect();
+        let mut eval = hgr_runtime::maze::MazeEval::default();
+        for part in parts {
+            let part = part?;
+            eval.episodes += part.episodes;
+            eval.successes += part.successes;
+            eval.total_reward += part.total_reward;
+        }
+        Ok(eval.success_rate())
     }
 
     /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach

@@ -24,6 +24,7 @@ use std::collections::VecDeque;
 use hgr_core::heads;
 use hgr_core::maze::{self, Action, ActiveIndices, State};
 use hgr_core::policy::{EncoderForm, Obs, StudentActs};
+use rayon::prelude::*;
 
 use crate::maze_nets::{Goal, StudentModel};
 
@@ -130,6 +131,45 @@ pub fn diagnose(
     settings: OracleSettings,
     seeds: impl IntoIterator<Item = u64>,
 ) -> Result<OracleReport, hgr_core::Error> {
+    // Blocks of seeds in parallel; the counts are integers, so their sum does not depend on
+    // the split, and the first error in seed order is the one returned.
+    let seeds: Vec<u64> = seeds.into_iter().collect();
+    let parts: Vec<Result<[u64; 4], hgr_core::Error>> = seeds
+        .par_chunks(EVAL_BLOCK)
+        .map(|block| {
+            crate::simd::widest(
+                #[inline(always)]
+                || diagnose_block(student, maze, settings, block),
+            )
+        })
+        .collect();
+    let (mut targets, mut reached, mut episodes, mut completed) = (0u64, 0u64, 0u64, 0u64);
+    for part in parts {
+        let [t, r, e, c] = part?;
+        targets += t;
+        reached += r;
+        episodes += e;
+        completed += c;
+    }
+    let frac = |k: u64, n: u64| if n == 0 { 0.0 } else { k as f64 / n as f64 };
+    Ok(OracleReport {
+        reach_rate: frac(reached, targets),
+        oracle_success_rate: frac(completed, episodes),
+    })
+}
+
+/// Seeds per parallel block of [`diagnose`] (and of the trainer's evaluation).
+pub(crate) const EVAL_BLOCK: usize = 8;
+
+/// [`diagnose`]'s counts over one block of seeds: targets, targets reached, episodes,
+/// episodes completed.
+#[inline(always)]
+fn diagnose_block(
+    student: &StudentModel,
+    maze: maze::Config,
+    settings: OracleSettings,
+    seeds: &[u64],
+) -> Result<[u64; 4], hgr_core::Error> {
     let mut d = Driver {
         student,
         form: settings.form,
@@ -138,7 +178,7 @@ pub fn diagnose(
         acts: StudentActs::ZERO,
     };
     let (mut targets, mut reached, mut episodes, mut completed) = (0u64, 0u64, 0u64, 0u64);
-    for seed in seeds {
+    for &seed in seeds {
         let start = State::generate(maze, seed);
         let Some(plan) = solve(&start) else { continue };
         // The states along the solution, then one target per state.
@@ -155,11 +195,7 @@ pub fn diagnose(
         episodes += 1;
         completed += u64::from(d.episode(start, settings.t_teacher.max(1))?);
     }
-    let frac = |k: u64, n: u64| if n == 0 { 0.0 } else { k as f64 / n as f64 };
-    Ok(OracleReport {
-        reach_rate: frac(reached, targets),
-        oracle_success_rate: frac(completed, episodes),
-    })
+    Ok([targets, reached, episodes, completed])
 }
 
 /// The student with its scratch buffers.
@@ -172,6 +208,7 @@ struct Driver<'a> {
 }
 
 impl Driver<'_> {
+    #[inline(always)]
     fn code(&mut self, target: &State) -> Result<[f32; crate::maze_nets::CODE], hgr_core::Error> {
         target.observe_active(&mut self.target);
         self.student.phi.embed(Obs::Sparse(self.target.as_slice()))
@@ -179,6 +216,7 @@ impl Driver<'_> {
 
     /// φ of the state `steps` optimal steps ahead of `s` on the task's shortest solution
     /// (the planner's subgoal); `None` when the task cannot be completed from `s`.
+    #[inline(always)]
     fn planner_code(
         &mut self,
         s: &State,
@@ -194,6 +232,7 @@ impl Driver<'_> {
         self.code(&target).map(Some)
     }
 
+    #[inline(always)]
     fn act(
         &mut self,
         s: &State,
@@ -203,6 +242,7 @@ impl Driver<'_> {
     }
 
     /// The student's action drawn from its policy with `rng`.
+    #[inline(always)]
     fn act_sampled(
         &mut self,
         s: &State,
@@ -213,6 +253,7 @@ impl Driver<'_> {
     }
 
     /// The student's action in `s` on `code`, chosen from its logits by `choose`.
+    #[inline(always)]
     fn act_by(
         &mut self,
         s: &State,
@@ -232,6 +273,7 @@ impl Driver<'_> {
 
     /// Whether the greedy student matches `target` from `from` within `steps` steps
     /// (`stop` is a failure, as in the game).
+    #[inline(always)]
     fn reach(
         &mut self,
         from: &State,
@@ -257,6 +299,7 @@ impl Driver<'_> {
     }
 
     /// One task episode with the planner's codes; whether it completed the task.
+    #[inline(always)]
     fn episode(&mut self, mut s: State, t_teacher: usize) -> Result<bool, hgr_core::Error> {
         while !s.is_done() {
             let Some(code) = self.planner_code(&s, t_teacher)? else {
