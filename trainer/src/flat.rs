@@ -177,6 +177,8 @@ pub struct FlatTrainer {
     cfg: FlatConfig,
     net: Box<MazeMonitor>,
     opt: RmsProp,
+    /// The PPO updates' gradient buffers, kept between updates.
+    buffers: ppo::UpdateBuffers<MazeMonitor>,
     envs: Vec<Env>,
     /// The update's shuffles.
     rng: Pcg32,
@@ -198,6 +200,7 @@ impl FlatTrainer {
         Ok(FlatTrainer {
             net,
             opt,
+            buffers: ppo::UpdateBuffers::default(),
             envs,
             rng: Pcg32::for_stream(cfg.seed, 1),
             steps: Vec::new(),
@@ -297,7 +300,8 @@ impl FlatTrainer {
                 });
             }
         }
-        let losses = ppo::update(
+        let losses = ppo::update_with(
+            &mut self.buffers,
             &mut *self.net,
             &mut self.opt,
             &inputs,

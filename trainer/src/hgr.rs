@@ -408,6 +408,10 @@ pub struct HgrTrainer {
     student_opt: RmsProp,
     teacher: Box<MazeTeacher>,
     teacher_opt: RmsProp,
+    /// The PPO updates' gradient buffers, kept between updates.
+    monitor_buffers: ppo::UpdateBuffers<MazeMonitor>,
+    student_buffers: ppo::UpdateBuffers<StudentModel>,
+    teacher_buffers: ppo::UpdateBuffers<MazeTeacher>,
     slots: Vec<Slot>,
     rng: Pcg32,
     iteration: u64,
@@ -472,6 +476,9 @@ impl HgrTrainer {
             monitor_opt: cfg.monitor_ppo.optimizer(&*monitor),
             student_opt: cfg.student_ppo.optimizer(&student),
             teacher_opt: cfg.teacher_ppo.optimizer(&*teacher),
+            monitor_buffers: ppo::UpdateBuffers::default(),
+            student_buffers: ppo::UpdateBuffers::default(),
+            teacher_buffers: ppo::UpdateBuffers::default(),
             monitor,
             student,
             teacher,
@@ -813,7 +820,8 @@ impl HgrTrainer {
                 }
             }
         }
-        let monitor_stats = ppo::update(
+        let monitor_stats = ppo::update_with(
+            &mut self.monitor_buffers,
             &mut *self.monitor,
             &mut self.monitor_opt,
             &m_inputs,
@@ -822,7 +830,8 @@ impl HgrTrainer {
             &mut self.rng,
             self.iteration,
         )?;
-        let student_stats = ppo::update(
+        let student_stats = ppo::update_with(
+            &mut self.student_buffers,
             &mut self.student,
             &mut self.student_opt,
             &s_inputs,
@@ -916,7 +925,8 @@ impl HgrTrainer {
         let (mut student_stats, mut teacher_stats) =
             (UpdateStats::default(), UpdateStats::default());
         if train {
-            teacher_stats = ppo::update(
+            teacher_stats = ppo::update_with(
+                &mut self.teacher_buffers,
                 &mut *self.teacher,
                 &mut self.teacher_opt,
                 &t_inputs,
@@ -926,7 +936,8 @@ impl HgrTrainer {
                 self.iteration,
             )?;
             if self.cfg.finetune_student {
-                student_stats = ppo::update(
+                student_stats = ppo::update_with(
+                    &mut self.student_buffers,
                     &mut self.student,
                     &mut self.student_opt,
                     &s_inputs,

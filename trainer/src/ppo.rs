@@ -299,10 +299,64 @@ pub fn permutation(n: usize, rng: &mut Pcg32) -> Vec<u32> {
     idx
 }
 
+/// The gradient buffers of a model's PPO updates: one per chunk of a minibatch with its
+/// working memory, and their sum. A trainer keeps them from one update to the next, so an
+/// update neither allocates nor clears them again: a chunk's buffer holds what its last pass
+/// left, which the chunk passes clear where they wrote ([`PpoModel::chunk_grad`]), and the
+/// sum is read only where the reduction writes it (an optimiser's live columns, or whole
+/// tensors).
+pub struct UpdateBuffers<M> {
+    chunks: Vec<(Box<M>, ChunkScratch)>,
+    total: Option<Box<M>>,
+}
+
+impl<M> Default for UpdateBuffers<M> {
+    fn default() -> Self {
+        UpdateBuffers {
+            chunks: Vec::new(),
+            total: None,
+        }
+    }
+}
+
+impl<M> fmt::Debug for UpdateBuffers<M> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("UpdateBuffers")
+            .field("chunks", &self.chunks.len())
+            .finish_non_exhaustive()
+    }
+}
+
 /// One PPO update: `cfg.epochs` passes over the batch in `cfg.minibatches` shuffled
 /// minibatches, one RMSProp step each. `update` numbers the update for error messages.
+/// [`update_with`] with buffers of its own.
 #[allow(clippy::too_many_arguments)]
 pub fn update<M: PpoModel>(
+    model: &mut M,
+    opt: &mut RmsProp,
+    inputs: &[M::Input],
+    targets: &[Target],
+    cfg: &PpoConfig,
+    rng: &mut Pcg32,
+    update: u64,
+) -> Result<UpdateStats, TrainError> {
+    update_with(
+        &mut UpdateBuffers::default(),
+        model,
+        opt,
+        inputs,
+        targets,
+        cfg,
+        rng,
+        update,
+    )
+}
+
+/// [`update`] in the gradient buffers `buffers`, which a caller keeps for the model's next
+/// updates (the same bits as fresh buffers).
+#[allow(clippy::too_many_arguments)]
+pub fn update_with<M: PpoModel>(
+    buffers: &mut UpdateBuffers<M>,
     model: &mut M,
     opt: &mut RmsProp,
     inputs: &[M::Input],
@@ -336,10 +390,13 @@ pub fn update<M: PpoModel>(
     let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
     let n_chunks = mb_size.div_ceil(CHUNK);
-    let mut buffers: Vec<(Box<M>, ChunkScratch)> = (0..n_chunks)
-        .map(|_| (model.zeroed(), ChunkScratch::default()))
-        .collect();
-    let mut total = model.zeroed();
+    while buffers.chunks.len() < n_chunks {
+        buffers
+            .chunks
+            .push((model.zeroed(), ChunkScratch::default()));
+    }
+    let total = buffers.total.get_or_insert_with(|| model.zeroed());
+    let buffers = &mut buffers.chunks[..n_chunks];
     let mut mb_targets: Vec<Target> = Vec::with_capacity(mb_size);
     let mut sums = LossStats::default();
     let mut steps = 0u32;
@@ -365,7 +422,7 @@ pub fn update<M: PpoModel>(
             for r in results.into_iter().take(used) {
                 stats.add(&r?);
             }
-            let grad = &mut *total;
+            let grad = &mut **total;
             for (_, scratch) in &buffers[..used] {
                 for (tensor, rows, columns) in scratch.written_columns() {
                     opt.note_written(tensor, rows, columns);
@@ -489,8 +546,9 @@ pub const BLOCK: usize = 8192;
 /// in order), while each block is still in cache.
 ///
 /// A tensor with `live` runs is reduced on those only: elsewhere every part holds `+0`, so
-/// `total` (zero from its creation) already holds the sum there, and the squares skipped are
-/// `+0`, which leaves every partial sum of the norm as it was.
+/// the sum there is `+0`, which the optimiser stepping the same live runs never reads (so
+/// `total` may hold anything there, such as an earlier update's sums), and the squares
+/// skipped are `+0`, which leaves every partial sum of the norm as it was.
 fn reduce_into<M: Tensors + Sync + Send>(
     total: &mut M,
     parts: &[(Box<M>, ChunkScratch)],
