@@ -92,6 +92,7 @@ impl<const OBS: usize, const H: usize, const K: usize> Phi<OBS, H, K> {
     }
 
     /// φ(s).
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn embed(&self, obs: Obs<'_>) -> Result<[f32; K], Error> {
         let mut acts = PhiActs::ZERO;
         self.forward(obs, &mut acts)?;
@@ -100,6 +101,7 @@ impl<const OBS: usize, const H: usize, const K: usize> Phi<OBS, H, K> {
 
     /// The target code `g = E(s*, s)` in the given form (`current` is unused for
     /// [`EncoderForm::TargetOnly`]).
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn encode(
         &self,
         form: EncoderForm,

@@ -575,21 +575,41 @@ pub mod batch {
         for (c, a) in acc.iter_mut().enumerate() {
             a.copy_from_slice(&g[(j0 + c) * rows + r0..][..R]);
         }
-        for (ds, xs) in d.chunks_exact(rows).zip(x.chunks_exact(k)) {
-            let Some(dv) = ds[r0..].first_chunk::<R>() else {
-                unreachable!("r0 + R <= rows")
-            };
-            let Some(xv) = xs[j0..].first_chunk::<C>() else {
-                unreachable!("j0 + C <= k")
-            };
-            for c in 0..C {
-                for r in 0..R {
-                    acc[c][r] += dv[r] * xv[c];
-                }
-            }
+        // Two samples a pass (half the loop's counting), one after the other.
+        let (mut d_pairs, mut x_pairs) = (d.chunks_exact(2 * rows), x.chunks_exact(2 * k));
+        for (dd, xx) in (&mut d_pairs).zip(&mut x_pairs) {
+            let ((d0, d1), (x0, x1)) = (dd.split_at(rows), xx.split_at(k));
+            tn_add_sample(&mut acc, d0, x0, r0, j0);
+            tn_add_sample(&mut acc, d1, x1, r0, j0);
+        }
+        let (d_last, x_last) = (d_pairs.remainder(), x_pairs.remainder());
+        if d_last.len() == rows && x_last.len() == k {
+            tn_add_sample(&mut acc, d_last, x_last, r0, j0);
         }
         for (c, a) in acc.iter().enumerate() {
             g[(j0 + c) * rows + r0..][..R].copy_from_slice(a);
+        }
+    }
+
+    /// `acc[c][r] += ds[r0 + r] · xs[j0 + c]`: one sample's part of a gradient tile.
+    #[inline(always)]
+    fn tn_add_sample<const R: usize, const C: usize>(
+        acc: &mut [[f32; R]; C],
+        ds: &[f32],
+        xs: &[f32],
+        r0: usize,
+        j0: usize,
+    ) {
+        let Some(dv) = ds[r0..].first_chunk::<R>() else {
+            unreachable!("r0 + R <= rows")
+        };
+        let Some(xv) = xs[j0..].first_chunk::<C>() else {
+            unreachable!("j0 + C <= k")
+        };
+        for c in 0..C {
+            for r in 0..R {
+                acc[c][r] += dv[r] * xv[c];
+            }
         }
     }
 
