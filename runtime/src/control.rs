@@ -74,6 +74,7 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
     /// active indices of a binary one) in, one greedy action per head into `actions[..heads]`.
     ///
     /// The student and φ see the first `student_obs` values of the observation.
+    #[cfg_attr(feature = "std", inline(always))]
     pub fn act(&mut self, obs: Obs<'_>, actions: &mut [u8]) -> Result<Decision, Error> {
         let heads = self.spec.heads();
         let Some(actions) = actions.get_mut(..heads) else {

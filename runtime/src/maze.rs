@@ -105,6 +105,7 @@ fn record(state: &State, step: u32, action: Action, reward: f32, done: bool) -> 
 
 /// Runs one greedy episode for `seed` and reports every event to `sink`. `task` overrides
 /// the blob's task (needed when the blob records none). Returns the episode's return.
+#[cfg_attr(feature = "std", inline(always))]
 pub fn maze_rollout<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &Agent<OBS, H, K, A>,
     seed: u64,
@@ -212,6 +213,7 @@ impl MazeEval {
 /// Runs one greedy episode per seed of `seeds` (with `task` overriding the blob's, as in
 /// [`maze_rollout`]) and counts the completed ones. This is both the trainer's
 /// `eval/success_rate` and `hgr-run eval`, so the two always agree.
+#[cfg_attr(feature = "std", inline(always))]
 pub fn evaluate<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &Agent<OBS, H, K, A>,
     task: Option<u8>,

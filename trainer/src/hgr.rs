@@ -734,6 +734,7 @@ impl HgrTrainer {
                             student,
                             form,
                             rng: &mut slot.rng,
+                            target_code: None,
                         };
                         crate::simd::widest(
                             #[inline(always)]
@@ -1026,6 +1027,9 @@ struct NetPlayers<'a> {
     student: &'a StudentModel,
     form: EncoderForm,
     rng: &'a mut Pcg32,
+    /// The last target with its code φ(s*) (target-only form): a round's student steps
+    /// share one target.
+    target_code: Option<(SparseObs, [f32; CODE])>,
 }
 
 impl Players for NetPlayers<'_> {
@@ -1040,11 +1044,24 @@ impl Players for NetPlayers<'_> {
 
     #[inline(always)]
     fn student(&mut self, obs: &[u16], target: &[u16]) -> Result<Decision, String> {
-        let g = self
-            .student
-            .phi
-            .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
-            .map_err(|e| e.to_string())?;
+        let g = match &self.target_code {
+            Some((cached, code))
+                if self.form == EncoderForm::TargetOnly && cached.as_slice() == target =>
+            {
+                *code
+            }
+            _ => {
+                let g = self
+                    .student
+                    .phi
+                    .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
+                    .map_err(|e| e.to_string())?;
+                if self.form == EncoderForm::TargetOnly {
+                    self.target_code = SparseObs::new(target).map(|t| (t, g));
+                }
+                g
+            }
+        };
         let mut acts = StudentActs::ZERO;
         self.student
             .student
