@@ -662,18 +662,23 @@ impl Columns {
         }
     }
 
-    /// Zeroes the gradient `g` (`rows` per column) where it may be nonzero.
-    fn clear(&mut self, g: &mut [f32], rows: usize) {
-        let cols = g.len() / rows.max(1);
+    /// Zeroes the gradient `g` (`ROWS` per column) where it may be nonzero.
+    fn clear<const ROWS: usize>(&mut self, g: &mut [f32]) {
+        let cols = g.len() / ROWS.max(1);
         if self.all {
             g.fill(0.0);
-        } else {
-            for &j in &self.dirty {
-                g[j as usize * rows..][..rows].fill(0.0);
-            }
         }
         for &j in &self.dirty {
-            self.marked[j as usize] = false;
+            let j = j as usize;
+            // A fixed-size column: the stores inline, not a `memset` call a column.
+            if !self.all
+                && let Some(column) = g
+                    .get_mut(j * ROWS..)
+                    .and_then(|c| c.first_chunk_mut::<ROWS>())
+            {
+                *column = [0.0; ROWS];
+            }
+            self.marked[j] = false;
         }
         self.dirty.clear();
         self.all = false;
@@ -896,7 +901,7 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
     sc.heads_grad.clear();
     sc.heads_grad.resize((A + 1) * H, 0.0);
     // The first layer's columns, the time column (the last) included, are tracked whole.
-    sc.first.clear(grad.l1.as_mut_slice(), H);
+    sc.first.clear::<H>(grad.l1.as_mut_slice());
     sc.first.touch(n_obs);
     grad.l2.as_mut_slice().fill(0.0);
     batch::transpose(net.l2.as_slice(), H, H, &mut sc.l2_t);
@@ -1026,8 +1031,8 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     sc.heads_grad.resize((A + 1) * H, 0.0);
     sc.l2_grad.clear();
     sc.l2_grad.resize(H * x_len, 0.0);
-    sc.first.clear(grad_student.w1.as_mut_slice(), H);
-    sc.phi_first.clear(grad_phi.l1.as_mut_slice(), H);
+    sc.first.clear::<H>(grad_student.w1.as_mut_slice());
+    sc.phi_first.clear::<H>(grad_phi.l1.as_mut_slice());
     grad_phi.l2.as_mut_slice().fill(0.0);
     // [W2 | Wg]: the columns of W2, then those of Wg (column-major, H rows).
     sc.l2[..H * H].copy_from_slice(student.w2.as_slice());
