@@ -575,21 +575,41 @@ pub mod batch {
         for (c, a) in acc.iter_mut().enumerate() {
             a.copy_from_slice(&g[(j0 + c) * rows + r0..][..R]);
         }
-        for (ds, xs) in d.chunks_exact(rows).zip(x.chunks_exact(k)) {
-            let Some(dv) = ds[r0..].first_chunk::<R>() else {
-                unreachable!("r0 + R <= rows")
-            };
-            let Some(xv) = xs[j0..].first_chunk::<C>() else {
-                unreachable!("j0 + C <= k")
-            };
-            for c in 0..C {
-                for r in 0..R {
-                    acc[c][r] += dv[r] * xv[c];
-                }
-            }
+        // Two samples a pass (half the loop's counting), one after the other.
+        let (mut d_pairs, mut x_pairs) = (d.chunks_exact(2 * rows), x.chunks_exact(2 * k));
+        for (dd, xx) in (&mut d_pairs).zip(&mut x_pairs) {
+            let ((d0, d1), (x0, x1)) = (dd.split_at(rows), xx.split_at(k));
+            tn_add_sample(&mut acc, d0, x0, r0, j0);
+            tn_add_sample(&mut acc, d1, x1, r0, j0);
+        }
+        let (d_last, x_last) = (d_pairs.remainder(), x_pairs.remainder());
+        if d_last.len() == rows && x_last.len() == k {
+            tn_add_sample(&mut acc, d_last, x_last, r0, j0);
         }
         for (c, a) in acc.iter().enumerate() {
             g[(j0 + c) * rows + r0..][..R].copy_from_slice(a);
+        }
+    }
+
+    /// `acc[c][r] += ds[r0 + r] · xs[j0 + c]`: one sample's part of a gradient tile.
+    #[inline(always)]
+    fn tn_add_sample<const R: usize, const C: usize>(
+        acc: &mut [[f32; R]; C],
+        ds: &[f32],
+        xs: &[f32],
+        r0: usize,
+        j0: usize,
+    ) {
+        let Some(dv) = ds[r0..].first_chunk::<R>() else {
+            unreachable!("r0 + R <= rows")
+        };
+        let Some(xv) = xs[j0..].first_chunk::<C>() else {
+            unreachable!("j0 + C <= k")
+        };
+        for c in 0..C {
+            for r in 0..R {
+                acc[c][r] += dv[r] * xv[c];
+            }
         }
     }
 
@@ -642,18 +662,23 @@ impl Columns {
         }
     }
 
-    /// Zeroes the gradient `g` (`rows` per column) where it may be nonzero.
-    fn clear(&mut self, g: &mut [f32], rows: usize) {
-        let cols = g.len() / rows.max(1);
+    /// Zeroes the gradient `g` (`ROWS` per column) where it may be nonzero.
+    fn clear<const ROWS: usize>(&mut self, g: &mut [f32]) {
+        let cols = g.len() / ROWS.max(1);
         if self.all {
             g.fill(0.0);
-        } else {
-            for &j in &self.dirty {
-                g[j as usize * rows..][..rows].fill(0.0);
-            }
         }
         for &j in &self.dirty {
-            self.marked[j as usize] = false;
+            let j = j as usize;
+            // A fixed-size column: the stores inline, not a `memset` call a column.
+            if !self.all
+                && let Some(column) = g
+                    .get_mut(j * ROWS..)
+                    .and_then(|c| c.first_chunk_mut::<ROWS>())
+            {
+                *column = [0.0; ROWS];
+            }
+            self.marked[j] = false;
         }
         self.dirty.clear();
         self.all = false;
@@ -876,7 +901,7 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
     sc.heads_grad.clear();
     sc.heads_grad.resize((A + 1) * H, 0.0);
     // The first layer's columns, the time column (the last) included, are tracked whole.
-    sc.first.clear(grad.l1.as_mut_slice(), H);
+    sc.first.clear::<H>(grad.l1.as_mut_slice());
     sc.first.touch(n_obs);
     grad.l2.as_mut_slice().fill(0.0);
     batch::transpose(net.l2.as_slice(), H, H, &mut sc.l2_t);
@@ -1006,8 +1031,8 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     sc.heads_grad.resize((A + 1) * H, 0.0);
     sc.l2_grad.clear();
     sc.l2_grad.resize(H * x_len, 0.0);
-    sc.first.clear(grad_student.w1.as_mut_slice(), H);
-    sc.phi_first.clear(grad_phi.l1.as_mut_slice(), H);
+    sc.first.clear::<H>(grad_student.w1.as_mut_slice());
+    sc.phi_first.clear::<H>(grad_phi.l1.as_mut_slice());
     grad_phi.l2.as_mut_slice().fill(0.0);
     // [W2 | Wg]: the columns of W2, then those of Wg (column-major, H rows).
     sc.l2[..H * H].copy_from_slice(student.w2.as_slice());

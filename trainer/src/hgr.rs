@@ -408,6 +408,10 @@ pub struct HgrTrainer {
     student_opt: RmsProp,
     teacher: Box<MazeTeacher>,
     teacher_opt: RmsProp,
+    /// The PPO updates' gradient buffers, kept between updates.
+    monitor_buffers: ppo::UpdateBuffers<MazeMonitor>,
+    student_buffers: ppo::UpdateBuffers<StudentModel>,
+    teacher_buffers: ppo::UpdateBuffers<MazeTeacher>,
     slots: Vec<Slot>,
     rng: Pcg32,
     iteration: u64,
@@ -472,6 +476,9 @@ impl HgrTrainer {
             monitor_opt: cfg.monitor_ppo.optimizer(&*monitor),
             student_opt: cfg.student_ppo.optimizer(&student),
             teacher_opt: cfg.teacher_ppo.optimizer(&*teacher),
+            monitor_buffers: ppo::UpdateBuffers::default(),
+            student_buffers: ppo::UpdateBuffers::default(),
+            teacher_buffers: ppo::UpdateBuffers::default(),
             monitor,
             student,
             teacher,
@@ -612,8 +619,29 @@ impl HgrTrainer {
         >::boxed();
         agent.load(&blob)?;
         // The same function `hgr-run eval` calls, so the two figures are one figure.
-        let seeds = (0..episodes).map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT);
-        Ok(hgr_runtime::maze::evaluate(&*agent, None, seeds)?.success_rate())
+        let seeds: Vec<u64> = (0..episodes)
+            .map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT)
+            .collect();
+        // Blocks of seeds in parallel, their episode and success counts added (integers: the
+        // same figure as one call over every seed).
+        let agent = &*agent;
+        let parts: Vec<Result<hgr_runtime::maze::MazeEval, hgr_runtime::Error>> = seeds
+            .par_chunks(crate::oracle::EVAL_BLOCK)
+            .map(|block| {
+                crate::simd::widest(
+                    #[inline(always)]
+                    || hgr_runtime::maze::evaluate(agent, None, block.iter().copied()),
+                )
+            })
+            .collect();
+        let mut eval = hgr_runtime::maze::MazeEval::default();
+        for part in parts {
+            let part = part?;
+            eval.episodes += part.episodes;
+            eval.successes += part.successes;
+            eval.total_reward += part.total_reward;
+        }
+        Ok(eval.success_rate())
     }
 
     /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach
@@ -706,6 +734,7 @@ impl HgrTrainer {
                             student,
                             form,
                             rng: &mut slot.rng,
+                            target_code: None,
                         };
                         crate::simd::widest(
                             #[inline(always)]
@@ -792,7 +821,8 @@ impl HgrTrainer {
                 }
             }
         }
-        let monitor_stats = ppo::update(
+        let monitor_stats = ppo::update_with(
+            &mut self.monitor_buffers,
             &mut *self.monitor,
             &mut self.monitor_opt,
             &m_inputs,
@@ -801,7 +831,8 @@ impl HgrTrainer {
             &mut self.rng,
             self.iteration,
         )?;
-        let student_stats = ppo::update(
+        let student_stats = ppo::update_with(
+            &mut self.student_buffers,
             &mut self.student,
             &mut self.student_opt,
             &s_inputs,
@@ -895,7 +926,8 @@ impl HgrTrainer {
         let (mut student_stats, mut teacher_stats) =
             (UpdateStats::default(), UpdateStats::default());
         if train {
-            teacher_stats = ppo::update(
+            teacher_stats = ppo::update_with(
+                &mut self.teacher_buffers,
                 &mut *self.teacher,
                 &mut self.teacher_opt,
                 &t_inputs,
@@ -905,7 +937,8 @@ impl HgrTrainer {
                 self.iteration,
             )?;
             if self.cfg.finetune_student {
-                student_stats = ppo::update(
+                student_stats = ppo::update_with(
+                    &mut self.student_buffers,
                     &mut self.student,
                     &mut self.student_opt,
                     &s_inputs,
@@ -994,6 +1027,9 @@ struct NetPlayers<'a> {
     student: &'a StudentModel,
     form: EncoderForm,
     rng: &'a mut Pcg32,
+    /// The last target with its code φ(s*) (target-only form): a round's student steps
+    /// share one target.
+    target_code: Option<(SparseObs, [f32; CODE])>,
 }
 
 impl Players for NetPlayers<'_> {
@@ -1008,11 +1044,24 @@ impl Players for NetPlayers<'_> {
 
     #[inline(always)]
     fn student(&mut self, obs: &[u16], target: &[u16]) -> Result<Decision, String> {
-        let g = self
-            .student
-            .phi
-            .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
-            .map_err(|e| e.to_string())?;
+        let g = match &self.target_code {
+            Some((cached, code))
+                if self.form == EncoderForm::TargetOnly && cached.as_slice() == target =>
+            {
+                *code
+            }
+            _ => {
+                let g = self
+                    .student
+                    .phi
+                    .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
+                    .map_err(|e| e.to_string())?;
+                if self.form == EncoderForm::TargetOnly {
+                    self.target_code = SparseObs::new(target).map(|t| (t, g));
+                }
+                g
+            }
+        };
         let mut acts = StudentActs::ZERO;
         self.student
             .student
