@@ -141,7 +141,10 @@ fn hgr_checkpoint_of_another_run_or_algorithm_is_refused() {
         let v = (i32::from(run::CHECKPOINT_VERSION) + delta) as u16;
         other[8..10].copy_from_slice(&v.to_le_bytes());
         let e = run::unseal(&other, "hgr").unwrap_err();
-        assert!(e.contains(says) && e.contains(&format!("version {v}")), "{e}");
+        assert!(
+            e.contains(says) && e.contains(&format!("version {v}")),
+            "{e}"
+        );
     }
 }
 
