@@ -41,8 +41,9 @@ enum Command {
     /// HGR, HSP, HRAC and SNN4HRL).
     Experiment(ExperimentArgs),
     /// Where an HGR MazeBase run's agent fails: task episodes on unseen seeds with the
-    /// student driven by the trained teacher, by planner subgoals and by uniform random
-    /// codes, each with the student greedy (as deployed) and sampling (as in training); a
+    /// student driven by the trained teacher (its Gaussian's mean, as deployed, and draws
+    /// from it, as in training), by planner subgoals and by uniform random codes, each with
+    /// the student greedy (as deployed) and sampling (as in training); a
     /// Markdown table of the share of episodes that picked the key, opened the door and
     /// completed the task, and the student's reach rate.
     Diagnose(DiagnoseArgs),

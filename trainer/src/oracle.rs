@@ -322,9 +322,12 @@ impl Driver<'_> {
 /// Who proposes the student's codes in [`phases`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Proposer {
-    /// The trained teacher: its Gaussian's mean (greedy) or a draw from it (sampled),
-    /// through the code mapping, every `t_teacher` steps — the deployed agent when greedy.
+    /// The trained teacher's Gaussian mean through the code mapping, every `t_teacher`
+    /// steps — the deployed agent when the student is greedy.
     Teacher,
+    /// A draw from the trained teacher's Gaussian through the code mapping (the codes the
+    /// student is trained on in fine-tuning), every `t_teacher` steps.
+    TeacherSampled,
     /// The planner's φ of the state `t_teacher` optimal steps ahead (the oracle).
     Planner,
     /// A code drawn uniformly from the code box `[−5, 5]^K` (what the "without
@@ -334,12 +337,18 @@ pub enum Proposer {
 
 impl Proposer {
     /// Every proposer, in report order.
-    pub const ALL: [Proposer; 3] = [Proposer::Teacher, Proposer::Planner, Proposer::Uniform];
+    pub const ALL: [Proposer; 4] = [
+        Proposer::Teacher,
+        Proposer::TeacherSampled,
+        Proposer::Planner,
+        Proposer::Uniform,
+    ];
 
     /// A name for tables.
     pub fn name(self) -> &'static str {
         match self {
-            Proposer::Teacher => "trained teacher",
+            Proposer::Teacher => "trained teacher (mean)",
+            Proposer::TeacherSampled => "trained teacher (sampled)",
             Proposer::Planner => "planner subgoals",
             Proposer::Uniform => "uniform random codes",
         }
@@ -363,7 +372,7 @@ pub struct PhaseRates {
 /// Plays one task episode per seed with `proposer`'s codes every `t_teacher` steps and the
 /// student acting greedily or (with `greedy` false) sampling with a stream of `sample_seed`,
 /// and reports how far the episodes got: key picked, door opened, task completed. It tells
-/// at which stage of Task 3 the hierarchy fails. The teacher proposer, greedy, is the
+/// at which stage of Task 3 the hierarchy fails. The teacher's mean with the student greedy is the
 /// deployed agent (the same success as `eval/success_rate` on the same seeds); the planner,
 /// greedy, is `eval/oracle_success_rate`.
 #[allow(clippy::too_many_arguments)]
@@ -398,10 +407,10 @@ pub fn phases(
         let mut done = false;
         while !s.is_done() && !done {
             let code = match proposer {
-                Proposer::Teacher => {
+                Proposer::Teacher | Proposer::TeacherSampled => {
                     s.observe_active(&mut d.obs);
                     teacher.forward(Obs::Sparse(d.obs.as_slice()), &mut t_acts)?;
-                    if greedy {
+                    if proposer == Proposer::Teacher {
                         code_from_action(&t_acts.mean)
                     } else {
                         code_from_action(&teacher.sample_action(&t_acts, &mut rng))
