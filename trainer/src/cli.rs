@@ -236,8 +236,19 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
     println!("| codes from | student | key picked | door opened | task completed |");
     println!("|---|---|---|---|---|");
     let pct = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.1} %", 100.0 * v));
+    // The student samples as it did at the end of training.
+    let temperature = if hgr.finetune && hgr.finetune_student {
+        hgr.student_finetune.temperature_end
+    } else {
+        1.0
+    };
     for proposer in Proposer::ALL {
         for greedy in [true, false] {
+            let policy = if greedy {
+                oracle::StudentPolicy::Greedy
+            } else {
+                oracle::StudentPolicy::Sampled { temperature }
+            };
             let r = oracle::phases(
                 t.student(),
                 t.teacher(),
@@ -245,14 +256,20 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
                 maze,
                 hgr.t_teacher,
                 proposer,
-                greedy,
+                policy,
                 seeds(),
                 hgr.seed,
             )?;
             println!(
                 "| {} | {} | {} | {} | {} |",
                 proposer.name(),
-                if greedy { "greedy" } else { "sampling" },
+                if greedy {
+                    "greedy".to_owned()
+                } else if temperature == 1.0 {
+                    "sampling".to_owned()
+                } else {
+                    format!("sampling, τ {temperature}")
+                },
                 pct(r.key_picked),
                 pct(r.door_opened),
                 pct(Some(r.success))

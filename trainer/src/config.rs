@@ -744,6 +744,12 @@ mod tests {
         }
         let c = RunConfig::parse("[hgr.teacher_ppo]\nent_coef = 0.02\n", false).unwrap();
         assert_eq!(c.hgr.teacher_ppo.ent_coef, 0.02);
+        // The temperature is not a key of a PPO section (the student's fine-tuning sets
+        // it); a section read from a file keeps the plain softmax.
+        assert_eq!(c.hgr.teacher_ppo.temperature, 1.0);
+        assert_eq!(c.hgr.monitor_ppo.temperature, 1.0);
+        let e = RunConfig::parse("[hgr.student_ppo]\ntemperature = 0.5\n", false).unwrap_err();
+        assert!(e.contains("temperature"), "{e}");
         let e = RunConfig::parse("[hgr.teacher_ppo]\nlearning_rate = 1\n", false).unwrap_err();
         assert!(e.contains("learning_rate"), "{e}");
         let e = RunConfig::parse("[hgr.teacher_ppo]\nlr = \"fast\"\n", false).unwrap_err();

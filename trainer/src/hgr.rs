@@ -88,6 +88,20 @@ pub struct StudentFinetune {
     /// 0.845 ± 0.022 with 0.99 (fine-tuning one pretrained student with 0.95 had looked
     /// better, 0.924 and 0.861 against 0.828, on two seeds).
     pub gamma: f32,
+    /// Softmax temperature τ of the student at the start of fine-tuning (1): in fine-tuning
+    /// it samples from, and PPO trains, `softmax(logits / τ)`; pretraining keeps τ = 1.
+    /// The deployed student is greedy, which no τ changes — but the greedy agent is what
+    /// counts, and it trails the sampling one (a greedy memoryless policy whose best action
+    /// somewhere changes nothing repeats it to the end of the episode, while sampling walks
+    /// out, so training hardly sees those states). A colder τ late in fine-tuning makes the
+    /// policy that PPO trains act, and get stuck, more like the greedy one.
+    pub temperature: f32,
+    /// τ at the end of fine-tuning (0.3), linear in the fine-tuning steps from
+    /// `temperature`. Fine-tuning one 20 M-step pretrained student for 30 M steps, greedy
+    /// success on 1000 unseen Task 3 9×9 layouts over fine-tuning seeds 12 / 11 / 13: τ 1
+    /// throughout 0.828 / 0.777 / 0.773, 1 → 0.3 0.883 / 0.844 / 0.829, 0.7 throughout
+    /// 0.912 / 0.843 / 0.811 (0.5 throughout: 0.837 on seed 12).
+    pub temperature_end: f32,
 }
 
 impl Default for StudentFinetune {
@@ -96,6 +110,8 @@ impl Default for StudentFinetune {
             ent_coef: 0.0,
             norm_adv: false,
             gamma: 0.99,
+            temperature: 1.0,
+            temperature_end: 0.3,
         }
     }
 }
@@ -107,8 +123,15 @@ impl StudentFinetune {
             ent_coef: self.ent_coef,
             norm_adv: self.norm_adv,
             gamma: self.gamma,
+            temperature: self.temperature,
             ..base.clone()
         }
+    }
+
+    /// The temperature after `progress` (0 to 1) of fine-tuning.
+    pub fn temperature_at(&self, progress: f64) -> f32 {
+        let p = progress.clamp(0.0, 1.0) as f32;
+        self.temperature + (self.temperature_end - self.temperature) * p
     }
 }
 
@@ -305,6 +328,12 @@ impl HgrConfig {
             .ppo(&self.student_ppo)
             .validate()
             .map_err(|e| format!("student_finetune.{e}"))?;
+        let end = self.student_finetune.temperature_end;
+        if !(end > 0.0 && end.is_finite()) {
+            return Err(format!(
+                "student_finetune.temperature_end must be positive and finite, got {end}"
+            ));
+        }
         Ok(())
     }
 }
@@ -872,6 +901,14 @@ impl HgrTrainer {
         let student = &self.student;
         let teacher = &*self.teacher;
         let code_map = self.code_map.as_ref();
+        let mut student_ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
+        let pre = if cfg.pretrain { cfg.pretrain_steps } else { 0 };
+        let budget = cfg.total_steps.saturating_sub(pre);
+        let done = self.global_step.saturating_sub(pre);
+        student_ppo.temperature = cfg
+            .student_finetune
+            .temperature_at(done as f64 / budget.max(1) as f64);
+        let inv_temp = 1.0 / student_ppo.temperature;
         let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
             .slots
             .par_chunks_mut(ENV_GROUP)
@@ -887,7 +924,7 @@ impl HgrTrainer {
                                     let state = slot.runner.fresh_state();
                                     run_episode(
                                         student, teacher, form, state, t_teacher, train, code_map,
-                                        slot, &mut batch,
+                                        inv_temp, slot, &mut batch,
                                     )?;
                                 }
                                 Ok(batch)
@@ -897,7 +934,6 @@ impl HgrTrainer {
                     .collect()
             })
             .collect();
-        let student_ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
         let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
         let (mut t_inputs, mut t_targets) = (Vec::new(), Vec::new());
         let (mut n_episodes, mut successes, mut reward, mut steps) = (0u64, 0u64, 0.0f64, 0u64);
@@ -1123,6 +1159,7 @@ fn run_episode(
     t_teacher: usize,
     train_teacher: bool,
     code_map: Option<&CodeMap>,
+    inv_temp: f32,
     slot: &mut Slot,
     batch: &mut EpisodeBatch,
 ) -> Result<(), TrainError> {
@@ -1158,10 +1195,10 @@ fn run_episode(
             student
                 .student
                 .forward(Obs::Sparse(s_obs.as_slice()), &g, &mut s_acts)?;
-            let a = heads::sample(&s_acts.logits, &mut slot.rng)?;
+            let logits = s_acts.logits.map(|l| l * inv_temp);
+            let a = heads::sample(&logits, &mut slot.rng)?;
             let action = a as u8;
-            let logp =
-                loss::categorical_log_prob(&s_acts.logits, maze_nets::action_layout(), &[action]);
+            let logp = loss::categorical_log_prob(&logits, maze_nets::action_layout(), &[action]);
             let tr = state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
             macro_reward += tr.reward;
             completed |= tr.completed;

@@ -22,6 +22,9 @@ pub struct LossCoefs {
     pub vf: f32,
     /// Entropy-bonus coefficient c_e.
     pub ent: f32,
+    /// `1 / τ` of a categorical policy's softmax temperature τ: the policy is
+    /// `softmax(logits / τ)` (1: the plain softmax; the Gaussian ignores it).
+    pub inv_temp: f32,
 }
 
 /// What a sample is trained toward, fixed when the batch is collected.
@@ -149,6 +152,31 @@ pub fn categorical(
     d_logits: &mut [f32],
     stats: &mut LossStats,
 ) -> f32 {
+    if c.inv_temp != 1.0 {
+        // π = softmax(l / τ): the plain loss of the scaled logits, its gradient times 1/τ.
+        let plain = LossCoefs {
+            inv_temp: 1.0,
+            ..*c
+        };
+        let mut scaled = [0.0f32; MAX_CACHED];
+        let mut heap = Vec::new();
+        let scaled: &mut [f32] = if logits.len() <= MAX_CACHED {
+            &mut scaled[..logits.len()]
+        } else {
+            heap.resize(logits.len(), 0.0);
+            &mut heap
+        };
+        for (s, &l) in scaled.iter_mut().zip(logits) {
+            *s = l * c.inv_temp;
+        }
+        let d_value = categorical(
+            scaled, layout, actions, value, t, &plain, scale, d_logits, stats,
+        );
+        for d in d_logits.iter_mut() {
+            *d *= c.inv_temp;
+        }
+        return d_value;
+    }
     let bins = layout.bins();
     // Pass 1: log π(a) and the entropy, summed over the heads (the PPO terms need the total
     // before any head's gradient). One `expf` a logit: with w = exp(l − max) and Σ w = Z,

@@ -241,15 +241,23 @@ impl Driver<'_> {
         self.act_by(s, code, heads::greedy)
     }
 
-    /// The student's action drawn from its policy with `rng`.
+    /// The student's action drawn with `rng` from its policy at softmax temperature
+    /// `1 / inv_temp`.
     #[inline(always)]
     fn act_sampled(
         &mut self,
         s: &State,
         code: &[f32; crate::maze_nets::CODE],
+        inv_temp: f32,
         rng: &mut hgr_core::rng::Pcg32,
     ) -> Result<Action, hgr_core::Error> {
-        self.act_by(s, code, |logits| heads::sample(logits, rng))
+        self.act_by(s, code, |logits| {
+            let mut scaled = [0.0f32; maze::N_ACTIONS];
+            for (o, &l) in scaled.iter_mut().zip(logits) {
+                *o = l * inv_temp;
+            }
+            heads::sample(&scaled[..logits.len().min(maze::N_ACTIONS)], rng)
+        })
     }
 
     /// The student's action in `s` on `code`, chosen from its logits by `choose`.
@@ -369,8 +377,21 @@ pub struct PhaseRates {
     pub door_opened: Option<f64>,
 }
 
+/// How the student picks its actions in [`phases`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StudentPolicy {
+    /// The most likely action (as deployed).
+    Greedy,
+    /// A draw from `softmax(logits / temperature)` (as in training; fine-tuning ends at
+    /// `hgr.student_finetune.temperature_end`).
+    Sampled {
+        /// The softmax temperature τ.
+        temperature: f32,
+    },
+}
+
 /// Plays one task episode per seed with `proposer`'s codes every `t_teacher` steps and the
-/// student acting greedily or (with `greedy` false) sampling with a stream of `sample_seed`,
+/// student acting by `policy` (sampling with a stream of `sample_seed`),
 /// and reports how far the episodes got: key picked, door opened, task completed. It tells
 /// at which stage of Task 3 the hierarchy fails. The teacher's mean with the student greedy is the
 /// deployed agent (the same success as `eval/success_rate` on the same seeds); the planner,
@@ -383,7 +404,7 @@ pub fn phases(
     maze: maze::Config,
     t_teacher: usize,
     proposer: Proposer,
-    greedy: bool,
+    policy: StudentPolicy,
     seeds: impl IntoIterator<Item = u64>,
     sample_seed: u64,
 ) -> Result<PhaseRates, hgr_core::Error> {
@@ -428,10 +449,11 @@ pub fn phases(
                 if s.is_done() {
                     break;
                 }
-                let a = if greedy {
-                    d.act(&s, &code)?
-                } else {
-                    d.act_sampled(&s, &code, &mut rng)?
+                let a = match policy {
+                    StudentPolicy::Greedy => d.act(&s, &code)?,
+                    StudentPolicy::Sampled { temperature } => {
+                        d.act_sampled(&s, &code, 1.0 / temperature, &mut rng)?
+                    }
                 };
                 if s.step(a)?.completed {
                     done = true;

@@ -52,6 +52,12 @@ pub struct PpoConfig {
     pub rms_alpha: f32,
     /// RMSProp ε (paper: 1e-8).
     pub rms_eps: f32,
+    /// Softmax temperature τ of a categorical policy (1): the policy that acts and is
+    /// trained is `softmax(logits / τ)`; its greedy action does not depend on τ. Not part
+    /// of a config file: set by the stage that samples with it (the student's fine-tuning,
+    /// [`crate::hgr::StudentFinetune`]), which must sample with the same τ.
+    #[serde(skip)]
+    pub temperature: f32,
 }
 
 impl Default for PpoConfig {
@@ -69,6 +75,7 @@ impl Default for PpoConfig {
             lr: 0.001,
             rms_alpha: 0.98,
             rms_eps: 1e-8,
+            temperature: 1.0,
         }
     }
 }
@@ -80,6 +87,7 @@ impl PpoConfig {
             clip: self.clip,
             vf: self.vf_coef,
             ent: self.ent_coef,
+            inv_temp: 1.0 / self.temperature,
         }
     }
 
@@ -120,6 +128,7 @@ impl PpoConfig {
         positive("lr", self.lr)?;
         unit("rms_alpha", self.rms_alpha)?;
         positive("rms_eps", self.rms_eps)?;
+        positive("temperature", self.temperature)?;
         if self.epochs == 0 {
             return Err("epochs must be at least 1".into());
         }

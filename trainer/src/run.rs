@@ -81,8 +81,9 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// refused by its version instead of failing to decode; the integration test
 /// `checkpoint::config_layout_is_pinned_to_the_format_version` fails until it is bumped.
 /// History: 1, the first; 2, `[hgr.student_finetune]` (entropy, advantage normalisation and
-/// discount of the student in fine-tuning) joined the HGR config.
-pub const CHECKPOINT_VERSION: u16 = 2;
+/// discount of the student in fine-tuning) joined the HGR config; 3, its softmax
+/// temperature (`temperature`, `temperature_end`).
+pub const CHECKPOINT_VERSION: u16 = 3;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {
@@ -712,14 +713,22 @@ mod tests {
         flipped[24] ^= 1; // inside the payload (the header is 23 bytes)
         assert!(unseal(&flipped, "flat").unwrap_err().contains("corrupt"));
         assert!(unseal(b"junk", "flat").unwrap_err().contains("magic"));
+        let older_v = CHECKPOINT_VERSION - 1;
         let mut older = sealed.clone();
-        older[8] = 1;
+        older[8..10].copy_from_slice(&older_v.to_le_bytes());
         let e = unseal(&older, "flat").unwrap_err();
-        assert!(e.contains("version 1") && e.contains("older build"), "{e}");
+        assert!(
+            e.contains(&format!("version {older_v}")) && e.contains("older build"),
+            "{e}"
+        );
+        let newer_v = CHECKPOINT_VERSION + 1;
         let mut newer = sealed;
-        newer[8] = 3;
+        newer[8..10].copy_from_slice(&newer_v.to_le_bytes());
         let e = unseal(&newer, "flat").unwrap_err();
-        assert!(e.contains("version 3") && e.contains("newer build"), "{e}");
+        assert!(
+            e.contains(&format!("version {newer_v}")) && e.contains("newer build"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -149,15 +149,23 @@ fn categorical_loss(
 
 #[test]
 fn categorical_loss_gradient_matches_finite_differences() {
+    // The plain softmax and a temperature τ = 0.4 (the policy softmax(logits / τ)).
+    for inv_temp in [1.0f32, 2.5] {
+        categorical_gradient_case(inv_temp);
+    }
+}
+
+fn categorical_gradient_case(inv_temp: f32) {
     let layout = HeadLayout::new(2, 3).unwrap();
     let c = LossCoefs {
         clip: 0.2,
         vf: 0.5,
         ent: 0.05,
+        inv_temp,
     };
     let logits = [0.3f32, -0.7, 1.1, 0.0, 0.4, -0.2];
     let actions = [2u8, 0];
-    let logp = loss::categorical_log_prob(&logits, layout, &actions);
+    let logp = loss::categorical_log_prob(&logits.map(|l| l * inv_temp), layout, &actions);
     let cases = [
         // Inside the clip range, positive and negative advantage.
         (logp - 0.05, 1.3, 1.0, 0.0),
@@ -195,17 +203,29 @@ fn categorical_loss_gradient_matches_finite_differences() {
                 / (2.0 * f64::from(eps));
             assert!(
                 (f64::from(d[k]) - fd).abs() < 2e-3,
-                "case {case} logit {k}: {} vs {fd}",
+                "τ = 1/{inv_temp}, case {case} logit {k}: {} vs {fd}",
                 d[k]
             );
         }
         let fd_v = (categorical_loss(&logits, layout, &actions, value + eps, &t, &c)
             - categorical_loss(&logits, layout, &actions, value - eps, &t, &c))
             / (2.0 * f64::from(eps));
-        assert!((f64::from(dv) - fd_v).abs() < 2e-3, "case {case} value");
+        assert!(
+            (f64::from(dv) - fd_v).abs() < 2e-3,
+            "τ = 1/{inv_temp}, case {case} value"
+        );
         if case == 2 || case == 3 {
             assert_eq!(stats.clipfrac, 1.0, "case {case} should be clipped");
         }
+        // The ratio is that of the tempered policy: its KL estimate (r − 1) − log r with
+        // log r = log softmax(logits / τ)(a) − log π_old(a).
+        let log_r = f64::from(logp - logp_old);
+        let kl = w_ppo as f64 * (log_r.exp() - 1.0 - log_r);
+        assert!(
+            (stats.approx_kl - kl).abs() < 1e-5,
+            "τ = 1/{inv_temp}, case {case}: KL {} vs {kl}",
+            stats.approx_kl
+        );
     }
 }
 
@@ -215,6 +235,7 @@ fn gaussian_loss_gradient_matches_finite_differences() {
         clip: 0.2,
         vf: 0.5,
         ent: 0.01,
+        inv_temp: 1.0,
     };
     let mean = [0.2f32, -0.5, 1.0];
     let log_std = [0.0f32, -0.3, 0.4];
@@ -581,6 +602,7 @@ fn student_model_sample_grad_matches_finite_differences_for_every_goal_form() {
         clip: 0.2,
         vf: 0.0,
         ent: 0.0,
+        inv_temp: 1.0,
     };
     // Imitation only: L = −log π(a | s, g).
     let target_w = Target {

@@ -224,19 +224,23 @@ fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
 
 #[test]
 fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
-    // `student_finetune` (entropy 0, raw advantages, discount 0.99 by default) is the
-    // student's PPO in fine-tuning only: a run that differs from the default in any one of
-    // them pretrains the same bits and then parts.
+    // `student_finetune` (entropy 0, raw advantages, discount 0.99, softmax temperature
+    // 1 → 0.3 by default) is the student's PPO in fine-tuning only: a run that differs from
+    // the default in any one of them pretrains the same bits and then parts.
     let cfg = small(6);
     let ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
     assert_eq!((ppo.ent_coef, ppo.norm_adv, ppo.gamma), (0.0, false, 0.99));
+    let f = &cfg.student_finetune;
+    assert_eq!((f.temperature, f.temperature_end), (1.0, 0.3));
     assert_eq!(ppo.lr, cfg.student_ppo.lr);
     assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
     type Tweak = (&'static str, fn(&mut StudentFinetune));
-    let tweaks: [Tweak; 3] = [
+    let tweaks: [Tweak; 5] = [
         ("ent_coef", |f| f.ent_coef = 0.01),
         ("norm_adv", |f| f.norm_adv = true),
         ("gamma", |f| f.gamma = 0.95),
+        ("temperature", |f| f.temperature = 0.5),
+        ("temperature_end", |f| f.temperature_end = 0.5),
     ];
     let mut a = HgrTrainer::new(cfg.clone()).unwrap();
     let mut others: Vec<HgrTrainer> = tweaks
@@ -270,4 +274,39 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
             "the monitor only pretrains"
         );
     }
+}
+
+#[test]
+fn a_tempered_student_samples_the_distribution_it_trains() {
+    // With τ ≠ 1 the rollout samples from softmax(logits / τ) and stores that
+    // log-probability, and PPO's ratio is against the same tempered policy. With a learning
+    // rate too small to move the weights, every ratio of the first fine-tuning update is
+    // then 1 up to rounding: its KL estimate and clip fraction are ~0. (Had the rollout
+    // sampled at τ = 0.3 and the loss used τ = 1, the log-ratios would be of the size of
+    // the logits' spread.)
+    for tau in [1.0, 0.3] {
+        let mut cfg = small(8);
+        cfg.pretrain = false;
+        cfg.student_ppo.lr = 1e-20;
+        cfg.student_finetune.temperature = tau;
+        cfg.student_finetune.temperature_end = tau;
+        let stats = HgrTrainer::new(cfg).unwrap().iterate().unwrap();
+        assert_eq!(stats.stage, Stage::Finetune);
+        assert!(
+            stats.student.approx_kl < 1e-6 && stats.student.clipfrac == 0.0,
+            "τ {tau}: {:?}",
+            stats.student
+        );
+        assert!(stats.student.entropy > 0.1, "τ {tau}: {:?}", stats.student);
+    }
+    // The schedule: linear from `temperature` to `temperature_end` over fine-tuning.
+    let f = StudentFinetune {
+        temperature: 1.0,
+        temperature_end: 0.3,
+        ..StudentFinetune::default()
+    };
+    assert_eq!(f.temperature_at(0.0), 1.0);
+    assert!((f.temperature_at(0.5) - 0.65).abs() < 1e-6);
+    assert!((f.temperature_at(1.0) - 0.3).abs() < 1e-6);
+    assert!((f.temperature_at(2.0) - 0.3).abs() < 1e-6);
 }

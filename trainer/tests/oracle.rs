@@ -110,7 +110,14 @@ fn pretraining_raises_the_students_reach_rate() {
 
 #[test]
 fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
-    use hgr_trainer::oracle::{Proposer, phases};
+    use hgr_trainer::oracle::{Proposer, StudentPolicy, phases};
+    let policy = |greedy: bool| {
+        if greedy {
+            StudentPolicy::Greedy
+        } else {
+            StudentPolicy::Sampled { temperature: 1.0 }
+        }
+    };
     let mut cfg = HgrConfig::new(maze::Config::new(5, 5, 3).unwrap(), 4, 60_000);
     cfg.num_envs = 8;
     cfg.pretrain_steps = 50_000;
@@ -129,7 +136,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
             cfg.maze,
             cfg.t_teacher,
             p,
-            greedy,
+            policy(greedy),
             seeds(),
             9,
         )
@@ -158,6 +165,23 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
             assert_eq!(r, rates(p, greedy));
         }
     }
+    // A cold softmax samples (almost always) the greedy action.
+    let cold = phases(
+        t.student(),
+        t.teacher(),
+        cfg.encoder,
+        cfg.maze,
+        cfg.t_teacher,
+        Proposer::Teacher,
+        StudentPolicy::Sampled { temperature: 0.01 },
+        seeds(),
+        9,
+    )
+    .unwrap();
+    assert!(
+        (cold.success - deployed.success).abs() <= 0.02,
+        "{cold:?} vs greedy {deployed:?}"
+    );
     // Task 2 ends when the door opens: its success is the door rate, and some episodes
     // get there.
     let mut opened = 0.0;
@@ -170,7 +194,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
                 maze::Config::new(5, 5, 2).unwrap(),
                 cfg.t_teacher,
                 p,
-                greedy,
+                policy(greedy),
                 seeds(),
                 9,
             )
@@ -189,7 +213,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
         maze::Config::new(5, 5, 1).unwrap(),
         cfg.t_teacher,
         Proposer::Uniform,
-        false,
+        StudentPolicy::Sampled { temperature: 0.5 },
         seeds(),
         9,
     )
