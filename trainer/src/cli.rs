@@ -28,8 +28,9 @@ enum Command {
     /// The folder gets config.json (the full resolved config), metrics.csv (one row per
     /// epoch), curve.svg (success rate against environment steps), checkpoint.bin (written
     /// atomically every checkpoint_every epochs and at the end) and agent.blob (the
-    /// deployed agent, for algorithms that have one). Option values override the config
-    /// file, which overrides the defaults.
+    /// deployed agent, for algorithms that have one; for HGR the agent of the best
+    /// evaluation, hgr.deploy_best). Option values override the config file, which
+    /// overrides the defaults.
     Train(TrainArgs),
     /// Run one of the paper's experiments: every row × seed as a run folder under
     /// DIR/runs/, several at once, then the tables (Markdown), curves (SVG) and per-run

@@ -221,6 +221,8 @@ pub struct HgrFile {
     pub eval_episodes: u64,
     /// First evaluation seed (evaluation seeds stay below 2^63; training's never do).
     pub eval_seed_offset: u64,
+    /// agent.blob is the agent of the best evaluation (true), not the last iteration's.
+    pub deploy_best: bool,
     /// PPO of the monitor (entropy β = 0.01). A partial section, like the other two,
     /// fills its other keys from this network's defaults.
     #[serde(deserialize_with = "monitor_ppo_section")]
@@ -337,6 +339,7 @@ impl From<&HgrConfig> for HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            deploy_best,
             encoder,
         } = *c;
         HgrFile {
@@ -355,6 +358,7 @@ impl From<&HgrConfig> for HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            deploy_best,
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
@@ -382,6 +386,7 @@ impl HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            deploy_best,
             ref monitor_ppo,
             ref student_ppo,
             ref teacher_ppo,
@@ -405,6 +410,7 @@ impl HgrFile {
             eval_every,
             eval_episodes,
             eval_seed_offset,
+            deploy_best,
             monitor_ppo: monitor_ppo.clone(),
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),

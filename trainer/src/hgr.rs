@@ -96,11 +96,13 @@ pub struct StudentFinetune {
     /// out, so training hardly sees those states). A colder τ late in fine-tuning makes the
     /// policy that PPO trains act, and get stuck, more like the greedy one.
     pub temperature: f32,
-    /// τ at the end of fine-tuning (0.3), linear in the fine-tuning steps from
+    /// τ at the end of fine-tuning (1), linear in the fine-tuning steps from
     /// `temperature`. Fine-tuning one 20 M-step pretrained student for 30 M steps, greedy
     /// success on 1000 unseen Task 3 9×9 layouts over fine-tuning seeds 12 / 11 / 13: τ 1
     /// throughout 0.828 / 0.777 / 0.773, 1 → 0.3 0.883 / 0.844 / 0.829, 0.7 throughout
-    /// 0.912 / 0.843 / 0.811 (0.5 throughout: 0.837 on seed 12).
+    /// 0.912 / 0.843 / 0.811 (0.5 throughout: 0.837 on seed 12). But over 3 whole 50 M-step
+    /// runs (seeds 1–3) 1 → 0.3 gave 0.801 / 0.765 / 0.821 against 0.832 / 0.826 / 0.876
+    /// with τ 1, so the default stays 1.
     pub temperature_end: f32,
 }
 
@@ -111,7 +113,7 @@ impl Default for StudentFinetune {
             norm_adv: false,
             gamma: 0.99,
             temperature: 1.0,
-            temperature_end: 0.3,
+            temperature_end: 1.0,
         }
     }
 }
@@ -192,6 +194,15 @@ pub struct HgrConfig {
     /// First evaluation seed; evaluation runs on seeds `eval_seed_offset ..
     /// eval_seed_offset + eval_episodes`, all below [`TRAINING_SEED_BIT`].
     pub eval_seed_offset: u64,
+    /// Deploy the agent of the best evaluation (on): `agent.blob` is the agent as it was
+    /// at the evaluation with the highest `eval/success_rate` (the latest of equals), not at
+    /// the last iteration. The evaluation seeds (`eval_seed_offset ..`, 200 layouts by
+    /// default) are the selection's validation set: measure the chosen agent on other
+    /// unseen seeds (`hgr-run eval --seed-offset 1000000`). Greedy success on Task 3 9×9
+    /// swings between evaluations late in a run (0.80–0.92 on 200 layouts over the last
+    /// 10 M steps of a 50 M-step run) as greedy choices flip in a few states, so the last
+    /// iteration's agent is a draw from that range. Off: the last iteration's agent.
+    pub deploy_best: bool,
     /// The student's target encoder (paper, MazeBase: target-only, g = φ(s*)). With
     /// [`EncoderForm::Difference`] the student gets g = φ(s*) − φ(s) in pretraining and
     /// g = z − φ(s) from the teacher's z, recomputed every step, as the runtime deploys it.
@@ -238,6 +249,7 @@ impl HgrConfig {
             eval_every: 10,
             eval_episodes: 200,
             eval_seed_offset: 0,
+            deploy_best: true,
             encoder: EncoderForm::TargetOnly,
         }
     }
@@ -447,6 +459,8 @@ pub struct HgrTrainer {
     global_step: u64,
     /// The latest evaluation (none before the first iteration).
     last_eval: Option<EvalFigures>,
+    /// The agent of the best evaluation so far (`deploy_best`).
+    best: Option<BestAgent>,
     /// The teacher's code map in fine-tuning (none: the code is used as proposed).
     code_map: Option<CodeMap>,
 }
@@ -457,6 +471,17 @@ struct EvalFigures {
     success_rate: f64,
     reach_rate: f64,
     oracle_success_rate: f64,
+}
+
+/// The deployed agent of `deploy_best`: the blob of the best evaluation so far.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct BestAgent {
+    /// Its `eval/success_rate`.
+    success_rate: f64,
+    /// The step it was evaluated at.
+    global_step: u64,
+    /// Its weight blob.
+    blob: Vec<u8>,
 }
 
 /// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
@@ -516,6 +541,7 @@ impl HgrTrainer {
             iteration: 0,
             global_step: 0,
             last_eval: None,
+            best: None,
             code_map: None,
             cfg,
         })
@@ -625,7 +651,16 @@ impl HgrTrainer {
         )
     }
 
-    /// The weight blob of the deployed agent (φ, student, teacher), in the runtime's format.
+    /// The agent `agent.blob` deploys: with `deploy_best`, the blob of the best evaluation
+    /// so far with its `eval/success_rate` and step (none before the first evaluation);
+    /// without, none (the last iteration's agent, [`HgrTrainer::export_blob`]).
+    pub fn best_agent(&self) -> Option<(f64, u64, &[u8])> {
+        self.best
+            .as_ref()
+            .map(|b| (b.success_rate, b.global_step, b.blob.as_slice()))
+    }
+
+    /// The weight blob of the current agent (φ, student, teacher), in the runtime's format.
     pub fn export_blob(&self) -> Result<Vec<u8>, hgr_runtime::Error> {
         crate::export::blob(
             &self.spec()?,
@@ -735,6 +770,16 @@ impl HgrTrainer {
                 reach_rate: oracle.reach_rate,
                 oracle_success_rate: oracle.oracle_success_rate,
             });
+            if self.cfg.deploy_best && self.best.as_ref().is_none_or(|b| rate >= b.success_rate) {
+                let blob = self
+                    .export_blob()
+                    .map_err(|e| TrainError::Game(format!("could not export the agent: {e}")))?;
+                self.best = Some(BestAgent {
+                    success_rate: rate,
+                    global_step: self.global_step,
+                    blob,
+                });
+            }
         }
         let last = self.last_eval;
         stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
@@ -1256,6 +1301,8 @@ struct HgrCheckpoint {
     global_step: u64,
     /// The latest evaluation, reported again until the next.
     last_eval: Option<EvalFigures>,
+    /// The agent of the best evaluation (`deploy_best`).
+    best: Option<BestAgent>,
 }
 
 /// One environment slot between iterations.
@@ -1303,6 +1350,7 @@ impl HgrTrainer {
             iteration: self.iteration,
             global_step: self.global_step,
             last_eval: self.last_eval,
+            best: self.best.clone(),
         };
         crate::run::encode(Self::ALGO, &ck)
     }
@@ -1378,9 +1426,31 @@ impl HgrTrainer {
         if ck.last_eval.is_none() != (ck.iteration == 0) {
             return Err("checkpoint has iterations without an evaluation, or the reverse".into());
         }
+        if let Some(b) = &ck.best {
+            if !t.cfg.deploy_best {
+                return Err("checkpoint keeps a best agent, but deploy_best is off".into());
+            }
+            if !(0.0..=1.0).contains(&b.success_rate) || b.global_step > ck.global_step {
+                return Err(format!(
+                    "checkpoint's best agent (success rate {} at step {}) is impossible at step {}",
+                    b.success_rate, b.global_step, ck.global_step
+                ));
+            }
+            hgr_runtime::Agent::<
+                { maze_nets::OBS_CAP },
+                { maze_nets::HIDDEN },
+                CODE,
+                { maze::N_ACTIONS },
+            >::boxed()
+            .load(&b.blob)
+            .map_err(|e| format!("checkpoint's best agent blob: {e}"))?;
+        } else if t.cfg.deploy_best && ck.last_eval.is_some() {
+            return Err("checkpoint has evaluations but no best agent".into());
+        }
         t.iteration = ck.iteration;
         t.global_step = ck.global_step;
         t.last_eval = ck.last_eval;
+        t.best = ck.best;
         Ok(t)
     }
 }
@@ -1404,10 +1474,22 @@ impl crate::run::Algorithm for HgrTrainer {
         HgrTrainer::checkpoint(self)
     }
 
-    /// The deployed agent: teacher + student + φ in the runtime's blob format.
+    /// The deployed agent: teacher + student + φ in the runtime's blob format; with
+    /// `deploy_best`, the best evaluation's.
     fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
         use anyhow::Context;
+        if let Some((_, _, blob)) = self.best_agent() {
+            return Ok(Some(blob.to_vec()));
+        }
         let blob = HgrTrainer::export_blob(self).context("could not encode the HGR agent")?;
         Ok(Some(blob))
+    }
+
+    fn blob_note(&self) -> Option<String> {
+        self.best_agent().map(|(rate, step, _)| {
+            format!(
+                "agent.blob is the agent of the best evaluation: eval/success_rate {rate:.3} at step {step} (hgr.deploy_best)"
+            )
+        })
     }
 }

@@ -60,6 +60,11 @@ pub trait Algorithm {
     /// The deployed agent's weight blob in the runtime's format, or `None` when the
     /// algorithm has no agent the runtime can represent.
     fn export_blob(&self) -> Result<Option<Vec<u8>>>;
+
+    /// What the exported blob is, when it is not simply the last iteration's agent.
+    fn blob_note(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Refuses to restore a checkpoint whose saved config is not the run's.
@@ -82,7 +87,8 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// `checkpoint::config_layout_is_pinned_to_the_format_version` fails until it is bumped.
 /// History: 1, the first; 2, `[hgr.student_finetune]` (entropy, advantage normalisation and
 /// discount of the student in fine-tuning) joined the HGR config; 3, its softmax
-/// temperature (`temperature`, `temperature_end`).
+/// temperature (`temperature`, `temperature_end`), `hgr.deploy_best` and the HGR
+/// checkpoint's best agent.
 pub const CHECKPOINT_VERSION: u16 = 3;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
@@ -680,6 +686,9 @@ pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Resu
         Some(blob) => {
             write_atomic(&dir.path(RunDir::BLOB), &blob)?;
             summary.blob_written = true;
+            if let Some(note) = alg.blob_note() {
+                say(note);
+            }
         }
         None => say(format!(
             "{}: no weight blob exported (the runtime deploys teacher + student + phi and \

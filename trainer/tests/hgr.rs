@@ -224,14 +224,14 @@ fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
 
 #[test]
 fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
-    // `student_finetune` (entropy 0, raw advantages, discount 0.99, softmax temperature
-    // 1 → 0.3 by default) is the student's PPO in fine-tuning only: a run that differs from
+    // `student_finetune` (entropy 0, raw advantages, discount 0.99, softmax temperature 1
+    // by default) is the student's PPO in fine-tuning only: a run that differs from
     // the default in any one of them pretrains the same bits and then parts.
     let cfg = small(6);
     let ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
     assert_eq!((ppo.ent_coef, ppo.norm_adv, ppo.gamma), (0.0, false, 0.99));
     let f = &cfg.student_finetune;
-    assert_eq!((f.temperature, f.temperature_end), (1.0, 0.3));
+    assert_eq!((f.temperature, f.temperature_end), (1.0, 1.0));
     assert_eq!(ppo.lr, cfg.student_ppo.lr);
     assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
     type Tweak = (&'static str, fn(&mut StudentFinetune));
@@ -309,4 +309,57 @@ fn a_tempered_student_samples_the_distribution_it_trains() {
     assert!((f.temperature_at(0.5) - 0.65).abs() < 1e-6);
     assert!((f.temperature_at(1.0) - 0.3).abs() < 1e-6);
     assert!((f.temperature_at(2.0) - 0.3).abs() < 1e-6);
+}
+
+#[test]
+fn the_deployed_blob_is_the_best_evaluations_agent_and_survives_a_resume() {
+    use hgr_trainer::run::Algorithm;
+    let mut cfg = small(9);
+    cfg.maze = maze::Config::new(5, 5, 1).unwrap();
+    cfg.total_steps = 40_000;
+    cfg.pretrain_steps = 20_000;
+    cfg.eval_every = 3;
+    cfg.eval_episodes = 60;
+    assert!(cfg.deploy_best, "on by default");
+    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    // Every evaluation's figure and the agent it evaluated, in order.
+    let mut evals: Vec<(f64, Vec<u8>)> = vec![];
+    while !t.finished() {
+        let stats = t.iterate().unwrap();
+        let it = t.iteration();
+        if it == 1 || it.is_multiple_of(cfg.eval_every) || t.finished() {
+            evals.push((stats.eval_success_rate, t.export_blob().unwrap()));
+        }
+    }
+    let best = evals.iter().map(|e| e.0).fold(f64::MIN, f64::max);
+    let rates: Vec<f64> = evals.iter().map(|e| e.0).collect();
+    assert!(best > 0.0, "nothing learned: {rates:?}");
+    // The latest of the evaluations with the best figure.
+    let (_, want) = evals.iter().rev().find(|e| e.0 == best).unwrap();
+    let (rate, _, blob) = t.best_agent().unwrap();
+    assert_eq!(rate, best, "{rates:?}");
+    assert_eq!(blob, want.as_slice());
+    assert_eq!(Algorithm::export_blob(&t).unwrap().unwrap(), *want);
+    if evals.last().unwrap().0 < best {
+        assert_ne!(
+            t.export_blob().unwrap(),
+            *want,
+            "the last agent is another one"
+        );
+    }
+    // A checkpoint keeps it.
+    let restored = HgrTrainer::restore(cfg.clone(), &t.checkpoint().unwrap()).unwrap();
+    assert_eq!(restored.best_agent(), t.best_agent());
+    // Off: the last iteration's agent, and no best kept.
+    let mut last = cfg;
+    last.deploy_best = false;
+    let mut u = HgrTrainer::new(last).unwrap();
+    while !u.finished() {
+        u.iterate().unwrap();
+    }
+    assert!(u.best_agent().is_none());
+    assert_eq!(
+        Algorithm::export_blob(&u).unwrap().unwrap(),
+        u.export_blob().unwrap()
+    );
 }
