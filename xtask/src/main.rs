@@ -433,7 +433,8 @@ fn demo() -> Result<()> {
                 "--episodes",
                 "1000",
                 "--seed-offset",
-                "0",
+                // Not the trainer's evaluation seeds (0 ..), which chose the deployed agent.
+                "1000000",
             ],
         ]
         .concat(),
