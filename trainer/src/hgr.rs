@@ -473,6 +473,10 @@ struct EvalFigures {
     oracle_success_rate: f64,
 }
 
+/// The runtime's agent for the trainer's MazeBase networks.
+type RuntimeAgent =
+    hgr_runtime::Agent<{ maze_nets::OBS_CAP }, { maze_nets::HIDDEN }, CODE, { maze::N_ACTIONS }>;
+
 /// The deployed agent of `deploy_best`: the blob of the best evaluation so far.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct BestAgent {
@@ -675,12 +679,7 @@ impl HgrTrainer {
     /// layout seeds all have the top bit set).
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
         let blob = self.export_blob()?;
-        let mut agent = hgr_runtime::Agent::<
-            { maze_nets::OBS_CAP },
-            { maze_nets::HIDDEN },
-            CODE,
-            { maze::N_ACTIONS },
-        >::boxed();
+        let mut agent = RuntimeAgent::boxed();
         agent.load(&blob)?;
         // The same function `hgr-run eval` calls, so the two figures are one figure.
         let seeds: Vec<u64> = (0..episodes)
@@ -1436,14 +1435,9 @@ impl HgrTrainer {
                     b.success_rate, b.global_step, ck.global_step
                 ));
             }
-            hgr_runtime::Agent::<
-                { maze_nets::OBS_CAP },
-                { maze_nets::HIDDEN },
-                CODE,
-                { maze::N_ACTIONS },
-            >::boxed()
-            .load(&b.blob)
-            .map_err(|e| format!("checkpoint's best agent blob: {e}"))?;
+            RuntimeAgent::boxed()
+                .load(&b.blob)
+                .map_err(|e| format!("checkpoint's best agent blob: {e}"))?;
         } else if t.cfg.deploy_best && ck.last_eval.is_some() {
             return Err("checkpoint has evaluations but no best agent".into());
         }
