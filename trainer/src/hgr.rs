@@ -473,6 +473,36 @@ struct EvalFigures {
     oracle_success_rate: f64,
 }
 
+/// [`HgrTrainer::evaluate`] of an exported agent's `blob`.
+fn evaluate_blob(blob: &[u8], episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
+    let mut agent = RuntimeAgent::boxed();
+    agent.load(blob)?;
+    // The same function `hgr-run eval` calls, so the two figures are one figure.
+    let seeds: Vec<u64> = (0..episodes)
+        .map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT)
+        .collect();
+    // Blocks of seeds in parallel, their episode and success counts added (integers: the
+    // same figure as one call over every seed).
+    let agent = &*agent;
+    let parts: Vec<Result<hgr_runtime::maze::MazeEval, hgr_runtime::Error>> = seeds
+        .par_chunks(crate::oracle::EVAL_BLOCK)
+        .map(|block| {
+            crate::simd::widest(
+                #[inline(always)]
+                || hgr_runtime::maze::evaluate(agent, None, block.iter().copied()),
+            )
+        })
+        .collect();
+    let mut eval = hgr_runtime::maze::MazeEval::default();
+    for part in parts {
+        let part = part?;
+        eval.episodes += part.episodes;
+        eval.successes += part.successes;
+        eval.total_reward += part.total_reward;
+    }
+    Ok(eval.success_rate())
+}
+
 /// The runtime's agent for the trainer's MazeBase networks.
 type RuntimeAgent =
     hgr_runtime::Agent<{ maze_nets::OBS_CAP }, { maze_nets::HIDDEN }, CODE, { maze::N_ACTIONS }>;
@@ -678,33 +708,7 @@ impl HgrTrainer {
     /// for `episodes` layouts with seeds `seed_offset ..`, which training never uses (its
     /// layout seeds all have the top bit set).
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
-        let blob = self.export_blob()?;
-        let mut agent = RuntimeAgent::boxed();
-        agent.load(&blob)?;
-        // The same function `hgr-run eval` calls, so the two figures are one figure.
-        let seeds: Vec<u64> = (0..episodes)
-            .map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT)
-            .collect();
-        // Blocks of seeds in parallel, their episode and success counts added (integers: the
-        // same figure as one call over every seed).
-        let agent = &*agent;
-        let parts: Vec<Result<hgr_runtime::maze::MazeEval, hgr_runtime::Error>> = seeds
-            .par_chunks(crate::oracle::EVAL_BLOCK)
-            .map(|block| {
-                crate::simd::widest(
-                    #[inline(always)]
-                    || hgr_runtime::maze::evaluate(agent, None, block.iter().copied()),
-                )
-            })
-            .collect();
-        let mut eval = hgr_runtime::maze::MazeEval::default();
-        for part in parts {
-            let part = part?;
-            eval.episodes += part.episodes;
-            eval.successes += part.successes;
-            eval.total_reward += part.total_reward;
-        }
-        Ok(eval.success_rate())
+        evaluate_blob(&self.export_blob()?, episodes, seed_offset)
     }
 
     /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach
@@ -758,8 +762,10 @@ impl HgrTrainer {
             || self.iteration.is_multiple_of(self.cfg.eval_every)
             || self.finished()
         {
-            let rate = self
-                .evaluate(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
+            let blob = self
+                .export_blob()
+                .map_err(|e| TrainError::Game(format!("could not export the agent: {e}")))?;
+            let rate = evaluate_blob(&blob, self.cfg.eval_episodes, self.cfg.eval_seed_offset)
                 .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))?;
             let oracle = self
                 .diagnose(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
@@ -770,9 +776,6 @@ impl HgrTrainer {
                 oracle_success_rate: oracle.oracle_success_rate,
             });
             if self.cfg.deploy_best && self.best.as_ref().is_none_or(|b| rate >= b.success_rate) {
-                let blob = self
-                    .export_blob()
-                    .map_err(|e| TrainError::Game(format!("could not export the agent: {e}")))?;
                 self.best = Some(BestAgent {
                     success_rate: rate,
                     global_step: self.global_step,
