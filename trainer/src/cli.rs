@@ -234,8 +234,10 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
         args.episodes,
         args.seed_offset
     );
-    println!("| codes from | student | key picked | door opened | task completed |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "| codes from | student | key picked | door opened | task completed | stopped | failed in a loop |"
+    );
+    println!("|---|---|---|---|---|---|---|");
     let pct = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.1} %", 100.0 * v));
     // The student samples as it did at the end of training.
     let temperature = if hgr.finetune && hgr.finetune_student {
@@ -262,7 +264,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
                 hgr.seed,
             )?;
             println!(
-                "| {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} |",
                 proposer.name(),
                 if greedy {
                     "greedy".to_owned()
@@ -273,7 +275,9 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
                 },
                 pct(r.key_picked),
                 pct(r.door_opened),
-                pct(Some(r.success))
+                pct(Some(r.success)),
+                pct(Some(r.stopped)),
+                pct(Some(r.looped))
             );
         }
     }

@@ -375,6 +375,13 @@ pub struct PhaseRates {
     pub key_picked: Option<f64>,
     /// Share of the episodes that start with a closed door in which it was opened.
     pub door_opened: Option<f64>,
+    /// Share of the episodes the student ended with `stop`.
+    pub stopped: f64,
+    /// Share of the episodes that failed and, at some teacher decision, were in a state
+    /// they had been in at an earlier decision. For the deployed agent (teacher mean,
+    /// greedy student) everything is a function of the state, so such an episode runs in
+    /// a circle until the step limit.
+    pub looped: f64,
 }
 
 /// How the student picks its actions in [`phases`].
@@ -422,11 +429,18 @@ pub fn phases(
     let t_teacher = t_teacher.max(1);
     let (mut episodes, mut completed) = (0u64, 0u64);
     let (mut keys, mut picked, mut doors, mut opened) = (0u64, 0u64, 0u64, 0u64);
+    let (mut stopped, mut looped) = (0u64, 0u64);
+    // The states at the teacher's decisions of one episode.
+    let mut decisions: Vec<State> = Vec::new();
     for seed in seeds {
         let start = State::generate(maze, seed);
         let mut s = start;
         let mut done = false;
+        let (mut stop, mut repeat) = (false, false);
+        decisions.clear();
         while !s.is_done() && !done {
+            repeat |= decisions.iter().any(|d| d.matches(&s));
+            decisions.push(s);
             let code = match proposer {
                 Proposer::Teacher | Proposer::TeacherSampled => {
                     s.observe_active(&mut d.obs);
@@ -455,6 +469,7 @@ pub fn phases(
                         d.act_sampled(&s, &code, 1.0 / temperature, &mut rng)?
                     }
                 };
+                stop |= a == Action::Stop;
                 if s.step(a)?.completed {
                     done = true;
                     break;
@@ -463,6 +478,8 @@ pub fn phases(
         }
         episodes += 1;
         completed += u64::from(done);
+        stopped += u64::from(stop);
+        looped += u64::from(repeat && !done);
         if start.key().is_some() {
             keys += 1;
             picked += u64::from(s.key().is_none());
@@ -479,5 +496,7 @@ pub fn phases(
         success: frac(completed, episodes),
         key_picked: part(picked, keys),
         door_opened: part(opened, doors),
+        stopped: frac(stopped, episodes),
+        looped: frac(looped, episodes),
     })
 }

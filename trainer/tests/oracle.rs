@@ -161,6 +161,9 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
                 r.success <= door && door <= key && key <= 1.0,
                 "{p:?} {greedy}: {r:?}"
             );
+            // Loops are counted among the failed episodes only.
+            assert!(r.looped <= 1.0 - r.success + 1e-12, "{p:?} {greedy}: {r:?}");
+            assert!((0.0..=1.0).contains(&r.stopped), "{p:?} {greedy}: {r:?}");
             // Deterministic given the sampling seed.
             assert_eq!(r, rates(p, greedy));
         }
