@@ -399,8 +399,9 @@ pub enum StudentPolicy {
 
 /// Plays one task episode per seed with `proposer`'s codes every `t_teacher` steps and the
 /// student acting by `policy` (sampling with a stream of `sample_seed`),
-/// and reports how far the episodes got: key picked, door opened, task completed. It tells
-/// at which stage of Task 3 the hierarchy fails. The teacher's mean with the student greedy is the
+/// and reports how far the episodes got (key picked, door opened, task completed) and how
+/// the others ended (the student's `stop`, a loop). It tells at which stage of Task 3 the
+/// hierarchy fails. The teacher's mean with the student greedy is the
 /// deployed agent (the same success as `eval/success_rate` on the same seeds); the planner,
 /// greedy, is `eval/oracle_success_rate`.
 #[allow(clippy::too_many_arguments)]
