@@ -102,6 +102,24 @@ pub fn greedy(logits: &[f32]) -> Result<usize, Error> {
     Ok(best)
 }
 
+/// [`greedy`] among the actions `allowed` marks (an action mask; indices past `allowed`
+/// are not allowed): the allowed index of the largest logit, ties to the lowest. With no
+/// action allowed it is [`greedy`] over all of them, so a mask can never leave an agent
+/// without an action.
+pub fn greedy_among(logits: &[f32], allowed: &[bool]) -> Result<usize, Error> {
+    check_logits(logits)?;
+    let mut best: Option<usize> = None;
+    for (i, (&v, &ok)) in logits.iter().zip(allowed).enumerate() {
+        if ok && best.is_none_or(|b| v > logits[b]) {
+            best = Some(i);
+        }
+    }
+    match best {
+        Some(b) => Ok(b),
+        None => greedy(logits),
+    }
+}
+
 /// The largest of `logits` (`-∞` for none; a NaN is passed over), by plain comparisons in
 /// index order.
 ///

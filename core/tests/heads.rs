@@ -80,3 +80,29 @@ fn log_softmax_matches_f64() {
         assert!((f64::from(*o) - (f64::from(l) - lse)).abs() < 1e-6);
     }
 }
+
+#[test]
+fn greedy_among_takes_the_largest_allowed_logit() {
+    use hgr_core::heads::greedy_among;
+    let logits = [0.1, 0.9, 0.5, 0.5, -2.0];
+    assert_eq!(greedy_among(&logits, &[true; 5]).unwrap(), 1);
+    assert_eq!(
+        greedy_among(&logits, &[true, false, true, true, true]).unwrap(),
+        2,
+        "a tie among the allowed goes to the lowest index"
+    );
+    assert_eq!(
+        greedy_among(&logits, &[false, false, false, false, true]).unwrap(),
+        4
+    );
+    // A short mask allows nothing past its end; an empty one allows nothing, which falls
+    // back to plain greedy.
+    assert_eq!(greedy_among(&logits, &[true]).unwrap(), 0);
+    assert_eq!(greedy_among(&logits, &[]).unwrap(), 1);
+    assert_eq!(greedy_among(&logits, &[false; 5]).unwrap(), 1);
+    assert_eq!(
+        greedy_among(&[0.0, f32::NAN], &[true, false]),
+        Err(Error::NonFinite { what: "logits" }),
+        "a NaN is refused even where the mask would skip it"
+    );
+}

@@ -622,3 +622,43 @@ fn restart_clears_the_clock_only() {
     s.restart();
     assert_eq!(s, before);
 }
+
+/// `effective_actions` marks exactly the actions whose step changes the observed state or
+/// completes the task (and `stop`): checked on random walks over every size and task, with
+/// the key picked and doors opened along the way.
+#[test]
+fn effective_actions_are_the_actions_that_change_something() {
+    let configs = all_configs();
+    let (changed, idle) = (std::cell::Cell::new(0u32), std::cell::Cell::new(0u32));
+    runner(300)
+        .run(&(0..configs.len(), any::<u64>()), |(c, seed)| {
+            let mut s = State::generate(configs[c], seed);
+            let mut rng = Pcg32::new(seed, 3);
+            for _ in 0..60 {
+                let effective = s.effective_actions();
+                for a in Action::ALL {
+                    let mut t = s;
+                    let tr = t.step(a).unwrap();
+                    let moved = a == Action::Stop || tr.completed || !t.matches(&s);
+                    prop_assert_eq!(effective[a as usize], moved, "{:?} in\n{}", a, s);
+                    if a != Action::Stop {
+                        let count = if moved { &changed } else { &idle };
+                        count.set(count.get() + 1);
+                    }
+                }
+                // Walk on with an effective move or pick, never stop.
+                let a = Action::ALL[rng.below(N_ACTIONS as u32 - 1) as usize];
+                if s.step(a).unwrap().done {
+                    break;
+                }
+            }
+            Ok(())
+        })
+        .unwrap();
+    // Both kinds were seen many times, so the check above had something to tell apart.
+    let (changed, idle) = (changed.get(), idle.get());
+    assert!(
+        changed > 1000 && idle > 1000,
+        "changed {changed}, idle {idle}"
+    );
+}

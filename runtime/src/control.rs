@@ -76,6 +76,37 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
     /// The student and φ see the first `student_obs` values of the observation.
     #[cfg_attr(feature = "std", inline(always))]
     pub fn act(&mut self, obs: Obs<'_>, actions: &mut [u8]) -> Result<Decision, Error> {
+        self.act_with(obs, None, actions)
+    }
+
+    /// [`Controller::act`] with an action mask from the environment: the student's action
+    /// is its largest logit among the actions `allowed` marks (`hgr_core::heads::greedy_among`;
+    /// with none marked, the largest of all). For an agent of one head; `allowed` has one
+    /// entry per action.
+    #[cfg_attr(feature = "std", inline(always))]
+    pub fn act_masked(
+        &mut self,
+        obs: Obs<'_>,
+        allowed: &[bool],
+        actions: &mut [u8],
+    ) -> Result<Decision, Error> {
+        if self.spec.heads() != 1 || allowed.len() != self.spec.bins() {
+            return Err(Error::ActionMask {
+                heads: self.spec.heads(),
+                bins: self.spec.bins(),
+                found: allowed.len(),
+            });
+        }
+        self.act_with(obs, Some(allowed), actions)
+    }
+
+    #[cfg_attr(feature = "std", inline(always))]
+    fn act_with(
+        &mut self,
+        obs: Obs<'_>,
+        allowed: Option<&[bool]>,
+        actions: &mut [u8],
+    ) -> Result<Decision, Error> {
         let heads = self.spec.heads();
         let Some(actions) = actions.get_mut(..heads) else {
             return Err(Error::OutputTooShort {
@@ -145,7 +176,16 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
         let mut acts = StudentActs::<H, A>::ZERO;
         self.agent.student.forward(student, &self.g, &mut acts)?;
         let logits = acts.logits.get(..self.spec.logits()).unwrap_or(&[]);
-        HeadLayout::new(heads, self.spec.bins())?.greedy(logits, actions)?;
+        match allowed {
+            None => HeadLayout::new(heads, self.spec.bins())?.greedy(logits, actions)?,
+            // One head (`act_masked` checked it), so `actions` holds one entry.
+            Some(allowed) => {
+                let best = hgr_core::heads::greedy_among(logits, allowed)?;
+                for a in actions.iter_mut() {
+                    *a = best as u8;
+                }
+            }
+        }
         let decision = Decision {
             step: self.step,
             teacher_acted,

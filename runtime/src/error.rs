@@ -131,6 +131,16 @@ pub enum Error {
         /// Entries available.
         available: usize,
     },
+    /// An action mask that does not fit the agent: masks are for agents of one head, one
+    /// entry per action.
+    ActionMask {
+        /// The agent's heads.
+        heads: usize,
+        /// Actions per head.
+        bins: usize,
+        /// Entries in the mask.
+        found: usize,
+    },
     /// The inference core rejected an input (for example a NaN observation).
     Core(hgr_core::Error),
     /// Writing a trace to its sink failed.
@@ -227,6 +237,11 @@ impl fmt::Display for Error {
                 "{what} output holds {available} entries, {needed} are needed"
             ),
             Error::NoTask => write!(f, "the blob records no MazeBase task; name one"),
+            Error::ActionMask { heads, bins, found } => write!(
+                f,
+                "action mask of {found} entries for an agent of {heads} head(s) of {bins} \
+                 actions; a mask needs one head and one entry per action"
+            ),
             Error::Core(e) => write!(f, "inference failed: {e}"),
             Error::Write => write!(f, "writing the trace failed"),
         }

@@ -3,7 +3,10 @@
 //! An episode is `hgr_core::maze::State::generate(config, seed)` for the blob's size and
 //! task (or a task the caller names) with the default step limit; every step the agent sees
 //! the ascending active indices of the observation, the teacher proposes a code every T_Tea
-//! steps and the student's greedy action is applied, until the episode is done.
+//! steps and the student's action, picked from its logits by a [`Decoding`], is applied,
+//! until the episode is done. The deployed agent's decoding is [`Decoding::Effective`]
+//! (the largest logit among the actions that can change the state); plain greedy over all
+//! actions gives the golden traces.
 use core::fmt::Write;
 
 use hgr_core::maze::{Action, ActiveIndices, Config, State};
@@ -103,6 +106,32 @@ fn record(state: &State, step: u32, action: Action, reward: f32, done: bool) -> 
     }
 }
 
+/// How the deployed student's action is picked from its logits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Decoding {
+    /// The largest logit among the actions that can change the state
+    /// ([`State::effective_actions`], the action mask the environment gives): no move into a
+    /// wall, the closed door without the key or off the map, and no `pick` off the key. A
+    /// memoryless greedy student whose best action changed nothing would repeat it until
+    /// the step limit; this one cannot. The deployed agent's rule: the trainer's
+    /// `eval/success_rate` and `hgr-run eval`.
+    #[default]
+    Effective,
+    /// The largest of all six logits (the golden traces).
+    Greedy,
+}
+
+impl Decoding {
+    /// The name `hgr-run` and the traces use.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Decoding::Effective => "effective",
+            Decoding::Greedy => "greedy",
+        }
+    }
+}
+
 /// Runs one greedy episode for `seed` and reports every event to `sink`. `task` overrides
 /// the blob's task (needed when the blob records none). Returns the episode's return.
 #[cfg_attr(feature = "std", inline(always))]
@@ -110,6 +139,18 @@ pub fn maze_rollout<const OBS: usize, const H: usize, const K: usize, const A: u
     agent: &Agent<OBS, H, K, A>,
     seed: u64,
     task: Option<u8>,
+    sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
+) -> Result<f32, Error> {
+    maze_rollout_decoded(agent, seed, task, Decoding::Greedy, sink)
+}
+
+/// [`maze_rollout`] with the student's actions picked by `decoding`.
+#[cfg_attr(feature = "std", inline(always))]
+pub fn maze_rollout_decoded<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    seed: u64,
+    task: Option<u8>,
+    decoding: Decoding,
     sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
 ) -> Result<f32, Error> {
     let spec = *agent.spec()?;
@@ -133,7 +174,13 @@ pub fn maze_rollout<const OBS: usize, const H: usize, const K: usize, const A: u
     sink(MazeEvent::Start(&state))?;
     while !state.is_done() {
         state.observe_active(&mut active);
-        let decision = controller.act(Obs::Sparse(active.as_slice()), &mut actions)?;
+        let obs = Obs::Sparse(active.as_slice());
+        let decision = match decoding {
+            Decoding::Greedy => controller.act(obs, &mut actions)?,
+            Decoding::Effective => {
+                controller.act_masked(obs, &state.effective_actions(), &mut actions)?
+            }
+        };
         if decision.teacher_acted {
             sink(MazeEvent::Teacher {
                 step: decision.step,
@@ -210,18 +257,20 @@ impl MazeEval {
     }
 }
 
-/// Runs one greedy episode per seed of `seeds` (with `task` overriding the blob's, as in
-/// [`maze_rollout`]) and counts the completed ones. This is both the trainer's
+/// Runs one episode per seed of `seeds` (with `task` overriding the blob's, as in
+/// [`maze_rollout`]) with the student's actions picked by `decoding`, and counts the
+/// completed ones. With [`Decoding::Effective`] this is both the trainer's
 /// `eval/success_rate` and `hgr-run eval`, so the two always agree.
 #[cfg_attr(feature = "std", inline(always))]
 pub fn evaluate<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &Agent<OBS, H, K, A>,
     task: Option<u8>,
+    decoding: Decoding,
     seeds: impl IntoIterator<Item = u64>,
 ) -> Result<MazeEval, Error> {
     let mut eval = MazeEval::default();
     for seed in seeds {
-        let ret = maze_rollout(agent, seed, task, &mut |_| Ok(()))?;
+        let ret = maze_rollout_decoded(agent, seed, task, decoding, &mut |_| Ok(()))?;
         eval.episodes += 1;
         // The only reward is 1 on the step that completes the task, so a positive return
         // is a completed episode.
@@ -238,14 +287,15 @@ pub fn maze_trace<const OBS: usize, const H: usize, const K: usize, const A: usi
     agent: &Agent<OBS, H, K, A>,
     seed: u64,
     task: Option<u8>,
+    decoding: Decoding,
     frames: bool,
     out: &mut dyn Write,
 ) -> Result<(), Error> {
     let spec = *agent.spec()?;
-    let total = maze_rollout(agent, seed, task, &mut |event| {
+    let total = maze_rollout_decoded(agent, seed, task, decoding, &mut |event| {
         match event {
             MazeEvent::Start(state) => {
-                writeln!(
+                write!(
                     out,
                     "# hgr maze-trace v1 size={}x{} task={} seed={seed} t_teacher={} step_limit={}",
                     state.width(),
@@ -254,6 +304,11 @@ pub fn maze_trace<const OBS: usize, const H: usize, const K: usize, const A: usi
                     spec.t_teacher(),
                     state.step_limit()
                 )?;
+                // The golden traces are plain greedy and say nothing of it.
+                if decoding != Decoding::Greedy {
+                    write!(out, " decoding={}", decoding.name())?;
+                }
+                out.write_char('\n')?;
                 if frames {
                     state.render(out)?;
                 }

@@ -42,8 +42,20 @@ pub fn replay_with<const OBS: usize, const H: usize, const K: usize, const A: us
     frames: bool,
     out: &mut dyn Write,
 ) -> Result<(), Error> {
+    replay_decoded(agent, seed, crate::maze::Decoding::Greedy, frames, out)
+}
+
+/// [`replay_with`] with a MazeBase student's actions picked by `decoding` (the trace's
+/// header names any decoding but plain greedy; a continuous agent ignores it).
+pub fn replay_decoded<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    seed: u64,
+    decoding: crate::maze::Decoding,
+    frames: bool,
+    out: &mut dyn Write,
+) -> Result<(), Error> {
     match agent.spec()?.env() {
-        Env::MazeBase { .. } => crate::maze::maze_trace(agent, seed, None, frames, out),
+        Env::MazeBase { .. } => crate::maze::maze_trace(agent, seed, None, decoding, frames, out),
         Env::AntGather { .. } => obs_trace(agent, seed, OBS_STEPS, out),
     }
 }

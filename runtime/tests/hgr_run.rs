@@ -57,8 +57,13 @@ fn eval_prints_the_success_rate_of_the_runtime_evaluation() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let expected =
-            hgr_runtime::maze::evaluate(&*agent, Some(task.parse().unwrap()), 5..305).unwrap();
+        let expected = hgr_runtime::maze::evaluate(
+            &*agent,
+            Some(task.parse().unwrap()),
+            hgr_runtime::maze::Decoding::Effective,
+            5..305,
+        )
+        .unwrap();
         assert_eq!(expected.episodes, 300);
         let stdout = String::from_utf8(out.stdout).unwrap();
         let line = format!(
@@ -67,7 +72,9 @@ fn eval_prints_the_success_rate_of_the_runtime_evaluation() {
             expected.successes
         );
         assert!(stdout.contains(&line), "{line:?} not in:\n{stdout}");
-        assert!(stdout.contains(&format!("task {task}, 300 greedy episodes on seeds 5..305")));
+        assert!(stdout.contains(&format!(
+            "task {task}, 300 episodes (effective decoding) on seeds 5..305"
+        )));
         assert!(stdout.contains(&format!("mean_reward {:.4}", expected.mean_reward())));
         if task == "1" {
             // The trained task: the random fixture solves some layouts, so the count is a
@@ -134,7 +141,15 @@ fn eval_refuses_bad_input_with_one_line() {
             &["--seed-offset", "2^63"],
         ),
     ];
-    for (args, needles) in cases {
+    let mut cases = cases.to_vec();
+    cases.push((
+        eval(
+            maze7,
+            &["--task", "3", "--size", "7", "--decoding", "sideways"],
+        ),
+        &["--decoding", "sideways"],
+    ));
+    for (args, needles) in &cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         refused(&args, needles);
     }

@@ -246,12 +246,11 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
         1.0
     };
     for proposer in Proposer::ALL {
-        for greedy in [true, false] {
-            let policy = if greedy {
-                oracle::StudentPolicy::Greedy
-            } else {
-                oracle::StudentPolicy::Sampled { temperature }
-            };
+        for policy in [
+            oracle::StudentPolicy::Greedy,
+            oracle::StudentPolicy::Unmasked,
+            oracle::StudentPolicy::Sampled { temperature },
+        ] {
             let r = oracle::phases(
                 t.student(),
                 t.teacher(),
@@ -266,12 +265,13 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
             println!(
                 "| {} | {} | {} | {} | {} | {} | {} |",
                 proposer.name(),
-                if greedy {
-                    "greedy".to_owned()
-                } else if temperature == 1.0 {
-                    "sampling".to_owned()
-                } else {
-                    format!("sampling, τ {temperature}")
+                match policy {
+                    oracle::StudentPolicy::Greedy => "greedy".to_owned(),
+                    oracle::StudentPolicy::Unmasked => "greedy, unmasked".to_owned(),
+                    oracle::StudentPolicy::Sampled { .. } if temperature == 1.0 => {
+                        "sampling".to_owned()
+                    }
+                    oracle::StudentPolicy::Sampled { .. } => format!("sampling, τ {temperature}"),
                 },
                 pct(r.key_picked),
                 pct(r.door_opened),

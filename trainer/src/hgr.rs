@@ -489,7 +489,14 @@ fn evaluate_blob(blob: &[u8], episodes: u64, seed_offset: u64) -> Result<f64, hg
         .map(|block| {
             crate::simd::widest(
                 #[inline(always)]
-                || hgr_runtime::maze::evaluate(agent, None, block.iter().copied()),
+                || {
+                    hgr_runtime::maze::evaluate(
+                        agent,
+                        None,
+                        hgr_runtime::maze::Decoding::Effective,
+                        block.iter().copied(),
+                    )
+                },
             )
         })
         .collect();

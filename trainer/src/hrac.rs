@@ -394,8 +394,8 @@ impl HracTrainer {
                 )?;
                 let mut acts = hgr_core::policy::StudentActs::ZERO;
                 student.student.forward(o, &g, &mut acts)?;
-                let a = heads::greedy(&acts.logits)?;
-                let tr = state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
+                let a = crate::oracle::deployed_action(&acts.logits, &state)?;
+                let tr = state.step(a)?;
                 done |= tr.completed;
                 t += 1;
             }

@@ -198,6 +198,15 @@ fn diagnose_block(
     Ok([targets, reached, episodes, completed])
 }
 
+/// The deployed student's action from its `logits` in `s`: the most likely among the
+/// actions that can change the state (`hgr_runtime::maze::Decoding::Effective`, which the
+/// runtime's evaluation runs; every greedy MazeBase evaluation of the trainer uses it).
+#[inline(always)]
+pub fn deployed_action(logits: &[f32], s: &State) -> Result<Action, hgr_core::Error> {
+    let a = heads::greedy_among(logits, &s.effective_actions())?;
+    Ok(Action::ALL[a.min(maze::N_ACTIONS - 1)])
+}
+
 /// The student with its scratch buffers.
 struct Driver<'a> {
     student: &'a StudentModel,
@@ -234,6 +243,17 @@ impl Driver<'_> {
 
     #[inline(always)]
     fn act(
+        &mut self,
+        s: &State,
+        code: &[f32; crate::maze_nets::CODE],
+    ) -> Result<Action, hgr_core::Error> {
+        let allowed = s.effective_actions();
+        self.act_by(s, code, |logits| heads::greedy_among(logits, &allowed))
+    }
+
+    /// The student's most likely action of all, even one that changes nothing.
+    #[inline(always)]
+    fn act_unmasked(
         &mut self,
         s: &State,
         code: &[f32; crate::maze_nets::CODE],
@@ -387,8 +407,12 @@ pub struct PhaseRates {
 /// How the student picks its actions in [`phases`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StudentPolicy {
-    /// The most likely action (as deployed).
+    /// The most likely action among those that can change the state (as deployed:
+    /// [`deployed_action`]).
     Greedy,
+    /// The most likely action of all, even one that changes nothing (the paper's greedy
+    /// student; `hgr-run eval --decoding greedy`).
+    Unmasked,
     /// A draw from `softmax(logits / temperature)` (as in training; fine-tuning ends at
     /// `hgr.student_finetune.temperature_end`).
     Sampled {
@@ -466,6 +490,7 @@ pub fn phases(
                 }
                 let a = match policy {
                     StudentPolicy::Greedy => d.act(&s, &code)?,
+                    StudentPolicy::Unmasked => d.act_unmasked(&s, &code)?,
                     StudentPolicy::Sampled { temperature } => {
                         d.act_sampled(&s, &code, 1.0 / temperature, &mut rng)?
                     }

@@ -632,10 +632,8 @@ impl SnnTrainer {
                 }
                 let mut acts = StudentActs::ZERO;
                 self.skills.student.forward(o, &code, &mut acts)?;
-                let a = heads::greedy(&acts.logits)?;
-                done |= state
-                    .step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?
-                    .completed;
+                let a = crate::oracle::deployed_action(&acts.logits, &state)?;
+                done |= state.step(a)?.completed;
                 t += 1;
             }
             successes += u64::from(done);

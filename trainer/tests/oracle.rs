@@ -142,6 +142,20 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
         )
         .unwrap()
     };
+    let rates_by = |policy: StudentPolicy| {
+        phases(
+            t.student(),
+            t.teacher(),
+            cfg.encoder,
+            cfg.maze,
+            cfg.t_teacher,
+            Proposer::Teacher,
+            policy,
+            seeds(),
+            9,
+        )
+        .unwrap()
+    };
     // The greedy teacher is the deployed agent: the runtime's evaluation on the same seeds.
     let deployed = rates(Proposer::Teacher, true);
     assert_eq!(deployed.episodes, n);
@@ -168,7 +182,8 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
             assert_eq!(r, rates(p, greedy));
         }
     }
-    // A cold softmax samples (almost always) the greedy action.
+    // A cold softmax samples (almost always) the most likely action of all.
+    let unmasked = rates_by(StudentPolicy::Unmasked);
     let cold = phases(
         t.student(),
         t.teacher(),
@@ -182,8 +197,8 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
     )
     .unwrap();
     assert!(
-        (cold.success - deployed.success).abs() <= 0.02,
-        "{cold:?} vs greedy {deployed:?}"
+        (cold.success - unmasked.success).abs() <= 0.02,
+        "{cold:?} vs greedy {unmasked:?}"
     );
     // Task 2 ends when the door opens: its success is the door rate, and some episodes
     // get there.

@@ -360,7 +360,8 @@ fn collect_criterion(dir: &Path, summary: &mut BTreeMap<String, f64>) -> Result<
 const DEMO_STEPS: &str = "3000000";
 
 /// The README's main job: HGR on MazeBase Task 3 9×9 with the default settings, then the
-/// exported blob replayed (with the maze drawn) and evaluated greedily on 1000 seeds
+/// exported blob replayed (with the maze drawn) and evaluated (the deployed agent's
+/// decoding, greedy among the actions that change the state) on 1000 seeds
 /// training never used. The run folder is removed first, so the demo can be rerun.
 fn demo() -> Result<()> {
     let name = "hgr-maze-task3-9x9-seed1";
@@ -417,7 +418,20 @@ fn demo() -> Result<()> {
     ];
     run(
         "cargo",
-        &[&hgr_run[..], &["replay", blob, "--seed", "1", "--frames"]].concat(),
+        &[
+            &hgr_run[..],
+            &[
+                "replay",
+                blob,
+                "--seed",
+                "1",
+                "--frames",
+                // The deployed agent, as `eval` runs it.
+                "--decoding",
+                "effective",
+            ],
+        ]
+        .concat(),
     )?;
     run(
         "cargo",

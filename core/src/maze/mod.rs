@@ -539,6 +539,30 @@ impl State {
             && self.holding_key == other.holding_key
     }
 
+    /// Which actions can have an effect here (indexed by `Action as usize`): a move onto a
+    /// cell of the map that is not a block, and not the closed door unless the agent holds
+    /// the key; `pick` on the key's cell; `stop` always. Every other action leaves the state
+    /// as it was (only the step counter moves). Read off what the observation shows, so a
+    /// deployed agent's environment can give it as an action mask
+    /// ([`crate::heads::greedy_among`]).
+    #[must_use]
+    pub fn effective_actions(&self) -> [bool; N_ACTIONS] {
+        let (x, y) = (self.agent_x, self.agent_y);
+        let (w, h) = (self.board.width, self.board.height);
+        let enterable = |x: u8, y: u8| {
+            let cell = self.cell(x, y);
+            !self.is_block_cell(cell) && (cell != self.board.door || self.holding_key)
+        };
+        let mut out = [false; N_ACTIONS];
+        out[Action::Up as usize] = y + 1 < h && enterable(x, y + 1);
+        out[Action::Down as usize] = y > 0 && enterable(x, y - 1);
+        out[Action::Left as usize] = x > 0 && enterable(x - 1, y);
+        out[Action::Right as usize] = x + 1 < w && enterable(x + 1, y);
+        out[Action::Pick as usize] = self.board.key != NONE && self.board.key == self.cell(x, y);
+        out[Action::Stop as usize] = true;
+        out
+    }
+
     /// Applies one action (see the module doc for the rules).
     #[inline]
     pub fn step(&mut self, action: Action) -> Result<Transition, Error> {

@@ -1,12 +1,13 @@
 //! `hgr-run`: the runtime's command line (feature `std`).
 //!
-//! - `hgr-run replay BLOB --seed N [--frames]` loads a blob (its header says which
-//!   environment and sizes) and prints the rollout's golden trace, with the maze frames for
-//!   MazeBase.
-//! - `hgr-run eval BLOB --task T --size N --episodes E --seed-offset S` runs the deployed
-//!   agent greedily on MazeBase seeds `S .. S + E` and prints the success rate and the mean
-//!   reward: the figure the trainer reports as `eval/success_rate`
-//!   (`hgr_runtime::maze::evaluate` behind both).
+//! - `hgr-run replay BLOB --seed N [--frames] [--decoding D]` loads a blob (its header says
+//!   which environment and sizes) and prints the rollout's trace, with the maze frames for
+//!   MazeBase. The default decoding, `greedy`, gives the golden traces; `effective` is the
+//!   deployed agent's rule.
+//! - `hgr-run eval BLOB --task T --size N --episodes E --seed-offset S [--decoding D]` runs
+//!   the deployed agent on MazeBase seeds `S .. S + E` and prints the success rate and the
+//!   mean reward: with the default decoding, `effective`, the figure the trainer reports as
+//!   `eval/success_rate` (`hgr_runtime::maze::evaluate` behind both).
 //!
 //! Any failure is one line on stderr: exit status 2 for a malformed command line, 1 for
 //! everything else.
@@ -16,6 +17,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use hgr_core::maze::TRAINING_SEED_BIT;
+use hgr_runtime::maze::Decoding;
 use hgr_runtime::{Agent, Env};
 
 /// Storage for any blob this CLI replays: MazeBase up to 12×12 (1008 inputs), AntGather,
@@ -45,10 +47,17 @@ enum Command {
         /// Print the maze after every step (MazeBase).
         #[arg(long)]
         frames: bool,
+        /// How a MazeBase student's action is picked: `greedy`, its largest logit (the
+        /// golden traces), or `effective`, its largest among the actions that can change
+        /// the state (the deployed agent, as `eval` runs it).
+        #[arg(long, value_enum, default_value_t = DecodingArg::Greedy)]
+        decoding: DecodingArg,
     },
-    /// Run a MazeBase blob greedily on seeds SEED_OFFSET .. SEED_OFFSET + EPISODES and print
-    /// its success rate and mean reward.
+    /// Run a MazeBase blob on seeds SEED_OFFSET .. SEED_OFFSET + EPISODES and print its
+    /// success rate and mean reward.
     ///
+    /// The student acts greedily among the actions that can change the state (the
+    /// deployed agent; `--decoding greedy` for its largest logit over all actions).
     /// Training layouts come from seeds with the top bit set, so every seed below 2^63 is a
     /// layout training never saw.
     Eval {
@@ -66,7 +75,29 @@ enum Command {
         /// The first seed.
         #[arg(long, default_value_t = 0)]
         seed_offset: u64,
+        /// How the student's action is picked: `effective`, its largest logit among the
+        /// actions that can change the state (no move into a wall or the closed door, no
+        /// pick off the key: the trainer's `eval/success_rate`), or `greedy`, its largest
+        /// logit over all actions.
+        #[arg(long, value_enum, default_value_t = DecodingArg::Effective)]
+        decoding: DecodingArg,
     },
+}
+
+/// [`Decoding`] on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum DecodingArg {
+    Effective,
+    Greedy,
+}
+
+impl From<DecodingArg> for Decoding {
+    fn from(d: DecodingArg) -> Decoding {
+        match d {
+            DecodingArg::Effective => Decoding::Effective,
+            DecodingArg::Greedy => Decoding::Greedy,
+        }
+    }
 }
 
 fn load(path: &Path) -> Result<Box<CliAgent>> {
@@ -78,22 +109,31 @@ fn load(path: &Path) -> Result<Box<CliAgent>> {
     Ok(agent)
 }
 
-fn replay(path: &Path, seed: u64, frames: bool) -> Result<()> {
+fn replay(path: &Path, seed: u64, frames: bool, decoding: Decoding) -> Result<()> {
     let agent = load(path)?;
     let spec = *agent.spec()?;
     let mut out = String::new();
-    hgr_runtime::rollout::replay_with(&agent, seed, frames, &mut out).with_context(|| {
-        format!(
-            "could not replay {} (env {})",
-            path.display(),
-            spec.env().name()
-        )
-    })?;
+    hgr_runtime::rollout::replay_decoded(&agent, seed, decoding, frames, &mut out).with_context(
+        || {
+            format!(
+                "could not replay {} (env {})",
+                path.display(),
+                spec.env().name()
+            )
+        },
+    )?;
     print!("{out}");
     Ok(())
 }
 
-fn eval(path: &Path, task: u8, size: u8, episodes: u64, seed_offset: u64) -> Result<()> {
+fn eval(
+    path: &Path,
+    task: u8,
+    size: u8,
+    episodes: u64,
+    seed_offset: u64,
+    decoding: Decoding,
+) -> Result<()> {
     let end = seed_offset
         .checked_add(episodes)
         .filter(|&end| end <= TRAINING_SEED_BIT);
@@ -124,13 +164,14 @@ fn eval(path: &Path, task: u8, size: u8, episodes: u64, seed_offset: u64) -> Res
             path.display()
         );
     }
-    let result = hgr_runtime::maze::evaluate(&*agent, Some(task), seed_offset..end)
+    let result = hgr_runtime::maze::evaluate(&*agent, Some(task), decoding, seed_offset..end)
         .with_context(|| format!("could not evaluate {}", path.display()))?;
     let trained = trained.map_or_else(|| "no task".to_owned(), |t| format!("task {t}"));
     println!(
-        "{}: MazeBase {width}x{height} (trained on {trained}), task {task}, {episodes} greedy \
-         episodes on seeds {seed_offset}..{end}",
-        path.display()
+        "{}: MazeBase {width}x{height} (trained on {trained}), task {task}, {episodes} \
+         episodes ({} decoding) on seeds {seed_offset}..{end}",
+        path.display(),
+        decoding.name()
     );
     println!(
         "success_rate {:.4} ({} of {})",
@@ -166,14 +207,27 @@ fn main() -> ExitCode {
         Err(e) => e.exit(),
     };
     let result = match &cli.command {
-        Command::Replay { blob, seed, frames } => replay(blob, *seed, *frames),
+        Command::Replay {
+            blob,
+            seed,
+            frames,
+            decoding,
+        } => replay(blob, *seed, *frames, (*decoding).into()),
         Command::Eval {
             blob,
             task,
             size,
             episodes,
             seed_offset,
-        } => eval(blob, *task, *size, *episodes, *seed_offset),
+            decoding,
+        } => eval(
+            blob,
+            *task,
+            *size,
+            *episodes,
+            *seed_offset,
+            (*decoding).into(),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
