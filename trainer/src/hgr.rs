@@ -386,6 +386,10 @@ pub struct HgrStats {
     /// `eval/success_rate`: the latest evaluation of the deployed agent on unseen seeds
     /// ([`HgrTrainer::evaluate`]), carried forward between evaluations.
     pub eval_success_rate: f64,
+    /// `eval/greedy_success_rate`: the same evaluation with the student's plain argmax over
+    /// all actions (`hgr-run eval --decoding greedy`), which can repeat a move that changes
+    /// nothing; the paper's greedy agent, for comparison.
+    pub eval_greedy_success_rate: f64,
     /// `eval/reach_rate` and `eval/oracle_success_rate`: the student measured with a
     /// planner in the teacher's place ([`crate::oracle`]), on the same seeds and at the same
     /// times as `eval/success_rate`.
@@ -425,6 +429,7 @@ impl HgrStats {
             ("eval/success_rate", self.eval_success_rate),
             ("eval/reach_rate", self.oracle.reach_rate),
             ("eval/oracle_success_rate", self.oracle.oracle_success_rate),
+            ("eval/greedy_success_rate", self.eval_greedy_success_rate),
         ]);
         row
     }
@@ -471,10 +476,16 @@ struct EvalFigures {
     success_rate: f64,
     reach_rate: f64,
     oracle_success_rate: f64,
+    greedy_success_rate: f64,
 }
 
 /// [`HgrTrainer::evaluate`] of an exported agent's `blob`.
-fn evaluate_blob(blob: &[u8], episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
+fn evaluate_blob(
+    blob: &[u8],
+    episodes: u64,
+    seed_offset: u64,
+    decoding: hgr_runtime::maze::Decoding,
+) -> Result<f64, hgr_runtime::Error> {
     let mut agent = RuntimeAgent::boxed();
     agent.load(blob)?;
     // The same function `hgr-run eval` calls, so the two figures are one figure.
@@ -489,14 +500,7 @@ fn evaluate_blob(blob: &[u8], episodes: u64, seed_offset: u64) -> Result<f64, hg
         .map(|block| {
             crate::simd::widest(
                 #[inline(always)]
-                || {
-                    hgr_runtime::maze::evaluate(
-                        agent,
-                        None,
-                        hgr_runtime::maze::Decoding::Effective,
-                        block.iter().copied(),
-                    )
-                },
+                || hgr_runtime::maze::evaluate(agent, None, decoding, block.iter().copied()),
             )
         })
         .collect();
@@ -715,7 +719,22 @@ impl HgrTrainer {
     /// for `episodes` layouts with seeds `seed_offset ..`, which training never uses (its
     /// layout seeds all have the top bit set).
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
-        evaluate_blob(&self.export_blob()?, episodes, seed_offset)
+        self.evaluate_with(
+            episodes,
+            seed_offset,
+            hgr_runtime::maze::Decoding::Effective,
+        )
+    }
+
+    /// [`HgrTrainer::evaluate`] with the student's actions picked by `decoding`
+    /// (`Greedy`: `eval/greedy_success_rate`).
+    pub fn evaluate_with(
+        &self,
+        episodes: u64,
+        seed_offset: u64,
+        decoding: hgr_runtime::maze::Decoding,
+    ) -> Result<f64, hgr_runtime::Error> {
+        evaluate_blob(&self.export_blob()?, episodes, seed_offset, decoding)
     }
 
     /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach
@@ -772,13 +791,19 @@ impl HgrTrainer {
             let blob = self
                 .export_blob()
                 .map_err(|e| TrainError::Game(format!("could not export the agent: {e}")))?;
-            let rate = evaluate_blob(&blob, self.cfg.eval_episodes, self.cfg.eval_seed_offset)
-                .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))?;
+            let (episodes, offset) = (self.cfg.eval_episodes, self.cfg.eval_seed_offset);
+            let eval = |decoding| {
+                evaluate_blob(&blob, episodes, offset, decoding)
+                    .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))
+            };
+            let rate = eval(hgr_runtime::maze::Decoding::Effective)?;
+            let greedy_rate = eval(hgr_runtime::maze::Decoding::Greedy)?;
             let oracle = self
                 .diagnose(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
                 .map_err(|e| TrainError::Game(format!("oracle diagnostics failed: {e}")))?;
             self.last_eval = Some(EvalFigures {
                 success_rate: rate,
+                greedy_success_rate: greedy_rate,
                 reach_rate: oracle.reach_rate,
                 oracle_success_rate: oracle.oracle_success_rate,
             });
@@ -792,6 +817,7 @@ impl HgrTrainer {
         }
         let last = self.last_eval;
         stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
+        stats.eval_greedy_success_rate = last.map_or(f64::NAN, |e| e.greedy_success_rate);
         stats.oracle = crate::oracle::OracleReport {
             reach_rate: last.map_or(f64::NAN, |e| e.reach_rate),
             oracle_success_rate: last.map_or(f64::NAN, |e| e.oracle_success_rate),
@@ -944,6 +970,7 @@ impl HgrTrainer {
             episode_reward: 0.0,
             sps: steps as f64,
             eval_success_rate: f64::NAN,
+            eval_greedy_success_rate: f64::NAN,
             oracle: crate::oracle::OracleReport::NONE,
         })
     }
@@ -1059,6 +1086,7 @@ impl HgrTrainer {
             episode_reward: per(reward),
             sps: steps as f64,
             eval_success_rate: f64::NAN,
+            eval_greedy_success_rate: f64::NAN,
             oracle: crate::oracle::OracleReport::NONE,
         })
     }

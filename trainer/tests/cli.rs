@@ -453,7 +453,9 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     assert_eq!(without_sps(&csv("whole")), without_sps(&csv("killed")));
     let header = csv("whole").lines().next().unwrap().to_owned();
     assert!(
-        header.ends_with(",eval/success_rate,eval/reach_rate,eval/oracle_success_rate"),
+        header.ends_with(
+            ",eval/success_rate,eval/reach_rate,eval/oracle_success_rate,eval/greedy_success_rate"
+        ),
         "{header}"
     );
     // Both stages ran, and every row has an evaluation.

@@ -184,6 +184,12 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
     }
     // A cold softmax samples (almost always) the most likely action of all.
     let unmasked = rates_by(StudentPolicy::Unmasked);
+    // The unmasked row is `eval/greedy_success_rate`.
+    assert_eq!(
+        unmasked.success,
+        t.evaluate_with(n, 0, hgr_runtime::maze::Decoding::Greedy)
+            .unwrap()
+    );
     let cold = phases(
         t.student(),
         t.teacher(),
