@@ -21,7 +21,9 @@ pub struct Recipe {
     pub init_seed: u64,
 }
 
-/// One `fixtures/<name>/` folder: `agent.hgrb` and `seed-<N>.trace` for each seed.
+/// One `fixtures/<name>/` folder: `agent.hgrb`, `seed-<N>.trace` for each seed (the
+/// student's plain argmax) and, for MazeBase cases, `seed-<N>.effective.trace` (the deployed
+/// agent's decoding, `hgr_runtime::maze::Decoding::Effective`).
 #[derive(Debug, Clone, Copy)]
 pub struct Case {
     /// Folder name.
@@ -30,6 +32,8 @@ pub struct Case {
     pub recipe: Option<Recipe>,
     /// The seeds with a golden trace.
     pub seeds: &'static [u64],
+    /// The seeds with a golden trace of the deployed decoding (MazeBase).
+    pub effective_seeds: &'static [u64],
 }
 
 /// Every fixture case.
@@ -41,6 +45,7 @@ pub const CASES: &[Case] = &[
             init_seed: 7,
         }),
         seeds: &[1, 2, 3, 4],
+        effective_seeds: &[1, 2, 3, 4],
     },
     Case {
         name: "maze9-task1-random",
@@ -49,6 +54,7 @@ pub const CASES: &[Case] = &[
             init_seed: 9,
         }),
         seeds: &[1, 2, 3],
+        effective_seeds: &[1, 2, 3],
     },
     Case {
         name: "antgather-random",
@@ -57,6 +63,16 @@ pub const CASES: &[Case] = &[
             init_seed: 145,
         }),
         seeds: &[1, 2, 3],
+        effective_seeds: &[],
+    },
+    // A trained agent: HGR with the defaults on Task 3 9×9, seed 1, 50 M steps (the deployed
+    // blob of the README's run, 2026-12-13); it completes most layouts, so its traces go
+    // through the key, the door and the goal.
+    Case {
+        name: "maze9-task3-hgr",
+        recipe: None,
+        seeds: &[1, 2, 3],
+        effective_seeds: &[1, 2, 3, 4, 5],
     },
 ];
 
@@ -82,6 +98,14 @@ pub fn trace_path(case: &Case, seed: u64) -> PathBuf {
         .join(format!("seed-{seed}.trace"))
 }
 
+/// The golden trace of a MazeBase fixture case's deployed decoding for a seed.
+#[must_use]
+pub fn effective_trace_path(case: &Case, seed: u64) -> PathBuf {
+    fixtures_dir()
+        .join(case.name)
+        .join(format!("seed-{seed}.effective.trace"))
+}
+
 /// The blob a recipe makes.
 pub fn make_blob(recipe: &Recipe) -> Result<Vec<u8>, Error> {
     let spec = (recipe.spec)()?;
@@ -99,6 +123,24 @@ pub fn replay<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent.load(blob)?;
     let mut out = String::new();
     hgr_runtime::rollout::replay(agent, seed, &mut out)?;
+    Ok(out)
+}
+
+/// [`replay`] with the deployed agent's decoding (`Decoding::Effective`).
+pub fn replay_effective<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &mut Agent<OBS, H, K, A>,
+    blob: &[u8],
+    seed: u64,
+) -> Result<String, Error> {
+    agent.load(blob)?;
+    let mut out = String::new();
+    hgr_runtime::rollout::replay_decoded(
+        agent,
+        seed,
+        hgr_runtime::maze::Decoding::Effective,
+        false,
+        &mut out,
+    )?;
     Ok(out)
 }
 
@@ -120,6 +162,13 @@ pub fn harness_index() -> String {
         for seed in case.seeds {
             s.push_str(&format!(
                 "            ({seed}, include_str!(concat!(env!(\"CARGO_MANIFEST_DIR\"), \"/../../fixtures/{}/seed-{seed}.trace\"))),\n",
+                case.name
+            ));
+        }
+        s.push_str("        ],\n        effective_traces: &[\n");
+        for seed in case.effective_seeds {
+            s.push_str(&format!(
+                "            ({seed}, include_str!(concat!(env!(\"CARGO_MANIFEST_DIR\"), \"/../../fixtures/{}/seed-{seed}.effective.trace\"))),\n",
                 case.name
             ));
         }

@@ -6,7 +6,10 @@ use std::path::Path;
 
 use expect_test::expect_file;
 use hgr_runtime::{AntGatherAgent, Env, Maze7Agent, Maze9Agent};
-use hgr_tests::{AnyAgent, CASES, blob_path, harness_index, make_blob, replay, trace_path};
+use hgr_tests::{
+    AnyAgent, CASES, blob_path, effective_trace_path, harness_index, make_blob, replay,
+    replay_effective, trace_path,
+};
 
 fn updating() -> bool {
     std::env::var_os("UPDATE_EXPECT").is_some()
@@ -43,6 +46,17 @@ fn fixtures_replay_exactly() {
             let trace = replay(&mut agent, &blob, seed).unwrap();
             expect_file![trace_path(case, seed)].assert_eq(&trace);
         }
+        for &seed in case.effective_seeds {
+            let trace = replay_effective(&mut agent, &blob, seed).unwrap();
+            assert!(
+                trace
+                    .lines()
+                    .next()
+                    .unwrap()
+                    .ends_with(" decoding=effective")
+            );
+            expect_file![effective_trace_path(case, seed)].assert_eq(&trace);
+        }
     }
 }
 
@@ -53,7 +67,10 @@ fn traces_do_not_depend_on_the_agent_capacity() {
     let mut maze9 = Maze9Agent::boxed();
     let mut ant = AntGatherAgent::boxed();
     for case in CASES {
-        let blob = make_blob(case.recipe.as_ref().unwrap()).unwrap();
+        let blob = match &case.recipe {
+            Some(recipe) => make_blob(recipe).unwrap(),
+            None => std::fs::read(blob_path(case)).unwrap(),
+        };
         let spec = hgr_runtime::inspect(&blob).unwrap();
         for &seed in case.seeds {
             let exact = match spec.env() {

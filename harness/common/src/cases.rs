@@ -12,6 +12,12 @@ pub const CASES: &[Case] = &[
             (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-3.trace"))),
             (4, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-4.trace"))),
         ],
+        effective_traces: &[
+            (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-1.effective.trace"))),
+            (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-2.effective.trace"))),
+            (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-3.effective.trace"))),
+            (4, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze7-task3-random/seed-4.effective.trace"))),
+        ],
     },
     Case {
         name: "maze9-task1-random",
@@ -21,6 +27,11 @@ pub const CASES: &[Case] = &[
             (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-2.trace"))),
             (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-3.trace"))),
         ],
+        effective_traces: &[
+            (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-1.effective.trace"))),
+            (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-2.effective.trace"))),
+            (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task1-random/seed-3.effective.trace"))),
+        ],
     },
     Case {
         name: "antgather-random",
@@ -29,6 +40,24 @@ pub const CASES: &[Case] = &[
             (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/antgather-random/seed-1.trace"))),
             (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/antgather-random/seed-2.trace"))),
             (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/antgather-random/seed-3.trace"))),
+        ],
+        effective_traces: &[
+        ],
+    },
+    Case {
+        name: "maze9-task3-hgr",
+        blob: include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/agent.hgrb")),
+        traces: &[
+            (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-1.trace"))),
+            (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-2.trace"))),
+            (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-3.trace"))),
+        ],
+        effective_traces: &[
+            (1, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-1.effective.trace"))),
+            (2, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-2.effective.trace"))),
+            (3, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-3.effective.trace"))),
+            (4, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-4.effective.trace"))),
+            (5, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/maze9-task3-hgr/seed-5.effective.trace"))),
         ],
     },
 ];

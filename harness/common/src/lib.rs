@@ -6,6 +6,7 @@
 
 use core::fmt::Write;
 
+use hgr_runtime::maze::Decoding;
 use hgr_runtime::trace::Verify;
 
 /// One fixture case: its blob and, per seed, its golden trace.
@@ -15,8 +16,10 @@ pub struct Case {
     pub name: &'static str,
     /// `agent.hgrb`.
     pub blob: &'static [u8],
-    /// `(seed, seed-<N>.trace)`.
+    /// `(seed, seed-<N>.trace)`: the student's plain argmax.
     pub traces: &'static [(u64, &'static str)],
+    /// `(seed, seed-<N>.effective.trace)`: the deployed agent's decoding (MazeBase).
+    pub effective_traces: &'static [(u64, &'static str)],
 }
 
 include!("cases.rs");
@@ -34,23 +37,30 @@ pub fn run_all(agent: &mut HarnessAgent, log: &mut dyn Write) -> u32 {
             failures += 1;
             continue;
         }
-        for &(seed, expected) in case.traces {
-            let mut verify = Verify::new(expected);
-            let result = hgr_runtime::rollout::replay(agent, seed, &mut verify);
-            let _ = match (result, verify.finish()) {
-                (Err(e), _) => writeln!(log, "FAIL {} seed {seed}: {e}", case.name),
-                (Ok(()), Err(line)) => writeln!(
-                    log,
-                    "FAIL {} seed {seed}: differs at line {line}, expected `{}`",
-                    case.name,
-                    verify.expected_line(line)
-                ),
-                (Ok(()), Ok(())) => {
-                    let _ = writeln!(log, "ok   {} seed {seed}", case.name);
-                    continue;
-                }
-            };
-            failures += 1;
+        let runs = [
+            (case.traces, Decoding::Greedy, ""),
+            (case.effective_traces, Decoding::Effective, " effective"),
+        ];
+        for (traces, decoding, label) in runs {
+            for &(seed, expected) in traces {
+                let mut verify = Verify::new(expected);
+                let result =
+                    hgr_runtime::rollout::replay_decoded(agent, seed, decoding, false, &mut verify);
+                let _ = match (result, verify.finish()) {
+                    (Err(e), _) => writeln!(log, "FAIL {} seed {seed}{label}: {e}", case.name),
+                    (Ok(()), Err(line)) => writeln!(
+                        log,
+                        "FAIL {} seed {seed}{label}: differs at line {line}, expected `{}`",
+                        case.name,
+                        verify.expected_line(line)
+                    ),
+                    (Ok(()), Ok(())) => {
+                        let _ = writeln!(log, "ok   {} seed {seed}{label}", case.name);
+                        continue;
+                    }
+                };
+                failures += 1;
+            }
         }
     }
     let _ = writeln!(log, "{failures} failure(s)");
