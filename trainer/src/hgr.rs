@@ -13,8 +13,11 @@
 //!   (teacher and student from scratch), `finetune = false` (the pretrained student driven by
 //!   random codes: nothing is trained after pretraining).
 //! - **Evaluation** ([`HgrTrainer::evaluate`]): the deployed agent (teacher + student + φ)
-//!   is exported as a weight blob, loaded into `hgr-runtime` and run greedily on seeds never
-//!   used in training; that success rate is `eval/success_rate`.
+//!   is exported as a weight blob, loaded into `hgr-runtime` and run as deployed (the
+//!   teacher's mean, the student's most likely action among those that can change the
+//!   state: `hgr_runtime::maze::Decoding::Effective`) on seeds never used in training; that
+//!   success rate is `eval/success_rate`, and with the plain argmax
+//!   `eval/greedy_success_rate`.
 //!
 //! Whole games and whole episodes per iteration mean that between iterations no episode is
 //! in flight: the run's state is the networks, optimisers, PRNG streams and counters.
@@ -715,8 +718,8 @@ impl HgrTrainer {
         )
     }
 
-    /// `eval/success_rate`: the exported agent loaded into `hgr-runtime` and run greedily
-    /// for `episodes` layouts with seeds `seed_offset ..`, which training never uses (its
+    /// `eval/success_rate`: the exported agent loaded into `hgr-runtime` and run as deployed
+    /// (`Decoding::Effective`) for `episodes` layouts with seeds `seed_offset ..`, which training never uses (its
     /// layout seeds all have the top bit set).
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
         self.evaluate_with(

@@ -6,7 +6,7 @@
 //! count: HGR's and SNN4HRL's pretraining epochs (`stage` 0) have no task episodes. Then, as
 //! the paper defines them, the **maximum reward** is the highest reward of any epoch and the
 //! **average reward** the total reward divided by the number of epochs. The **final success
-//! rate** is the run's last `eval/success_rate` (the greedy agent on seeds training never
+//! rate** is the run's last `eval/success_rate` (the deployed agent on seeds training never
 //! used), or its last epoch's reward for algorithms without an evaluation. Each is reported
 //! as mean ± standard deviation over seeds (sample standard deviation, n − 1; 0 for one seed).
 use std::fmt::Write as _;
