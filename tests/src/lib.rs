@@ -6,6 +6,7 @@
 //! `UPDATE_EXPECT=1`, which rewrites the blobs, the traces and the harnesses' case index.
 use std::path::PathBuf;
 
+use hgr_runtime::maze::Decoding;
 use hgr_runtime::{Agent, Error, Spec};
 
 /// An agent type large enough for every fixture (9×9 MazeBase observations, AntGather's
@@ -114,16 +115,14 @@ pub fn make_blob(recipe: &Recipe) -> Result<Vec<u8>, Error> {
     agent.to_vec()
 }
 
-/// A blob's golden trace for a seed, replayed in `agent`'s storage.
+/// A blob's golden trace for a seed, replayed in `agent`'s storage (the student's plain
+/// argmax).
 pub fn replay<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &mut Agent<OBS, H, K, A>,
     blob: &[u8],
     seed: u64,
 ) -> Result<String, Error> {
-    agent.load(blob)?;
-    let mut out = String::new();
-    hgr_runtime::rollout::replay(agent, seed, &mut out)?;
-    Ok(out)
+    replay_decoded(agent, blob, seed, Decoding::Greedy)
 }
 
 /// [`replay`] with the deployed agent's decoding (`Decoding::Effective`).
@@ -132,15 +131,18 @@ pub fn replay_effective<const OBS: usize, const H: usize, const K: usize, const 
     blob: &[u8],
     seed: u64,
 ) -> Result<String, Error> {
+    replay_decoded(agent, blob, seed, Decoding::Effective)
+}
+
+fn replay_decoded<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &mut Agent<OBS, H, K, A>,
+    blob: &[u8],
+    seed: u64,
+    decoding: Decoding,
+) -> Result<String, Error> {
     agent.load(blob)?;
     let mut out = String::new();
-    hgr_runtime::rollout::replay_decoded(
-        agent,
-        seed,
-        hgr_runtime::maze::Decoding::Effective,
-        false,
-        &mut out,
-    )?;
+    hgr_runtime::rollout::replay_decoded(agent, seed, decoding, false, &mut out)?;
     Ok(out)
 }
 

@@ -128,7 +128,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
     }
     let n = 150;
     let seeds = || 0..n;
-    let rates = |p: Proposer, greedy: bool| {
+    let rates_of = |p: Proposer, policy: StudentPolicy| {
         phases(
             t.student(),
             t.teacher(),
@@ -136,26 +136,13 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
             cfg.maze,
             cfg.t_teacher,
             p,
-            policy(greedy),
-            seeds(),
-            9,
-        )
-        .unwrap()
-    };
-    let rates_by = |policy: StudentPolicy| {
-        phases(
-            t.student(),
-            t.teacher(),
-            cfg.encoder,
-            cfg.maze,
-            cfg.t_teacher,
-            Proposer::Teacher,
             policy,
             seeds(),
             9,
         )
         .unwrap()
     };
+    let rates = |p: Proposer, greedy: bool| rates_of(p, policy(greedy));
     // The greedy teacher is the deployed agent: the runtime's evaluation on the same seeds.
     let deployed = rates(Proposer::Teacher, true);
     assert_eq!(deployed.episodes, n);
@@ -183,7 +170,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
         }
     }
     // A cold softmax samples (almost always) the most likely action of all.
-    let unmasked = rates_by(StudentPolicy::Unmasked);
+    let unmasked = rates_of(Proposer::Teacher, StudentPolicy::Unmasked);
     // The unmasked row is `eval/greedy_success_rate`.
     assert_eq!(
         unmasked.success,
