@@ -146,28 +146,47 @@ pub fn max_logit(logits: &[f32]) -> f32 {
 ///
 /// The weights `exp(l - max)` are summed in index order and the draw is scaled by the
 /// total, so no division and no normalised probability vector is needed.
+#[inline(always)]
 pub fn sample(logits: &[f32], rng: &mut Pcg32) -> Result<usize, Error> {
     check_logits(logits)?;
     let max = max_logit(logits);
     let mut total = 0.0f32;
-    for &l in logits {
-        total += libm::expf(l - max);
-    }
+    for_weights(logits, max, |_, w| total += w);
     let u = rng.next_f32() * total;
     let mut cumulative = 0.0f32;
     let mut last_positive = 0;
-    for (i, &l) in logits.iter().enumerate() {
-        let w = libm::expf(l - max);
+    let mut chosen = None;
+    for_weights(logits, max, |i, w| {
+        if chosen.is_some() {
+            return;
+        }
         if w > 0.0 {
             last_positive = i;
         }
         cumulative += w;
         if u < cumulative {
-            return Ok(i);
+            chosen = Some(i);
+        }
+    });
+    // Without a choice only through rounding, when u lands on the total.
+    Ok(chosen.unwrap_or(last_positive))
+}
+
+/// Calls `f(i, libm::expf(logits[i] − max))` for every logit in index order, the
+/// exponentials computed eight at a time ([`crate::expf::expf_lanes`], the same bits).
+#[inline(always)]
+fn for_weights(logits: &[f32], max: f32, mut f: impl FnMut(usize, f32)) {
+    const W: usize = 8;
+    for (g, group) in logits.chunks(W).enumerate() {
+        let mut shifted = [0.0f32; W];
+        for (s, &l) in shifted.iter_mut().zip(group) {
+            *s = l - max;
+        }
+        let weights = crate::expf::expf_lanes(&shifted);
+        for (j, &w) in weights.iter().take(group.len()).enumerate() {
+            f(g * W + j, w);
         }
     }
-    // Only reachable through rounding when u lands on the total.
-    Ok(last_positive)
 }
 
 /// `out = log_softmax(logits)`, computed as `l - max - ln Σ exp(l - max)`.
@@ -181,9 +200,7 @@ pub fn log_softmax(logits: &[f32], out: &mut [f32]) -> Result<(), Error> {
     }
     let max = max_logit(logits);
     let mut total = 0.0f32;
-    for &l in logits {
-        total += libm::expf(l - max);
-    }
+    for_weights(logits, max, |_, w| total += w);
     let log_total = libm::logf(total);
     for (o, &l) in out.iter_mut().zip(logits) {
         *o = l - max - log_total;

@@ -9,6 +9,7 @@
 //!   (dense and sparse-binary first layer) and the activations.
 //! - [`policy`]: φ, the target encoder, the student (eq. 13), the monitor and the teacher.
 //! - [`heads`]: categorical action heads, greedy and sampled action choice.
+//! - [`expf`]: `libm::expf` on several lanes at once, bit for bit (the softmax's cost).
 //! - [`maze`]: the MazeBase Key-Door model (Tasks 1–3), its observations and ASCII maps.
 //! - [`rng`]: the portable PRNG (PCG32) every seed in hgr goes through.
 #![cfg_attr(not(test), no_std)]
@@ -16,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod expf;
 pub mod heads;
 pub mod maze;
 pub mod nn;

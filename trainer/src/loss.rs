@@ -11,6 +11,7 @@
 //! samples with imitation samples (the student's α1 term on the monitor's trajectory): an
 //! imitation sample has `w_ppo = 0` and `w_bc = α1`. For categorical heads `log π(a)` and `H`
 //! are summed over the heads; for the teacher's Gaussian over the code components.
+use hgr_core::expf::expf_lanes;
 use hgr_core::heads::{HeadLayout, max_logit};
 
 /// The PPO coefficients that shape the loss.
@@ -169,7 +170,7 @@ pub fn categorical(
         for (s, &l) in scaled.iter_mut().zip(logits) {
             *s = l * c.inv_temp;
         }
-        let d_value = categorical(
+        let d_value = categorical_plain(
             scaled, layout, actions, value, t, &plain, scale, d_logits, stats,
         );
         for d in d_logits.iter_mut() {
@@ -177,6 +178,24 @@ pub fn categorical(
         }
         return d_value;
     }
+    categorical_plain(logits, layout, actions, value, t, c, scale, d_logits, stats)
+}
+
+/// [`categorical`] at temperature 1 (`c.inv_temp` is not read). Not recursive, so that it
+/// inlines into the vector builds of the passes that call it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn categorical_plain(
+    logits: &[f32],
+    layout: HeadLayout,
+    actions: &[u8],
+    value: f32,
+    t: &Target,
+    c: &LossCoefs,
+    scale: f32,
+    d_logits: &mut [f32],
+    stats: &mut LossStats,
+) -> f32 {
     let bins = layout.bins();
     // Pass 1: log π(a) and the entropy, summed over the heads (the PPO terms need the total
     // before any head's gradient). One `expf` a logit: with w = exp(l − max) and Σ w = Z,
@@ -275,10 +294,18 @@ impl HeadTerms {
     fn with_weights(head: &[f32], weights: &mut [f32]) -> Self {
         let max = max_logit(head);
         let (mut total, mut weighted) = (0.0f32, 0.0f32);
-        for (&l, w) in head.iter().zip(weights.iter_mut()) {
-            *w = libm::expf(l - max);
-            total += *w;
-            weighted += *w * (l - max);
+        // The exponentials eight at a time (`libm::expf`'s bits), the sums in index order.
+        for (wc, hc) in weights.chunks_mut(8).zip(head.chunks(8)) {
+            let mut shifted = [0.0f32; 8];
+            for (s, &l) in shifted.iter_mut().zip(hc) {
+                *s = l - max;
+            }
+            let e = expf_lanes(&shifted);
+            for ((w, &ew), &s) in wc.iter_mut().zip(&e).zip(&shifted) {
+                *w = ew;
+                total += ew;
+                weighted += ew * s;
+            }
         }
         Self::finish(max, total, weighted)
     }
@@ -339,14 +366,21 @@ pub fn gaussian_log_prob(mean: &[f32], log_std: &[f32], action: &[f32]) -> f32 {
 }
 
 /// `Σ_heads log softmax(logits_d)[a_d]`.
+#[inline(always)]
 pub fn categorical_log_prob(logits: &[f32], layout: HeadLayout, actions: &[u8]) -> f32 {
     let bins = layout.bins();
     let mut logp = 0.0f32;
     for (head, &a) in logits.chunks_exact(bins).zip(actions) {
         let max = max_logit(head);
         let mut total = 0.0f32;
-        for &l in head {
-            total += libm::expf(l - max);
+        let mut shifted = [0.0f32; 8];
+        for group in head.chunks(8) {
+            for (s, &l) in shifted.iter_mut().zip(group) {
+                *s = l - max;
+            }
+            for &w in expf_lanes(&shifted).iter().take(group.len()) {
+                total += w;
+            }
         }
         logp += head[usize::from(a).min(bins - 1)] - max - libm::logf(total);
     }

@@ -151,7 +151,9 @@ impl PpoModel for MazeMonitor {
         grad::monitor_chunk_grad(
             self,
             idx.len().min(targets.len()),
+            #[inline(always)]
             |k| (Obs::Sparse(input(k).obs.as_slice()), input(k).time),
+            #[inline(always)]
             |k, logits, value, d_logits| {
                 loss::categorical(
                     logits,
@@ -408,6 +410,7 @@ impl PpoModel for StudentModel {
             &self.student,
             &self.phi,
             n,
+            #[inline(always)]
             |k| {
                 let s = input(k);
                 let goal = match &s.goal {
@@ -416,6 +419,7 @@ impl PpoModel for StudentModel {
                 };
                 (Obs::Sparse(s.obs.as_slice()), goal)
             },
+            #[inline(always)]
             |k, logits, value, d_logits| {
                 loss::categorical(
                     logits,

@@ -5,6 +5,7 @@ mod ant_hgr;
 mod checkpoint;
 mod cli;
 mod experiment;
+mod expf;
 mod flat;
 mod gae;
 mod game;
