@@ -398,6 +398,13 @@ pub fn teacher_backward<const OBS: usize, const H: usize, const K: usize>(
 /// [`batch::matmul`] adds `w · x` in increasing input order from `+0.0`, which is the core's
 /// order for a hidden layer, so its outputs are bit-identical to `kernels::dense` per sample;
 /// [`batch::matmul_tn_acc`] adds one sample after the other onto the gradient.
+///
+/// The backward products ([`batch::matmul_fused`] for `Wᵀd`, and the gradient products of
+/// [`batch::matmul_tn_acc`]) take each step `acc + a·b` as one fused multiply-add
+/// (`f32::mul_add`, rounded once): the same bits on every build (`crate::simd`), and half the
+/// arithmetic instructions of a multiply then an add. The forward product stays unfused, to
+/// keep the core's bits. So the batched gradients differ from the per-sample backward passes
+/// above (which are unfused) in rounding only; the finite-difference tests check both.
 pub mod batch {
     /// Register tile of the products: `R` rows (a multiple of the vector width) by `C`
     /// samples or columns, `R·C/lanes` accumulators (16 of 32 zmm registers for AVX-512, 8
@@ -410,6 +417,13 @@ pub mod batch {
                 _ => $f::<8, 4>($($arg),*),
             }
         };
+        ($f:ident::<_, _, $fused:literal>($($arg:expr),* $(,)?)) => {
+            match crate::simd::lanes() {
+                16 => $f::<64, 4, $fused>($($arg),*),
+                8 => $f::<16, 4, $fused>($($arg),*),
+                _ => $f::<8, 4, $fused>($($arg),*),
+            }
+        };
     }
 
     /// `out[s·rows + r] = Σ_t w[t·rows + r] · x[s·k + t]` for every sample `s` of `x` (`k`
@@ -417,11 +431,18 @@ pub mod batch {
     /// accumulated in increasing `t` from `+0.0`.
     #[inline(always)]
     pub fn matmul(w: &[f32], rows: usize, x: &[f32], k: usize, out: &mut [f32]) {
-        by_lanes!(matmul_tiled::<_, _>(w, rows, x, k, out))
+        by_lanes!(matmul_tiled::<_, _, false>(w, rows, x, k, out))
+    }
+
+    /// [`matmul`] with each step `acc + w·x` one fused multiply-add (rounded once), for
+    /// the backward products, which need not match the core's forward bits.
+    #[inline(always)]
+    pub fn matmul_fused(w: &[f32], rows: usize, x: &[f32], k: usize, out: &mut [f32]) {
+        by_lanes!(matmul_tiled::<_, _, true>(w, rows, x, k, out))
     }
 
     #[inline(always)]
-    fn matmul_tiled<const R: usize, const C: usize>(
+    fn matmul_tiled<const R: usize, const C: usize, const FUSED: bool>(
         w: &[f32],
         rows: usize,
         x: &[f32],
@@ -436,18 +457,18 @@ pub mod batch {
         let w = &w[..rows * k];
         let mut s0 = 0;
         while s0 + C <= n {
-            matmul_samples::<R, C>(w, rows, x, k, out, s0);
+            matmul_samples::<R, C, FUSED>(w, rows, x, k, out, s0);
             s0 += C;
         }
         while s0 < n {
-            matmul_samples::<R, 1>(w, rows, x, k, out, s0);
+            matmul_samples::<R, 1, FUSED>(w, rows, x, k, out, s0);
             s0 += 1;
         }
     }
 
     /// Rows in tiles of `R`, then of 8, then one by one, for the `C` samples from `s0`.
     #[inline(always)]
-    fn matmul_samples<const R: usize, const C: usize>(
+    fn matmul_samples<const R: usize, const C: usize, const FUSED: bool>(
         w: &[f32],
         rows: usize,
         x: &[f32],
@@ -458,22 +479,22 @@ pub mod batch {
         let xs: [&[f32]; C] = core::array::from_fn(|c| &x[(s0 + c) * k..(s0 + c + 1) * k]);
         let mut r0 = 0;
         while r0 + R <= rows {
-            matmul_tile::<R, C>(w, rows, k, &xs, out, s0, r0);
+            matmul_tile::<R, C, FUSED>(w, rows, k, &xs, out, s0, r0);
             r0 += R;
         }
         while r0 + 8 <= rows {
-            matmul_tile::<8, C>(w, rows, k, &xs, out, s0, r0);
+            matmul_tile::<8, C, FUSED>(w, rows, k, &xs, out, s0, r0);
             r0 += 8;
         }
         while r0 < rows {
-            matmul_tile::<1, C>(w, rows, k, &xs, out, s0, r0);
+            matmul_tile::<1, C, FUSED>(w, rows, k, &xs, out, s0, r0);
             r0 += 1;
         }
     }
 
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn matmul_tile<const R: usize, const C: usize>(
+    fn matmul_tile<const R: usize, const C: usize, const FUSED: bool>(
         w: &[f32],
         rows: usize,
         k: usize,
@@ -493,7 +514,11 @@ pub mod batch {
             for c in 0..C {
                 let b = xs[c][t];
                 for r in 0..R {
-                    acc[c][r] += wc[r] * b;
+                    acc[c][r] = if FUSED {
+                        wc[r].mul_add(b, acc[c][r])
+                    } else {
+                        acc[c][r] + wc[r] * b
+                    };
                 }
             }
         }
@@ -608,7 +633,7 @@ pub mod batch {
         };
         for c in 0..C {
             for r in 0..R {
-                acc[c][r] += dv[r] * xv[c];
+                acc[c][r] = dv[r].mul_add(xv[c], acc[c][r]);
             }
         }
     }
@@ -815,7 +840,7 @@ fn heads_block_backward(
 ) {
     let h = h2.len() / m.max(1);
     batch::matmul_tn_acc(h2, h, d_heads, n_rows, m, heads_grad);
-    batch::matmul(heads_t, h, &d_heads[..m * n_rows], n_rows, d2);
+    batch::matmul_fused(heads_t, h, &d_heads[..m * n_rows], n_rows, d2);
     for (d, y) in d2.chunks_exact_mut(h).zip(h2.chunks_exact(h)) {
         kernels::tanh_backward(y, d);
     }
@@ -970,7 +995,7 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
             d2,
         );
         batch::matmul_tn_acc(d2, H, h1, H, m, grad.l2.as_mut_slice());
-        batch::matmul(&sc.l2_t, H, d2, H, d1);
+        batch::matmul_fused(&sc.l2_t, H, d2, H, d1);
         let (obs_g, time_g) = grad.l1.as_mut_slice().split_at_mut(n_obs * H);
         for (i, (d, h)) in d1.chunks_exact_mut(H).zip(h1.chunks_exact(H)).enumerate() {
             kernels::tanh_backward(h, d);
@@ -1105,7 +1130,7 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
         );
         // [dW2 | dWg] += d2 [h1, g]ᵀ, and [dL/dh1, dL/dg] = [W2 | Wg]ᵀ d2.
         batch::matmul_tn_acc(d2, H, x2, x_len, m, &mut sc.l2_grad);
-        batch::matmul(&sc.l2_t, x_len, d2, H, d1);
+        batch::matmul_fused(&sc.l2_t, x_len, d2, H, d1);
         for (i, (d, x)) in d1
             .chunks_exact_mut(x_len)
             .zip(x2.chunks_exact(x_len))
@@ -1128,7 +1153,7 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
             let dc = &sc.phi_d_code[..m * K];
             let dh = &mut sc.phi_dh[..m * H];
             batch::matmul_tn_acc(dc, K, ph, H, m, grad_phi.l2.as_mut_slice());
-            batch::matmul(&sc.phi_l2_t, H, dc, K, dh);
+            batch::matmul_fused(&sc.phi_l2_t, H, dc, K, dh);
             for (i, (d, h)) in dh.chunks_exact_mut(H).zip(ph.chunks_exact(H)).enumerate() {
                 if let (_, Ok(target)) = input(s0 + i) {
                     kernels::tanh_backward(h, d);

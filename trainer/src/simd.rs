@@ -1,8 +1,11 @@
 //! Runtime CPU dispatch for the hot loops: the same Rust code, compiled a second and a third
-//! time with AVX2 and AVX-512 enabled, chosen by what the CPU supports.
+//! time with AVX-512 and with AVX2 + FMA enabled, chosen by what the CPU supports.
 //!
 //! The arithmetic does not change with the vector width: the kernels fix every sum's order,
-//! and Rust never fuses a multiply and an add on its own, so the AVX-512, AVX2 and baseline
+//! and Rust never fuses a multiply and an add on its own. Where a kernel asks for a fused
+//! multiply-add (`f32::mul_add`, the backward products of [`crate::grad::batch`]), the
+//! result is the exactly rounded `a·b + c` on every build: one instruction with FMA, a
+//! correctly rounded library call in the baseline build. So the AVX-512, AVX2 and baseline
 //! builds of a loop give the same bits (the determinism tests run whichever this machine
 //! picks, and [`baseline_pool`] lets a test compare against the baseline build).
 //!
@@ -32,10 +35,13 @@ pub fn baseline_pool(threads: usize) -> rayon::ThreadPool {
 pub fn selected() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if !BASELINE.with(Cell::get) {
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
             return "avx512f";
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
             return "avx2";
         }
     }
@@ -59,9 +65,9 @@ pub fn lanes() -> usize {
 pub fn widest<R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
     match selected() {
-        // SAFETY: `selected` returned "avx512f" only after detecting AVX-512F on this CPU.
+        // SAFETY: `selected` returned "avx512f" only after detecting AVX-512F and FMA on this CPU.
         "avx512f" => return unsafe { with_avx512(f) },
-        // SAFETY: `selected` returned "avx2" only after detecting AVX2 on this CPU.
+        // SAFETY: `selected` returned "avx2" only after detecting AVX2 and FMA on this CPU.
         "avx2" => return unsafe { with_avx2(f) },
         _ => {}
     }
@@ -69,13 +75,13 @@ pub fn widest<R>(f: impl FnOnce() -> R) -> R {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,fma")]
 fn with_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
