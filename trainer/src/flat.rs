@@ -9,10 +9,11 @@ use std::time::Instant;
 
 use hgr_core::heads;
 use hgr_core::maze::{self, Action, ActiveIndices, State};
-use hgr_core::policy::{MonitorActs, Obs};
+use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
+use crate::grad::MonitorBlock;
 use crate::loss::{self, Target};
 use crate::maze_nets::{self, MazeMonitor, MonitorInput, SparseObs};
 use crate::metrics;
@@ -247,15 +248,10 @@ impl FlatTrainer {
             .par_chunks_mut(ENV_GROUP)
             .zip(self.steps.par_chunks_mut(ENV_GROUP * n_steps))
             .map(|(envs, steps)| {
-                let mut stats = EpisodeStats::default();
-                let mut bootstrap = Vec::with_capacity(envs.len());
-                for (env, steps) in envs.iter_mut().zip(steps.chunks_mut(n_steps)) {
-                    bootstrap.push(crate::simd::widest(
-                        #[inline(always)]
-                        || rollout_env(net, env, steps, &mut stats),
-                    )?);
-                }
-                Ok((stats, bootstrap))
+                crate::simd::widest(
+                    #[inline(always)]
+                    || rollout_group(net, envs, steps, n_steps),
+                )
             })
             .collect();
         let mut episodes = EpisodeStats::default();
@@ -322,50 +318,68 @@ impl FlatTrainer {
     }
 }
 
-/// Runs one environment for `steps.len()` steps with the current policy (sampling), and
-/// returns the value of the state it ends in (the GAE bootstrap).
+/// Runs a group of environments in lockstep for `n_steps` steps each with the current
+/// policy (sampling); environment `e` writes `steps[e·n_steps..(e+1)·n_steps]`. Returns the
+/// episode statistics and, per environment, the value of the state it ends in (the GAE
+/// bootstrap).
+///
+/// Each environment sees what it would see run alone (its own PRNG stream, the same forward
+/// bits: [`MonitorBlock`] is the core's forward pass per sample); one step of the whole
+/// group shares one batched forward pass.
 #[inline(always)]
-fn rollout_env(
+fn rollout_group(
     net: &MazeMonitor,
-    env: &mut Env,
+    envs: &mut [Env],
     steps: &mut [Step],
-    stats: &mut EpisodeStats,
-) -> Result<f32, TrainError> {
+    n_steps: usize,
+) -> Result<(EpisodeStats, Vec<f32>), TrainError> {
     let layout = maze_nets::action_layout();
-    let mut acts = MonitorActs::ZERO;
-    for step in steps.iter_mut() {
-        env.state.observe_active(&mut env.obs);
-        let time = env.time();
-        net.forward(Obs::Sparse(env.obs.as_slice()), time, &mut acts)?;
-        let a = heads::sample(&acts.logits, &mut env.rng)?;
-        let action = a as u8;
-        let logp = loss::categorical_log_prob(&acts.logits, layout, &[action]);
-        let obs = SparseObs::from_buffer(&env.obs).map_err(|_| {
-            TrainError::Core(hgr_core::Error::InputLength {
-                expected: maze_nets::ACTIVE_CAP,
-                found: env.obs.len(),
-            })
+    let mut stats = EpisodeStats::default();
+    let mut block = MonitorBlock::new(net, envs.len());
+    for t in 0..n_steps {
+        for env in envs.iter_mut() {
+            env.state.observe_active(&mut env.obs);
+        }
+        block.forward(net, envs.len(), |e| {
+            (Obs::Sparse(envs[e].obs.as_slice()), envs[e].time())
         })?;
-        let tr = env.state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
-        *step = Step {
-            input: MonitorInput { obs, time, action },
-            logp,
-            value: acts.value,
-            reward: tr.reward,
-            done: tr.done,
-        };
-        env.episode_reward += tr.reward;
-        if tr.done {
-            stats.episodes += 1;
-            stats.successes += u64::from(tr.completed);
-            stats.reward += f64::from(env.episode_reward);
-            stats.length += u64::from(env.state.steps());
-            env.reset();
+        for (e, env) in envs.iter_mut().enumerate() {
+            let logits = block.logits(e);
+            let a = heads::sample(logits, &mut env.rng)?;
+            let action = a as u8;
+            let logp = loss::categorical_log_prob(logits, layout, &[action]);
+            let obs = SparseObs::from_buffer(&env.obs).map_err(|_| {
+                TrainError::Core(hgr_core::Error::InputLength {
+                    expected: maze_nets::ACTIVE_CAP,
+                    found: env.obs.len(),
+                })
+            })?;
+            let time = env.time();
+            let tr = env.state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
+            steps[e * n_steps + t] = Step {
+                input: MonitorInput { obs, time, action },
+                logp,
+                value: block.value(e),
+                reward: tr.reward,
+                done: tr.done,
+            };
+            env.episode_reward += tr.reward;
+            if tr.done {
+                stats.episodes += 1;
+                stats.successes += u64::from(tr.completed);
+                stats.reward += f64::from(env.episode_reward);
+                stats.length += u64::from(env.state.steps());
+                env.reset();
+            }
         }
     }
-    env.state.observe_active(&mut env.obs);
-    net.forward(Obs::Sparse(env.obs.as_slice()), env.time(), &mut acts)?;
-    Ok(acts.value)
+    for env in envs.iter_mut() {
+        env.state.observe_active(&mut env.obs);
+    }
+    block.forward(net, envs.len(), |e| {
+        (Obs::Sparse(envs[e].obs.as_slice()), envs[e].time())
+    })?;
+    Ok((stats, (0..envs.len()).map(|e| block.value(e)).collect()))
 }
 
 /// The checkpoint payload of a flat PPO run: everything [`FlatTrainer::iterate`] reads.

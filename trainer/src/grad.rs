@@ -769,8 +769,9 @@ pub struct ChunkScratch {
     heads_t: Vec<f32>,
     /// Their gradients in the same layout.
     heads_grad: Vec<f32>,
-    /// The policy head padded to 8 rows (empty when it has more).
+    /// The policy head padded to 8 rows (empty when it has more), and its logits per sample.
     pi_pad: Vec<f32>,
+    padded_logits: Vec<f32>,
     /// φ (student): hidden activations, codes, `dL/dcode`, `dL/dhidden`, `l2` transposed.
     phi_h: Vec<f32>,
     phi_d_code: Vec<f32>,
@@ -850,7 +851,7 @@ fn heads_block_backward(
 const PAD_ROWS: usize = 8;
 
 /// The policy head's columns (`a` rows each, `h` columns) padded to [`PAD_ROWS`] rows with
-/// zeros, into `out` (`h · PAD_ROWS` values), for [`heads_forward`]; nothing when `a` is
+/// zeros, into `out` (`h · PAD_ROWS` values), for [`heads_block_forward`]; nothing when `a` is
 /// not in `2..=PAD_ROWS` (then the core's kernel runs on the head as it is).
 #[inline(always)]
 fn pad_policy(pi: &[f32], a: usize, h: usize, out: &mut Vec<f32>) {
@@ -864,34 +865,178 @@ fn pad_policy(pi: &[f32], a: usize, h: usize, out: &mut Vec<f32>) {
     }
 }
 
-/// The core's policy and value heads for one sample, with the core's bits. With a padded
-/// head (`pi_pad` from [`pad_policy`], non-empty) the policy logits are one 8-lane chain per
-/// column: each logit still adds `w_ta · h_t` in increasing `t` from `+0.0`, the order of the
-/// core's small-output kernel, and the padding rows are dropped.
+/// The core's policy and value heads for a block of `m` samples (hidden activations `h2`,
+/// `h` values each), with the core's bits: `a` logits a sample into `logits`, the values
+/// into `values`. With a padded head (`pi_pad` from [`pad_policy`], non-empty) the logits of
+/// the whole block are one [`batch::matmul`] over the 8 padded rows, whose register tiles
+/// run several samples' chains side by side (one sample's chain of 64 dependent additions
+/// would wait on the adder's latency): each logit still adds `w_ta · h_t` in increasing `t`
+/// from `+0.0`, the order of the core's small-output kernel, and the padding rows are
+/// dropped. `padded` is scratch of `m · 8` values.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn heads_forward(pi: &[f32], pi_pad: &[f32], v: &[f32], h: &[f32], logits: &mut [f32]) -> f32 {
+fn heads_block_forward(
+    pi: &[f32],
+    pi_pad: &[f32],
+    v: &[f32],
+    h2: &[f32],
+    m: usize,
+    logits: &mut [f32],
+    values: &mut [f32],
+    padded: &mut [f32],
+) {
     use hgr_core::nn::kernels as core_k;
-    if pi_pad.is_empty() {
-        core_k::dense(pi, h, logits);
-    } else {
-        let mut acc = [0.0f32; PAD_ROWS];
-        for (column, &x) in pi_pad.chunks_exact(PAD_ROWS).zip(h) {
-            let Some(w) = column.first_chunk::<PAD_ROWS>() else {
-                unreachable!("PAD_ROWS values a column")
-            };
-            for r in 0..PAD_ROWS {
-                acc[r] += w[r] * x;
-            }
+    let h = h2.len() / m.max(1);
+    let a = logits.len() / m.max(1);
+    for ((hs, out), value) in h2
+        .chunks_exact(h)
+        .zip(logits.chunks_exact_mut(a))
+        .zip(values.iter_mut())
+        .take(m)
+    {
+        if pi_pad.is_empty() {
+            core_k::dense(pi, hs, out);
         }
-        // The barrier keeps all eight lanes live, so the loop is one 8-lane multiply and add
-        // a column (without it LLVM drops the padding lanes and splits the rest 4 + 2).
-        let acc = core::hint::black_box(acc);
-        let a = logits.len().min(PAD_ROWS);
-        logits[..a].copy_from_slice(&acc[..a]);
+        let mut vs = [0.0f32];
+        core_k::dense(v, hs, &mut vs);
+        *value = vs[0];
     }
-    let mut value = [0.0f32];
-    core_k::dense(v, h, &mut value);
-    value[0]
+    if !pi_pad.is_empty() {
+        let padded = &mut padded[..m * PAD_ROWS];
+        batch::matmul(pi_pad, PAD_ROWS, &h2[..m * h], h, padded);
+        for (out, p) in logits
+            .chunks_exact_mut(a)
+            .zip(padded.chunks_exact(PAD_ROWS))
+        {
+            out.copy_from_slice(&p[..a]);
+        }
+    }
+}
+
+/// The monitor's first layer for one sample, as [`Monitor::forward`] computes it:
+/// `h = tanh(W_obs s + w_time τ)` (`obs_w` the observation columns, `time_w` the time column).
+#[inline(always)]
+fn monitor_first_layer(
+    obs_w: &[f32],
+    time_w: &[f32],
+    obs: Obs<'_>,
+    time: f32,
+    h: &mut [f32],
+) -> Result<(), hgr_core::Error> {
+    use hgr_core::nn::kernels as core_k;
+    if !time.is_finite() {
+        return Err(hgr_core::Error::NonFinite {
+            what: "time fraction",
+        });
+    }
+    match obs {
+        Obs::Dense(x) => {
+            let n_obs = obs_w.len() / h.len().max(1);
+            if x.len() != n_obs {
+                return Err(hgr_core::Error::InputLength {
+                    expected: n_obs,
+                    found: x.len(),
+                });
+            }
+            core_k::dense(obs_w, x, h);
+        }
+        Obs::Sparse(active) => core_k::sparse(obs_w, active, h)?,
+    }
+    core_k::dense_add(time_w, &[time], h);
+    core_k::tanh_in_place(h);
+    Ok(())
+}
+
+/// The monitor's forward pass over a block of samples with the core's bits (each sample's
+/// logits and value are those [`Monitor::forward`] gives): the first layer per sample, the
+/// hidden layer and the policy head batched ([`batch::matmul`]), so that a rollout stepping
+/// several environments in lockstep runs the products at the vector units' throughput
+/// rather than at the latency of one sample's chains of additions.
+#[derive(Debug, Default, Clone)]
+pub struct MonitorBlock {
+    h1: Vec<f32>,
+    h2: Vec<f32>,
+    pi_pad: Vec<f32>,
+    padded: Vec<f32>,
+    logits: Vec<f32>,
+    values: Vec<f32>,
+    /// Logits a sample in `logits`.
+    a: usize,
+}
+
+impl MonitorBlock {
+    /// Working memory for blocks of up to `m` samples of `net`.
+    pub fn new<const IN: usize, const H: usize, const A: usize>(
+        net: &Monitor<IN, H, A>,
+        m: usize,
+    ) -> Self {
+        let mut block = MonitorBlock {
+            h1: vec![0.0; m * H],
+            h2: vec![0.0; m * H],
+            pi_pad: Vec::new(),
+            padded: vec![0.0; m * PAD_ROWS],
+            logits: vec![0.0; m * A],
+            values: vec![0.0; m],
+            a: A,
+        };
+        block.set_weights(net);
+        block
+    }
+
+    /// Takes the policy head of `net` (after its weights changed).
+    pub fn set_weights<const IN: usize, const H: usize, const A: usize>(
+        &mut self,
+        net: &Monitor<IN, H, A>,
+    ) {
+        pad_policy(net.pi.as_slice(), A, H, &mut self.pi_pad);
+    }
+
+    /// The forward pass of `net` (whose policy head [`MonitorBlock::new`] or
+    /// [`MonitorBlock::set_weights`] took) on samples `input(0..m)`; `m` at most the block
+    /// size. Then [`MonitorBlock::logits`] and [`MonitorBlock::value`] hold the outputs.
+    #[inline(always)]
+    pub fn forward<'a, const IN: usize, const H: usize, const A: usize>(
+        &mut self,
+        net: &Monitor<IN, H, A>,
+        m: usize,
+        input: impl Fn(usize) -> (Obs<'a>, f32),
+    ) -> Result<(), hgr_core::Error> {
+        use hgr_core::nn::kernels as core_k;
+        let m = m.min(self.values.len());
+        let n_obs = IN.saturating_sub(1);
+        let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
+        let h1 = &mut self.h1[..m * H];
+        let h2 = &mut self.h2[..m * H];
+        for (i, h) in h1.chunks_exact_mut(H).enumerate() {
+            let (obs, time) = input(i);
+            monitor_first_layer(obs_w, time_w, obs, time, h)?;
+        }
+        batch::matmul(net.l2.as_slice(), H, h1, H, h2);
+        for h in h2.chunks_exact_mut(H) {
+            core_k::tanh_in_place(h);
+        }
+        heads_block_forward(
+            net.pi.as_slice(),
+            &self.pi_pad,
+            net.v.as_slice(),
+            h2,
+            m,
+            &mut self.logits[..m * A],
+            &mut self.values[..m],
+            &mut self.padded,
+        );
+        Ok(())
+    }
+
+    /// Sample `i`'s logits from the last [`MonitorBlock::forward`].
+    pub fn logits(&self, i: usize) -> &[f32] {
+        &self.logits[i * self.a..(i + 1) * self.a]
+    }
+
+    /// Sample `i`'s value from the last [`MonitorBlock::forward`].
+    pub fn value(&self, i: usize) -> f32 {
+        self.values[i]
+    }
 }
 
 /// The gradient of a chunk of `n` monitor samples, written into `grad` (which must hold
@@ -919,6 +1064,7 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
         ensure(v, SUB_BLOCK * H);
     }
     ensure(&mut sc.logits, SUB_BLOCK * A);
+    ensure(&mut sc.padded_logits, SUB_BLOCK * PAD_ROWS);
     ensure(&mut sc.values, SUB_BLOCK);
     ensure(&mut sc.d_heads, SUB_BLOCK * (A + 1));
     ensure(&mut sc.l2_t, H * H);
@@ -944,37 +1090,22 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
         // Forward: the core's first layer and heads per sample, the hidden layer batched.
         for (i, h) in h1.chunks_exact_mut(H).enumerate() {
             let (obs, time) = input(s0 + i);
-            if !time.is_finite() {
-                return Err(hgr_core::Error::NonFinite {
-                    what: "time fraction",
-                });
-            }
-            match obs {
-                Obs::Dense(x) => {
-                    if x.len() != n_obs {
-                        return Err(hgr_core::Error::InputLength {
-                            expected: n_obs,
-                            found: x.len(),
-                        });
-                    }
-                    core_k::dense(obs_w, x, h);
-                }
-                Obs::Sparse(active) => core_k::sparse(obs_w, active, h)?,
-            }
-            core_k::dense_add(time_w, &[time], h);
-            core_k::tanh_in_place(h);
+            monitor_first_layer(obs_w, time_w, obs, time, h)?;
         }
         batch::matmul(net.l2.as_slice(), H, h1, H, h2);
-        for (i, h) in h2.chunks_exact_mut(H).enumerate() {
+        for h in h2.chunks_exact_mut(H) {
             core_k::tanh_in_place(h);
-            sc.values[i] = heads_forward(
-                net.pi.as_slice(),
-                &sc.pi_pad,
-                net.v.as_slice(),
-                h,
-                &mut sc.logits[i * A..(i + 1) * A],
-            );
         }
+        heads_block_forward(
+            net.pi.as_slice(),
+            &sc.pi_pad,
+            net.v.as_slice(),
+            h2,
+            m,
+            &mut sc.logits[..m * A],
+            &mut sc.values[..m],
+            &mut sc.padded_logits,
+        );
         // Loss gradients, sample by sample in order.
         for (i, dh) in sc.d_heads.chunks_exact_mut(A + 1).take(m).enumerate() {
             let Some(l) = sc.logits[i * A..].first_chunk::<A>() else {
@@ -1043,6 +1174,7 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     ensure(&mut sc.h2, SUB_BLOCK * H);
     ensure(&mut sc.d2, SUB_BLOCK * H);
     ensure(&mut sc.logits, SUB_BLOCK * A);
+    ensure(&mut sc.padded_logits, SUB_BLOCK * PAD_ROWS);
     ensure(&mut sc.values, SUB_BLOCK);
     ensure(&mut sc.d_heads, SUB_BLOCK * (A + 1));
     ensure(&mut sc.l2, H * x_len);
@@ -1100,16 +1232,19 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
             core_k::tanh_in_place(h1);
         }
         batch::matmul(&sc.l2[..H * x_len], H, x2, x_len, h2);
-        for (i, h) in h2.chunks_exact_mut(H).enumerate() {
+        for h in h2.chunks_exact_mut(H) {
             core_k::tanh_in_place(h);
-            sc.values[i] = heads_forward(
-                student.pi.as_slice(),
-                &sc.pi_pad,
-                student.v.as_slice(),
-                h,
-                &mut sc.logits[i * A..(i + 1) * A],
-            );
         }
+        heads_block_forward(
+            student.pi.as_slice(),
+            &sc.pi_pad,
+            student.v.as_slice(),
+            h2,
+            m,
+            &mut sc.logits[..m * A],
+            &mut sc.values[..m],
+            &mut sc.padded_logits,
+        );
         for (i, dh) in sc.d_heads.chunks_exact_mut(A + 1).take(m).enumerate() {
             let Some(l) = sc.logits[i * A..].first_chunk::<A>() else {
                 unreachable!("A logits a sample")
