@@ -644,3 +644,46 @@ fn student_model_sample_grad_matches_finite_differences_for_every_goal_form() {
         });
     }
 }
+
+/// `MonitorBlock`'s batched forward pass (the flat rollout's) gives every sample the core's
+/// logits and value bit for bit: on the maze's shapes, on a hidden width no tile divides, and
+/// on a policy of more than 8 actions (the unpadded head), in the baseline build and in the
+/// widest one this CPU has.
+#[test]
+fn monitor_block_forward_is_the_cores_forward() {
+    fn case<const IN: usize, const H: usize, const A: usize>(seed: u64) {
+        let mut rng = Pcg32::new(seed, 3);
+        let mut net: Monitor<IN, H, A> = Monitor::ZERO;
+        randomise(&mut net, &mut rng, 0.4);
+        for m in [1usize, 5, 8, 13] {
+            let obs = sparse_batch(m, IN - 1, &mut rng);
+            let times: Vec<f32> = (0..m).map(|_| rng.next_f32()).collect();
+            let run = || {
+                let mut block = grad::MonitorBlock::new(&net, m);
+                block
+                    .forward(&net, m, |i| (Obs::Sparse(&obs[i]), times[i]))
+                    .unwrap();
+                (0..m)
+                    .map(|i| (block.logits(i).to_vec(), block.value(i)))
+                    .collect::<Vec<_>>()
+            };
+            let widest = hgr_trainer::simd::widest(run);
+            for (build, got) in [("baseline", run()), ("widest", widest)] {
+                for (i, (logits, value)) in got.iter().enumerate() {
+                    let mut a = MonitorActs::ZERO;
+                    net.forward(Obs::Sparse(&obs[i]), times[i], &mut a).unwrap();
+                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(logits), bits(&a.logits), "{build} m {m} sample {i}");
+                    assert_eq!(
+                        value.to_bits(),
+                        a.value.to_bits(),
+                        "{build} m {m} sample {i}"
+                    );
+                }
+            }
+        }
+    }
+    case::<201, 64, 6>(1);
+    case::<9, 20, 4>(2);
+    case::<9, 20, 10>(3);
+}
