@@ -947,6 +947,47 @@ fn monitor_first_layer(
     Ok(())
 }
 
+/// The monitor's forward pass for the `m = values.len()` samples `input(0..m)` with the
+/// core's bits: the first layer per sample into `h1`, the hidden layer batched into `h2`
+/// (`m · H` values each), then [`heads_block_forward`] (`pi_pad` from [`pad_policy`],
+/// `padded` its scratch).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn monitor_block_forward<'a, const IN: usize, const H: usize, const A: usize>(
+    net: &Monitor<IN, H, A>,
+    input: impl Fn(usize) -> (Obs<'a>, f32),
+    h1: &mut [f32],
+    h2: &mut [f32],
+    pi_pad: &[f32],
+    logits: &mut [f32],
+    values: &mut [f32],
+    padded: &mut [f32],
+) -> Result<(), hgr_core::Error> {
+    use hgr_core::nn::kernels as core_k;
+    let m = values.len();
+    let n_obs = IN.saturating_sub(1);
+    let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
+    for (i, h) in h1.chunks_exact_mut(H).take(m).enumerate() {
+        let (obs, time) = input(i);
+        monitor_first_layer(obs_w, time_w, obs, time, h)?;
+    }
+    batch::matmul(net.l2.as_slice(), H, h1, H, h2);
+    for h in h2.chunks_exact_mut(H) {
+        core_k::tanh_in_place(h);
+    }
+    heads_block_forward(
+        net.pi.as_slice(),
+        pi_pad,
+        net.v.as_slice(),
+        h2,
+        m,
+        logits,
+        values,
+        padded,
+    );
+    Ok(())
+}
+
 /// The monitor's forward pass over a block of samples with the core's bits (each sample's
 /// logits and value are those [`Monitor::forward`] gives): the first layer per sample, the
 /// hidden layer and the policy head batched ([`batch::matmul`]), so that a rollout stepping
@@ -1001,31 +1042,17 @@ impl MonitorBlock {
         m: usize,
         input: impl Fn(usize) -> (Obs<'a>, f32),
     ) -> Result<(), hgr_core::Error> {
-        use hgr_core::nn::kernels as core_k;
         let m = m.min(self.values.len());
-        let n_obs = IN.saturating_sub(1);
-        let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
-        let h1 = &mut self.h1[..m * H];
-        let h2 = &mut self.h2[..m * H];
-        for (i, h) in h1.chunks_exact_mut(H).enumerate() {
-            let (obs, time) = input(i);
-            monitor_first_layer(obs_w, time_w, obs, time, h)?;
-        }
-        batch::matmul(net.l2.as_slice(), H, h1, H, h2);
-        for h in h2.chunks_exact_mut(H) {
-            core_k::tanh_in_place(h);
-        }
-        heads_block_forward(
-            net.pi.as_slice(),
+        monitor_block_forward(
+            net,
+            input,
+            &mut self.h1[..m * H],
+            &mut self.h2[..m * H],
             &self.pi_pad,
-            net.v.as_slice(),
-            h2,
-            m,
             &mut self.logits[..m * A],
             &mut self.values[..m],
             &mut self.padded,
-        );
-        Ok(())
+        )
     }
 
     /// Sample `i`'s logits from the last [`MonitorBlock::forward`].
@@ -1057,7 +1084,6 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
     grad: &mut Monitor<IN, H, A>,
     scratch: &mut ChunkScratch,
 ) -> Result<(), hgr_core::Error> {
-    use hgr_core::nn::kernels as core_k;
     let n_obs = IN.saturating_sub(1);
     let sc = scratch;
     for v in [&mut sc.x2, &mut sc.h2, &mut sc.d2, &mut sc.d1] {
@@ -1079,7 +1105,6 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
     batch::transpose(net.pi.as_slice(), A, H, &mut sc.heads_t[..A * H]);
     sc.heads_t[A * H..(A + 1) * H].copy_from_slice(net.v.as_slice());
     pad_policy(net.pi.as_slice(), A, H, &mut sc.pi_pad);
-    let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
     let mut s0 = 0;
     while s0 < n {
         let m = SUB_BLOCK.min(n - s0);
@@ -1087,25 +1112,17 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
         let h2 = &mut sc.h2[..m * H];
         let d2 = &mut sc.d2[..m * H];
         let d1 = &mut sc.d1[..m * H];
-        // Forward: the core's first layer and heads per sample, the hidden layer batched.
-        for (i, h) in h1.chunks_exact_mut(H).enumerate() {
-            let (obs, time) = input(s0 + i);
-            monitor_first_layer(obs_w, time_w, obs, time, h)?;
-        }
-        batch::matmul(net.l2.as_slice(), H, h1, H, h2);
-        for h in h2.chunks_exact_mut(H) {
-            core_k::tanh_in_place(h);
-        }
-        heads_block_forward(
-            net.pi.as_slice(),
-            &sc.pi_pad,
-            net.v.as_slice(),
+        // Forward: the core's first layer per sample, the hidden layer and heads batched.
+        monitor_block_forward(
+            net,
+            |i| input(s0 + i),
+            h1,
             h2,
-            m,
+            &sc.pi_pad,
             &mut sc.logits[..m * A],
             &mut sc.values[..m],
             &mut sc.padded_logits,
-        );
+        )?;
         // Loss gradients, sample by sample in order.
         for (i, dh) in sc.d_heads.chunks_exact_mut(A + 1).take(m).enumerate() {
             let Some(l) = sc.logits[i * A..].first_chunk::<A>() else {
