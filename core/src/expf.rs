@@ -96,32 +96,6 @@ fn lane(v: f32) -> f32 {
     if hx > TINY { y * scale } else { 1.0 + v }
 }
 
-/// Lanes of the slice form [`expf_each`].
-const WIDTH: usize = 8;
-
-/// `out[i] = libm::expf(x[i])`, same bits, for the first `min(x.len(), out.len())` values:
-/// [`expf_lanes`] on groups of eight.
-#[inline(always)]
-pub fn expf_each(x: &[f32], out: &mut [f32]) {
-    let n = x.len().min(out.len());
-    let (x, out) = (&x[..n], &mut out[..n]);
-    let mut xs = x.chunks_exact(WIDTH);
-    let mut os = out.chunks_exact_mut(WIDTH);
-    for (xc, oc) in (&mut xs).zip(&mut os) {
-        let Some(group) = xc.first_chunk::<WIDTH>() else {
-            unreachable!("chunks of WIDTH")
-        };
-        oc.copy_from_slice(&expf_lanes(group));
-    }
-    let (xr, or) = (xs.remainder(), os.into_remainder());
-    if !xr.is_empty() {
-        let mut group = [0.0f32; WIDTH];
-        group[..xr.len()].copy_from_slice(xr);
-        let e = expf_lanes(&group);
-        or.copy_from_slice(&e[..xr.len()]);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -151,7 +125,7 @@ mod tests {
     }
 
     #[test]
-    fn slice_form_handles_remainders_and_special_lanes() {
+    fn special_lanes_beside_ordinary_ones() {
         let x: [f32; 13] = [
             0.0,
             -0.0,
@@ -167,8 +141,7 @@ mod tests {
             1e-6,
             5.0,
         ];
-        let mut out = [0.0f32; 13];
-        expf_each(&x, &mut out);
+        let out = expf_lanes(&x);
         for (&v, &o) in x.iter().zip(&out) {
             let want = libm::expf(v);
             assert!(o.to_bits() == want.to_bits() || (o.is_nan() && want.is_nan()));

@@ -151,12 +151,12 @@ pub fn sample(logits: &[f32], rng: &mut Pcg32) -> Result<usize, Error> {
     check_logits(logits)?;
     let max = max_logit(logits);
     let mut total = 0.0f32;
-    for_weights(logits, max, |_, w| total += w);
+    for_each_weight(logits, max, |_, w| total += w);
     let u = rng.next_f32() * total;
     let mut cumulative = 0.0f32;
     let mut last_positive = 0;
     let mut chosen = None;
-    for_weights(logits, max, |i, w| {
+    for_each_weight(logits, max, |i, w| {
         if chosen.is_some() {
             return;
         }
@@ -173,9 +173,11 @@ pub fn sample(logits: &[f32], rng: &mut Pcg32) -> Result<usize, Error> {
 }
 
 /// Calls `f(i, libm::expf(logits[i] − max))` for every logit in index order, the
-/// exponentials computed eight at a time ([`crate::expf::expf_lanes`], the same bits).
+/// exponentials computed eight at a time ([`crate::expf::expf_lanes`], the same bits): the
+/// softmax weights of a head shifted by `max`, for sampling, log-softmax and the trainer's
+/// losses.
 #[inline(always)]
-fn for_weights(logits: &[f32], max: f32, mut f: impl FnMut(usize, f32)) {
+pub fn for_each_weight(logits: &[f32], max: f32, mut f: impl FnMut(usize, f32)) {
     const W: usize = 8;
     for (g, group) in logits.chunks(W).enumerate() {
         let mut shifted = [0.0f32; W];
@@ -200,7 +202,7 @@ pub fn log_softmax(logits: &[f32], out: &mut [f32]) -> Result<(), Error> {
     }
     let max = max_logit(logits);
     let mut total = 0.0f32;
-    for_weights(logits, max, |_, w| total += w);
+    for_each_weight(logits, max, |_, w| total += w);
     let log_total = libm::logf(total);
     for (o, &l) in out.iter_mut().zip(logits) {
         *o = l - max - log_total;

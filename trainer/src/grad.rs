@@ -1001,40 +1001,29 @@ pub struct MonitorBlock {
     padded: Vec<f32>,
     logits: Vec<f32>,
     values: Vec<f32>,
-    /// Logits a sample in `logits`.
-    a: usize,
 }
 
 impl MonitorBlock {
-    /// Working memory for blocks of up to `m` samples of `net`.
+    /// Working memory for blocks of up to `m` samples of `net`, with its policy head padded
+    /// (the weights must not change while the block is used).
     pub fn new<const IN: usize, const H: usize, const A: usize>(
         net: &Monitor<IN, H, A>,
         m: usize,
     ) -> Self {
-        let mut block = MonitorBlock {
+        let mut pi_pad = Vec::new();
+        pad_policy(net.pi.as_slice(), A, H, &mut pi_pad);
+        MonitorBlock {
             h1: vec![0.0; m * H],
             h2: vec![0.0; m * H],
-            pi_pad: Vec::new(),
+            pi_pad,
             padded: vec![0.0; m * PAD_ROWS],
             logits: vec![0.0; m * A],
             values: vec![0.0; m],
-            a: A,
-        };
-        block.set_weights(net);
-        block
+        }
     }
 
-    /// Takes the policy head of `net` (after its weights changed).
-    pub fn set_weights<const IN: usize, const H: usize, const A: usize>(
-        &mut self,
-        net: &Monitor<IN, H, A>,
-    ) {
-        pad_policy(net.pi.as_slice(), A, H, &mut self.pi_pad);
-    }
-
-    /// The forward pass of `net` (whose policy head [`MonitorBlock::new`] or
-    /// [`MonitorBlock::set_weights`] took) on samples `input(0..m)`; `m` at most the block
-    /// size. Then [`MonitorBlock::logits`] and [`MonitorBlock::value`] hold the outputs.
+    /// The forward pass of `net` (whose policy head [`MonitorBlock::new`] took) on samples
+    /// `input(0..m)`; `m` at most the block size. Then [`MonitorBlock::logits`] and [`MonitorBlock::value`] hold the outputs.
     #[inline(always)]
     pub fn forward<'a, const IN: usize, const H: usize, const A: usize>(
         &mut self,
@@ -1057,7 +1046,8 @@ impl MonitorBlock {
 
     /// Sample `i`'s logits from the last [`MonitorBlock::forward`].
     pub fn logits(&self, i: usize) -> &[f32] {
-        &self.logits[i * self.a..(i + 1) * self.a]
+        let a = self.logits.len() / self.values.len().max(1);
+        &self.logits[i * a..(i + 1) * a]
     }
 
     /// Sample `i`'s value from the last [`MonitorBlock::forward`].

@@ -11,8 +11,7 @@
 //! samples with imitation samples (the student's α1 term on the monitor's trajectory): an
 //! imitation sample has `w_ppo = 0` and `w_bc = α1`. For categorical heads `log π(a)` and `H`
 //! are summed over the heads; for the teacher's Gaussian over the code components.
-use hgr_core::expf::expf_lanes;
-use hgr_core::heads::{HeadLayout, max_logit};
+use hgr_core::heads::{HeadLayout, for_each_weight, max_logit};
 
 /// The PPO coefficients that shape the loss.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -294,19 +293,12 @@ impl HeadTerms {
     fn with_weights(head: &[f32], weights: &mut [f32]) -> Self {
         let max = max_logit(head);
         let (mut total, mut weighted) = (0.0f32, 0.0f32);
-        // The exponentials eight at a time (`libm::expf`'s bits), the sums in index order.
-        for (wc, hc) in weights.chunks_mut(8).zip(head.chunks(8)) {
-            let mut shifted = [0.0f32; 8];
-            for (s, &l) in shifted.iter_mut().zip(hc) {
-                *s = l - max;
-            }
-            let e = expf_lanes(&shifted);
-            for ((w, &ew), &s) in wc.iter_mut().zip(&e).zip(&shifted) {
-                *w = ew;
-                total += ew;
-                weighted += ew * s;
-            }
-        }
+        let n = head.len().min(weights.len());
+        for_each_weight(&head[..n], max, |i, w| {
+            weights[i] = w;
+            total += w;
+            weighted += w * (head[i] - max);
+        });
         Self::finish(max, total, weighted)
     }
 
@@ -373,15 +365,7 @@ pub fn categorical_log_prob(logits: &[f32], layout: HeadLayout, actions: &[u8]) 
     for (head, &a) in logits.chunks_exact(bins).zip(actions) {
         let max = max_logit(head);
         let mut total = 0.0f32;
-        let mut shifted = [0.0f32; 8];
-        for group in head.chunks(8) {
-            for (s, &l) in shifted.iter_mut().zip(group) {
-                *s = l - max;
-            }
-            for &w in expf_lanes(&shifted).iter().take(group.len()) {
-                total += w;
-            }
-        }
+        for_each_weight(head, max, |_, w| total += w);
         logp += head[usize::from(a).min(bins - 1)] - max - libm::logf(total);
     }
     logp
