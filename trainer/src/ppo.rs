@@ -1,10 +1,11 @@
 //! The PPO engine every HGR stage shares: GAE, and the clipped-surrogate update over shuffled
 //! minibatches with RMSProp.
 //!
-//! Determinism: a minibatch is cut into chunks of [`CHUNK`] samples whatever the thread
-//! count; each chunk's gradient is accumulated sample by sample into its own buffer (in
-//! parallel), and the buffers are then added in chunk order. Every sum therefore has one
-//! fixed order, and the same seed gives the same weights, bit for bit, on one thread or many.
+//! Determinism: a minibatch is cut into chunks by its size alone ([`chunk_len`]), whatever
+//! the thread count; each chunk's gradient is accumulated sample by sample into its own
+//! buffer (in parallel), and the buffers are then added in chunk order. Every sum therefore
+//! has one fixed order, and the same seed gives the same weights, bit for bit, on one thread
+//! or many.
 //!
 //! Implementation details (what deviates from the paper, which does not spell PPO out):
 //! the value loss is unclipped; advantages are normalised per minibatch over the samples that
@@ -19,9 +20,18 @@ use crate::grad::{ChunkScratch, Tensors};
 use crate::loss::{LossCoefs, LossStats, Target};
 use crate::optim::RmsProp;
 
-/// Samples per gradient chunk: the unit of parallel work, fixed so that results do not
-/// depend on the number of threads.
-pub const CHUNK: usize = 256;
+/// The most samples a gradient chunk holds ([`chunk_len`]).
+pub const CHUNK: usize = 512;
+
+/// Samples per gradient chunk of a minibatch of `samples`: the unit of parallel work, a
+/// function of the minibatch's size only, so that results do not depend on the number of
+/// threads. The chunks come in an even number (1024 samples: two of 512) of equal size (the
+/// last may be shorter), at most [`CHUNK`] each: few chunks mean few buffers to clear and
+/// add, and an even number of equal ones keeps two threads equally busy.
+pub fn chunk_len(samples: usize) -> usize {
+    let pairs = samples.div_ceil(2 * CHUNK).max(1);
+    samples.div_ceil(2 * pairs).max(1)
+}
 
 /// PPO and optimiser settings. Defaults are the paper's where it gives them (RMSProp lr
 /// 0.001, α 0.98, ε 1e-8; clipping 0.2) and common PPO practice elsewhere.
@@ -398,7 +408,8 @@ pub fn update_with<M: PpoModel>(
     }
     let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
-    let n_chunks = mb_size.div_ceil(CHUNK);
+    // At most this many chunks a minibatch (`chunk_len`'s even count).
+    let n_chunks = 2 * mb_size.div_ceil(2 * CHUNK).max(1);
     while buffers.chunks.len() < n_chunks {
         buffers
             .chunks
@@ -418,15 +429,16 @@ pub fn update_with<M: PpoModel>(
                 normalise_advantages(&mut mb_targets);
             }
             let scale = 1.0 / mb.len() as f32;
+            let chunk = chunk_len(mb.len());
             let model_ref = &*model;
             let results: Vec<Result<LossStats, hgr_core::Error>> = buffers
                 .par_iter_mut()
-                .zip(mb.par_chunks(CHUNK).zip(mb_targets.par_chunks(CHUNK)))
+                .zip(mb.par_chunks(chunk).zip(mb_targets.par_chunks(chunk)))
                 .map(|((grad, scratch), (idx, tg))| {
                     chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad, scratch)
                 })
                 .collect();
-            let used = mb.len().div_ceil(CHUNK);
+            let used = mb.len().div_ceil(chunk);
             let mut stats = LossStats::default();
             for r in results.into_iter().take(used) {
                 stats.add(&r?);
@@ -551,13 +563,13 @@ pub const BLOCK: usize = 8192;
 
 /// `total = parts[0] + parts[1] + …`, element by element in buffer order, in parallel over
 /// fixed blocks of elements; returns the global L2 norm of `total`, summed as
-/// [`global_norm`] sums it (each block's f64 squares in element order, blocks and tensors
-/// in order), while each block is still in cache.
+/// [`global_norm`] sums it (each block's f64 squares in [`SqLanes`], blocks and tensors in
+/// order), while each block is still in cache.
 ///
 /// A tensor with `live` runs is reduced on those only: elsewhere every part holds `+0`, so
 /// the sum there is `+0`, which the optimiser stepping the same live runs never reads (so
 /// `total` may hold anything there, such as an earlier update's sums), and the squares
-/// skipped are `+0`, which leaves every partial sum of the norm as it was.
+/// skipped are `+0`, which leaves every lane's partial sum of the norm as it was.
 fn reduce_into<M: Tensors + Sync + Send>(
     total: &mut M,
     parts: &[(Box<M>, ChunkScratch)],
@@ -575,19 +587,20 @@ fn reduce_into<M: Tensors + Sync + Send>(
                     #[inline(always)]
                     || {
                         let start = k * BLOCK;
-                        let mut block_sum = 0.0f64;
+                        let mut lanes = SqLanes::ZERO;
                         crate::optim::for_live_parts(
                             start..start + block.len(),
                             runs,
                             #[inline(always)]
                             |r| {
                                 let range = start + r.start..start + r.end;
+                                let offset = r.start;
                                 let block = &mut block[r];
                                 reduce_part(block, &sources, t, range);
-                                block_sum = block_sq_from(block_sum, block);
+                                lanes.add(block, offset);
                             },
                         );
-                        block_sum
+                        lanes.sum()
                     },
                 )
             })
@@ -625,16 +638,59 @@ fn reduce_part(
     }
 }
 
-/// `acc` plus the f64 squares of `part`, in element order.
-#[inline(always)]
-fn block_sq_from(acc: f64, part: &[f32]) -> f64 {
-    part.iter()
-        .fold(acc, |s, &v| s + f64::from(v) * f64::from(v))
+/// The f64 sum of squares of one block of a tensor in [`SqLanes::N`] lanes: element `i` of
+/// the block goes to lane `i mod N` (each lane adds in element order), and the lanes are
+/// added in a fixed pairwise tree. Independent lanes keep the additions' latency off the
+/// critical path; every build (baseline or vector) does the same additions in the same
+/// order, so the sum has the same bits everywhere.
+#[derive(Clone, Copy)]
+struct SqLanes([f64; SqLanes::N]);
+
+impl SqLanes {
+    /// Lanes: two AVX-512 registers of f64 (a block start is a multiple of it).
+    const N: usize = 16;
+    const ZERO: SqLanes = SqLanes([0.0; SqLanes::N]);
+
+    /// Adds the squares of `part`, whose first element is element `offset` of the block.
+    #[inline(always)]
+    fn add(&mut self, part: &[f32], offset: usize) {
+        let sq = |v: f32| f64::from(v) * f64::from(v);
+        let head = ((Self::N - offset % Self::N) % Self::N).min(part.len());
+        let (first, rest) = part.split_at(head);
+        for (i, &v) in first.iter().enumerate() {
+            self.0[(offset + i) % Self::N] += sq(v);
+        }
+        let mut body = rest.chunks_exact(Self::N);
+        for c in &mut body {
+            for (a, &v) in self.0.iter_mut().zip(c) {
+                *a += sq(v);
+            }
+        }
+        for (a, &v) in self.0.iter_mut().zip(body.remainder()) {
+            *a += sq(v);
+        }
+    }
+
+    /// The lanes' total: neighbours added pairwise, level by level.
+    #[inline(always)]
+    fn sum(self) -> f64 {
+        let mut v = self.0;
+        let mut n = Self::N;
+        while n > 1 {
+            n /= 2;
+            for i in 0..n {
+                v[i] = v[2 * i] + v[2 * i + 1];
+            }
+        }
+        v[0]
+    }
 }
 
-/// The f64 sum of squares of one block, in element order.
+/// The f64 sum of squares of one block ([`SqLanes`]).
 fn block_sq(block: &[f32]) -> f64 {
-    block.iter().map(|&v| f64::from(v) * f64::from(v)).sum()
+    let mut lanes = SqLanes::ZERO;
+    lanes.add(block, 0);
+    lanes.sum()
 }
 
 /// The global L2 norm of a gradient: f64 sums of squares per block of [`BLOCK`] elements

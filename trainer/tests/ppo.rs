@@ -229,9 +229,16 @@ fn live_column_passes_match_the_passes_over_every_element() {
     let mut opt_d = cfg.optimizer(&dense);
     let (mut rng_t, mut rng_d) = (Pcg32::new(5, 5), Pcg32::new(5, 5));
     let mut data = Pcg32::new(9, 9);
-    for (u, (n, cols)) in [(1000usize, 60u16), (700, 200), (1100, 200), (900, 567)]
-        .into_iter()
-        .enumerate()
+    // 4097 samples: minibatches of 1025 in four chunks, the last (1022) in two.
+    for (u, (n, cols)) in [
+        (1000usize, 60u16),
+        (700, 200),
+        (1100, 200),
+        (900, 567),
+        (4097, 567),
+    ]
+    .into_iter()
+    .enumerate()
     {
         if u == 2 {
             // Resume: a fresh optimiser with the saved means.
@@ -338,4 +345,32 @@ fn categorical_on_the_ant_heads_gives_the_baseline_bits() {
         widest.len()
     );
     assert!(widest.iter().all(|&b| f32::from_bits(b).is_finite()));
+}
+
+/// A minibatch's chunks: an even number of equal ones (the last may be shorter) of at most
+/// `CHUNK` samples, as few as that allows, and never more than the update's buffers.
+#[test]
+fn chunks_are_few_even_and_equal() {
+    for (n, len) in [
+        (1, 1),
+        (2, 1),
+        (3, 2),
+        (559, 280),
+        (1024, 512),
+        (1025, 257),
+        (1052, 263),
+    ] {
+        assert_eq!(ppo::chunk_len(n), len, "{n} samples");
+    }
+    for n in 1..5000usize {
+        let len = ppo::chunk_len(n);
+        let chunks = n.div_ceil(len);
+        assert!(len <= ppo::CHUNK, "{n}: chunks of {len}");
+        assert!(
+            chunks <= 2 * n.div_ceil(2 * ppo::CHUNK),
+            "{n}: {chunks} chunks"
+        );
+        assert!(n < 2 || chunks % 2 == 0, "{n}: {chunks} chunks");
+        assert!(len * (chunks - 1) < n, "{n}: an empty chunk");
+    }
 }
