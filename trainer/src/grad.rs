@@ -774,6 +774,7 @@ pub struct ChunkScratch {
     padded_logits: Vec<f32>,
     /// φ (student): hidden activations, codes, `dL/dcode`, `dL/dhidden`, `l2` transposed.
     phi_h: Vec<f32>,
+    phi_code: Vec<f32>,
     phi_d_code: Vec<f32>,
     phi_dh: Vec<f32>,
     phi_l2_t: Vec<f32>,
@@ -1190,6 +1191,7 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     ensure(&mut sc.phi_h, SUB_BLOCK * H);
     ensure(&mut sc.phi_dh, SUB_BLOCK * H);
     ensure(&mut sc.phi_d_code, SUB_BLOCK * K);
+    ensure(&mut sc.phi_code, SUB_BLOCK * K);
     ensure(&mut sc.phi_l2_t, H * K);
     sc.heads_grad.clear();
     sc.heads_grad.resize((A + 1) * H, 0.0);
@@ -1214,29 +1216,39 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
         let d2 = &mut sc.d2[..m * H];
         let d1 = &mut sc.d1[..m * x_len];
         let mut any_target = false;
-        // Forward: φ and the first layer per sample (the core's kernels), then the hidden
-        // layer batched.
+        // Forward: the first layers of φ and the student per sample (the core's kernels),
+        // then φ's codes and the hidden layer batched (the core's sums, in its order).
         for (i, x) in x2.chunks_exact_mut(x_len).enumerate() {
             let (obs, goal) = input(s0 + i);
-            let (h1, g) = x.split_at_mut(H);
-            match goal {
-                Ok(target) => {
-                    any_target = true;
-                    let ph = &mut sc.phi_h[i * H..(i + 1) * H];
-                    first_layer_forward(phi.l1.as_slice(), target, ph)?;
-                    core_k::tanh_in_place(ph);
-                    core_k::dense(phi.l2.as_slice(), ph, g);
-                }
-                Err(code) => {
-                    g.copy_from_slice(&code);
-                    sc.phi_h[i * H..(i + 1) * H].fill(0.0);
-                }
+            let ph = &mut sc.phi_h[i * H..(i + 1) * H];
+            if let Ok(target) = goal {
+                any_target = true;
+                first_layer_forward(phi.l1.as_slice(), target, ph)?;
+                core_k::tanh_in_place(ph);
+            } else {
+                ph.fill(0.0);
+            }
+            let h1 = &mut x[..H];
+            first_layer_forward(student.w1.as_slice(), obs, h1)?;
+            core_k::tanh_in_place(h1);
+        }
+        let codes = &mut sc.phi_code[..m * K];
+        if any_target {
+            batch::matmul(phi.l2.as_slice(), K, &sc.phi_h[..m * H], H, codes);
+        }
+        for (i, (x, code)) in x2
+            .chunks_exact_mut(x_len)
+            .zip(codes.chunks_exact(K))
+            .enumerate()
+        {
+            let g = &mut x[H..];
+            match input(s0 + i).1 {
+                Ok(_) => g.copy_from_slice(code),
+                Err(given) => g.copy_from_slice(&given),
             }
             if !g.iter().all(|v| v.is_finite()) {
                 return Err(hgr_core::Error::NonFinite { what: "code" });
             }
-            first_layer_forward(student.w1.as_slice(), obs, h1)?;
-            core_k::tanh_in_place(h1);
         }
         batch::matmul(&sc.l2[..H * x_len], H, x2, x_len, h2);
         for h in h2.chunks_exact_mut(H) {
