@@ -1024,7 +1024,8 @@ impl MonitorBlock {
     }
 
     /// The forward pass of `net` (whose policy head [`MonitorBlock::new`] took) on samples
-    /// `input(0..m)`; `m` at most the block size. Then [`MonitorBlock::logits`] and [`MonitorBlock::value`] hold the outputs.
+    /// `input(0..m)`; `m` at most the block size. Then [`MonitorBlock::logits`] and
+    /// [`MonitorBlock::value`] hold the outputs.
     #[inline(always)]
     pub fn forward<'a, const IN: usize, const H: usize, const A: usize>(
         &mut self,

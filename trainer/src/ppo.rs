@@ -29,8 +29,12 @@ pub const CHUNK: usize = 512;
 /// last may be shorter), at most [`CHUNK`] each: few chunks mean few buffers to clear and
 /// add, and an even number of equal ones keeps two threads equally busy.
 pub fn chunk_len(samples: usize) -> usize {
-    let pairs = samples.div_ceil(2 * CHUNK).max(1);
-    samples.div_ceil(2 * pairs).max(1)
+    samples.div_ceil(2 * chunk_pairs(samples)).max(1)
+}
+
+/// Pairs of chunks a minibatch of `samples` is cut into ([`chunk_len`]; one pair at least).
+fn chunk_pairs(samples: usize) -> usize {
+    samples.div_ceil(2 * CHUNK).max(1)
 }
 
 /// PPO and optimiser settings. Defaults are the paper's where it gives them (RMSProp lr
@@ -408,8 +412,8 @@ pub fn update_with<M: PpoModel>(
     }
     let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
-    // At most this many chunks a minibatch (`chunk_len`'s even count).
-    let n_chunks = 2 * mb_size.div_ceil(2 * CHUNK).max(1);
+    // At most this many chunks a minibatch (no minibatch is longer than `mb_size`).
+    let n_chunks = 2 * chunk_pairs(mb_size);
     while buffers.chunks.len() < n_chunks {
         buffers
             .chunks
