@@ -107,6 +107,24 @@ pub struct StudentFinetune {
     /// runs (seeds 1–3) 1 → 0.3 gave 0.801 / 0.765 / 0.821 against 0.832 / 0.826 / 0.876
     /// with τ 1, so the default stays 1.
     pub temperature_end: f32,
+    /// Start fine-tuning with the student's value head at zero (off). Pretraining trained
+    /// it to predict the game's return (reaching the monitor's target), which the task's
+    /// return is not: at the switch the head predicts about 0.3 where the task pays 0, so
+    /// every step of the first updates has an advantage near −0.3 (policy loss 0.32, KL
+    /// 0.035 in the first update). Zeroing the head removes that, but the first update still
+    /// moves the policy (KL 0.09) through the restarted optimiser (below), and over 3 seeds
+    /// × 50 M steps it did not pay: greedy success on 1000 unseen Task 3 9×9 layouts
+    /// 0.746 / 0.725 / 0.961 against 0.803 / 0.803 / 0.810 (seeds 2, 5, 6).
+    pub fresh_value: bool,
+    /// Restart the student's RMSProp when fine-tuning begins (on; see
+    /// [`HgrTrainer::load_student`]). A fresh running mean makes the first steps about
+    /// lr/√(1 − α) ≈ 7·lr in every weight with any gradient at all, so the first update
+    /// moves the pretrained policy a long way on the rare task reward's noise; keeping
+    /// the game's running mean makes that update tiny (KL 0.0002 instead of 0.09, with
+    /// `fresh_value`). It did not pay either: with `fresh_value`, 0.768 / 0.650 / 0.902
+    /// over the same seeds. Off only works on a run's own pretraining: `--student-from`
+    /// takes weights, not the optimiser.
+    pub restart_optimizer: bool,
 }
 
 impl Default for StudentFinetune {
@@ -117,6 +135,8 @@ impl Default for StudentFinetune {
             gamma: 0.99,
             temperature: 1.0,
             temperature_end: 1.0,
+            fresh_value: false,
+            restart_optimizer: true,
         }
     }
 }
@@ -630,9 +650,15 @@ impl HgrTrainer {
 
     /// The student's optimiser restarts between the stages, after this run's own
     /// pretraining as after [`HgrTrainer::load_student`] (RMSProp's running means belong
-    /// to the game's gradients), so both ways of fine-tuning a pretrained student are one.
+    /// to the game's gradients), so both ways of fine-tuning a pretrained student are one;
+    /// `student_finetune.restart_optimizer` and `fresh_value` can change that.
     fn begin_finetuning(&mut self) {
-        self.student_opt = self.cfg.student_ppo.optimizer(&self.student);
+        if self.cfg.finetune_student && self.cfg.student_finetune.fresh_value {
+            self.student.student.v = Linear::ZERO;
+        }
+        if self.cfg.student_finetune.restart_optimizer {
+            self.student_opt = self.cfg.student_ppo.optimizer(&self.student);
+        }
     }
 
     /// The run's settings.

@@ -89,8 +89,9 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// discount of the student in fine-tuning) joined the HGR config; 3, its softmax
 /// temperature (`temperature`, `temperature_end`), `hgr.deploy_best` and the HGR
 /// checkpoint's best agent; 4, the HGR checkpoint's last evaluation carries
-/// `eval/greedy_success_rate`.
-pub const CHECKPOINT_VERSION: u16 = 4;
+/// `eval/greedy_success_rate`; 5, `[hgr.student_finetune]`'s `fresh_value` and
+/// `restart_optimizer`.
+pub const CHECKPOINT_VERSION: u16 = 5;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {

@@ -235,12 +235,15 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
     assert_eq!(ppo.lr, cfg.student_ppo.lr);
     assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
     type Tweak = (&'static str, fn(&mut StudentFinetune));
-    let tweaks: [Tweak; 5] = [
+    assert!(!f.fresh_value && f.restart_optimizer);
+    let tweaks: [Tweak; 7] = [
         ("ent_coef", |f| f.ent_coef = 0.01),
         ("norm_adv", |f| f.norm_adv = true),
         ("gamma", |f| f.gamma = 0.95),
         ("temperature", |f| f.temperature = 0.5),
         ("temperature_end", |f| f.temperature_end = 0.5),
+        ("fresh_value", |f| f.fresh_value = true),
+        ("restart_optimizer", |f| f.restart_optimizer = false),
     ];
     let mut a = HgrTrainer::new(cfg.clone()).unwrap();
     let mut others: Vec<HgrTrainer> = tweaks
@@ -255,7 +258,11 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
         a.iterate().unwrap();
         for b in &mut others {
             b.iterate().unwrap();
-            assert!(same_bits(a.student(), b.student()));
+            // `fresh_value` zeroes the value head as the last pretraining iteration
+            // ends; everything else is the same.
+            let mut theirs = b.student().clone();
+            theirs.student.v = a.student().student.v.clone();
+            assert!(same_bits(a.student(), &theirs));
         }
     }
     while !a.finished() {
@@ -274,6 +281,37 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
             "the monitor only pretrains"
         );
     }
+}
+
+#[test]
+fn a_fresh_value_head_starts_fine_tuning_at_zero_and_leaves_the_rest() {
+    let mut on = small(4);
+    on.student_finetune.fresh_value = true;
+    let mut a = HgrTrainer::new(on.clone()).unwrap();
+    let mut b = HgrTrainer::new(small(4)).unwrap();
+    while a.stage() == Stage::Pretrain {
+        a.iterate().unwrap();
+        b.iterate().unwrap();
+    }
+    let (sa, sb) = (&a.student().student, &b.student().student);
+    assert!(
+        sa.v.as_slice().iter().all(|&w| w == 0.0),
+        "the value head is zeroed"
+    );
+    assert!(
+        sb.v.as_slice().iter().any(|&w| w != 0.0),
+        "off, it is the pretrained one"
+    );
+    let mut rest = b.student().clone();
+    rest.student.v = sa.v.clone();
+    assert!(same_bits(a.student(), &rest), "nothing else changes");
+    // A frozen student keeps its value head: it is not trained, so it stays as pretrained.
+    on.finetune_student = false;
+    let mut frozen = HgrTrainer::new(on).unwrap();
+    while frozen.stage() == Stage::Pretrain {
+        frozen.iterate().unwrap();
+    }
+    assert!(same_bits(frozen.student(), b.student()));
 }
 
 #[test]
