@@ -256,13 +256,18 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
         .collect();
     while a.stage() == Stage::Pretrain {
         a.iterate().unwrap();
-        for b in &mut others {
+        for ((name, _), b) in tweaks.iter().zip(&mut others) {
             b.iterate().unwrap();
-            // `fresh_value` zeroes the value head as the last pretraining iteration
-            // ends; everything else is the same.
             let mut theirs = b.student().clone();
-            theirs.student.v = a.student().student.v.clone();
-            assert!(same_bits(a.student(), &theirs));
+            if *name == "fresh_value" && b.stage() == Stage::Finetune {
+                // It zeroes the value head as the last pretraining iteration ends;
+                // everything else is the same.
+                theirs.student.v = a.student().student.v.clone();
+            }
+            assert!(
+                same_bits(a.student(), &theirs),
+                "{name} changes pretraining"
+            );
         }
     }
     while !a.finished() {
