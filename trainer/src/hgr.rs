@@ -125,6 +125,12 @@ pub struct StudentFinetune {
     /// over the same seeds. Off only works on a run's own pretraining: `--student-from`
     /// takes weights, not the optimiser.
     pub restart_optimizer: bool,
+    /// GAE λ of the student's advantages in fine-tuning (0.95, as in pretraining).
+    pub gae_lambda: f32,
+    /// The student's learning rate in fine-tuning, as a multiple of `student_ppo.lr` (1).
+    pub lr_scale: f32,
+    /// PPO passes over each fine-tuning batch of the student (0: `student_ppo.epochs`).
+    pub epochs: usize,
 }
 
 impl Default for StudentFinetune {
@@ -137,6 +143,9 @@ impl Default for StudentFinetune {
             temperature_end: 1.0,
             fresh_value: false,
             restart_optimizer: true,
+            gae_lambda: 0.95,
+            lr_scale: 1.0,
+            epochs: 0,
         }
     }
 }
@@ -148,7 +157,14 @@ impl StudentFinetune {
             ent_coef: self.ent_coef,
             norm_adv: self.norm_adv,
             gamma: self.gamma,
+            gae_lambda: self.gae_lambda,
             temperature: self.temperature,
+            lr: base.lr * self.lr_scale,
+            epochs: if self.epochs == 0 {
+                base.epochs
+            } else {
+                self.epochs
+            },
             ..base.clone()
         }
     }
@@ -358,6 +374,12 @@ impl HgrConfig {
             ("teacher_ppo", &self.teacher_ppo),
         ] {
             p.validate().map_err(|e| format!("{name}.{e}"))?;
+        }
+        let scale = self.student_finetune.lr_scale;
+        if !(scale > 0.0 && scale.is_finite()) {
+            return Err(format!(
+                "student_finetune.lr_scale must be positive and finite, got {scale}"
+            ));
         }
         self.student_finetune
             .ppo(&self.student_ppo)
@@ -1083,6 +1105,9 @@ impl HgrTrainer {
                 self.iteration,
             )?;
             if self.cfg.finetune_student {
+                // Fine-tuning's rate, whichever way the optimiser reached this stage
+                // (restarted, kept from the game, or new in a run without pretraining).
+                self.student_opt.lr = student_ppo.lr;
                 student_stats = ppo::update_with(
                     &mut self.student_buffers,
                     &mut self.student,

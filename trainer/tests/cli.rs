@@ -116,6 +116,16 @@ fn bad_config_values_are_rejected_by_key() {
         ("c.toml", "[flat.ppo]\ngamma = 1.5\n", &["flat.ppo.gamma"]),
         ("c.toml", "[flat.ppo]\nepochs = 0\n", &["flat.ppo.epochs"]),
         ("c.toml", "[flat]\nnum_envs = 0\n", &["flat.num_envs"]),
+        (
+            "c.toml",
+            "[hgr.student_finetune]\nlr_scale = 0\n",
+            &["student_finetune.lr_scale"],
+        ),
+        (
+            "c.toml",
+            "[hgr.student_finetune]\nlr_scale = nan\n",
+            &["student_finetune.lr_scale", "NaN"],
+        ),
         ("c.toml", "[env]\nwidth = 13\n", &["env.width 13"]),
         ("c.toml", "[env]\ntask = 7\n", &["env.task 7"]),
         ("c.toml", "[env]\nstep_limit = 2\n", &["env.step_limit 2"]),

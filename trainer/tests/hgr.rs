@@ -236,7 +236,10 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
     assert_eq!(cfg.student_ppo.ent_coef, 0.01, "pretraining keeps its own");
     type Tweak = (&'static str, fn(&mut StudentFinetune));
     assert!(!f.fresh_value && f.restart_optimizer);
-    let tweaks: [Tweak; 7] = [
+    assert_eq!((f.lr_scale, f.epochs), (1.0, 0));
+    assert_eq!(ppo.epochs, cfg.student_ppo.epochs);
+    assert_eq!(ppo.gae_lambda, cfg.student_ppo.gae_lambda);
+    let tweaks: [Tweak; 10] = [
         ("ent_coef", |f| f.ent_coef = 0.01),
         ("norm_adv", |f| f.norm_adv = true),
         ("gamma", |f| f.gamma = 0.95),
@@ -244,6 +247,9 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
         ("temperature_end", |f| f.temperature_end = 0.5),
         ("fresh_value", |f| f.fresh_value = true),
         ("restart_optimizer", |f| f.restart_optimizer = false),
+        ("gae_lambda", |f| f.gae_lambda = 0.99),
+        ("lr_scale", |f| f.lr_scale = 0.5),
+        ("epochs", |f| f.epochs = 2),
     ];
     let mut a = HgrTrainer::new(cfg.clone()).unwrap();
     let mut others: Vec<HgrTrainer> = tweaks
@@ -286,6 +292,32 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
             "the monitor only pretrains"
         );
     }
+}
+
+#[test]
+fn fine_tuning_steps_at_the_scaled_rate_in_a_run_without_pretraining() {
+    // With no pretraining the whole run is fine-tuning: `lr_scale` 0.5 over lr 0.002 and
+    // lr 0.001 itself train the same bits, and differ from lr 0.002.
+    let mut base = small(3);
+    base.pretrain = false;
+    base.total_steps = 3_000;
+    let with = |lr: f32, scale: f32| {
+        let mut cfg = base.clone();
+        cfg.student_ppo.lr = lr;
+        cfg.student_finetune.lr_scale = scale;
+        run(cfg, 1).0
+    };
+    let (scaled, plain, fast) = (with(0.002, 0.5), with(0.001, 1.0), with(0.002, 1.0));
+    assert!(same_bits(scaled.student(), plain.student()));
+    assert!(!same_bits(scaled.student(), fast.student()));
+    // Kept from the game, the optimiser also steps at fine-tuning's rate: lr_scale
+    // changes the student trained after the switch.
+    let mut keep = small(3);
+    keep.student_finetune.restart_optimizer = false;
+    let mut slow = keep.clone();
+    slow.student_finetune.lr_scale = 0.25;
+    let (a, b) = (run(keep, 1).0, run(slow, 1).0);
+    assert!(!same_bits(a.student(), b.student()));
 }
 
 #[test]
