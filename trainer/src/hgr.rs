@@ -125,11 +125,18 @@ pub struct StudentFinetune {
     /// over the same seeds. Off only works on a run's own pretraining: `--student-from`
     /// takes weights, not the optimiser.
     pub restart_optimizer: bool,
-    /// GAE λ of the student's advantages in fine-tuning (0.95, as in pretraining).
+    /// GAE λ of the student's advantages in fine-tuning (0.95, as in pretraining). On
+    /// Task 3 9×9 (50 M steps, seeds 1–3, pretraining shared bit for bit with the default
+    /// runs) 0.99 and 1.0 learn far more slowly (eval 0.08–0.17 at 34 M against 0.25–0.46),
+    /// 0.9 splits the seeds (deployed 0.32–0.96 over six), 0.8 unlearns the student.
     pub gae_lambda: f32,
     /// The student's learning rate in fine-tuning, as a multiple of `student_ppo.lr` (1).
+    /// At 2 the first fine-tuning updates unlearn the pretrained student (reach 0.61 →
+    /// 0.08 within 2 M steps, no success after); at 0.5 the task is learned more slowly
+    /// (eval 0.25–0.48 at 42 M against 0.60–0.82), and the reach falls as fast.
     pub lr_scale: f32,
     /// PPO passes over each fine-tuning batch of the student (0: `student_ppo.epochs`).
+    /// 8 deployed 0.389 / 0.748 / 0.920 against 0.903 / 0.803 / 0.941 with 4.
     pub epochs: usize,
 }
 
