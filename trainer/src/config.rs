@@ -212,6 +212,8 @@ pub struct HgrFile {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
     pub teacher_decisions: usize,
+    /// Initial log-std of the teacher's Gaussian over raw actions (see `HgrConfig`).
+    pub teacher_log_std: f32,
     /// Episodes per environment per fine-tuning iteration (4; fewer leave too few task
     /// successes per update while fine-tuning starts).
     pub episodes_per_iteration: usize,
@@ -332,6 +334,7 @@ impl From<&HgrConfig> for HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
+            teacher_log_std,
             episodes_per_iteration,
             ref monitor_ppo,
             ref student_ppo,
@@ -354,6 +357,7 @@ impl From<&HgrConfig> for HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
+            teacher_log_std,
             episodes_per_iteration,
             eval_every,
             eval_episodes,
@@ -382,6 +386,7 @@ impl HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
+            teacher_log_std,
             episodes_per_iteration,
             eval_every,
             eval_episodes,
@@ -406,6 +411,7 @@ impl HgrFile {
             student_finetune,
             t_teacher,
             teacher_decisions,
+            teacher_log_std,
             episodes_per_iteration,
             eval_every,
             eval_episodes,

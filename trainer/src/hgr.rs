@@ -219,6 +219,14 @@ pub struct HgrConfig {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
     pub teacher_decisions: usize,
+    /// Initial log-std of the teacher's Gaussian over raw actions, every component (0).
+    /// A raw action a becomes the code clip(0.3·a, −1, 1)·5, so at 0 a fresh teacher's
+    /// codes are noise of std 1.5 in every component around a mean near 0. At −1 (std
+    /// 0.55) fine-tuning starts faster on Task 3 9×9 (seeds 1–6, eval 0.67 against 0.41 at
+    /// 35 M steps, 0.77 against 0.61 at 40 M) but ends where the default does: deployed
+    /// 0.970 / 0.691 / 0.930 / 0.941 / 0.780 / 0.929 against 0.903 / 0.803 / 0.941 /
+    /// 0.969 / 0.803 / 0.810 at 50 M.
+    pub teacher_log_std: f32,
     /// Episodes per environment per fine-tuning iteration (4: with 64 environments, 256
     /// episodes, 10,240 student steps and 2,048 teacher decisions per update). The task
     /// reward is rare when fine-tuning begins (1–2% of Task 3 9×9 episodes), and a
@@ -278,6 +286,7 @@ impl HgrConfig {
             student_finetune: StudentFinetune::default(),
             t_teacher: 5,
             teacher_decisions: 8,
+            teacher_log_std: 0.0,
             episodes_per_iteration: 4,
             monitor_ppo: PpoConfig {
                 ent_coef: 0.01,
@@ -381,6 +390,10 @@ impl HgrConfig {
             ("teacher_ppo", &self.teacher_ppo),
         ] {
             p.validate().map_err(|e| format!("{name}.{e}"))?;
+        }
+        let ls = self.teacher_log_std;
+        if !(-5.0..=2.0).contains(&ls) {
+            return Err(format!("teacher_log_std must be in [-5, 2], got {ls}"));
         }
         let scale = self.student_finetune.lr_scale;
         if !(scale > 0.0 && scale.is_finite()) {
@@ -607,6 +620,7 @@ impl HgrTrainer {
         clear_unused_columns(&mut student.phi.l1, obs_len);
         clear_unused_columns(&mut student.student.w1, obs_len);
         let mut teacher = maze_nets::new_teacher(&mut init);
+        teacher.log_std = [cfg.teacher_log_std; maze_nets::CODE];
         clear_unused_columns(&mut teacher.l1, obs_len);
         let maze = cfg
             .maze

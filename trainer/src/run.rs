@@ -90,7 +90,8 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// temperature (`temperature`, `temperature_end`), `hgr.deploy_best` and the HGR
 /// checkpoint's best agent; 4, the HGR checkpoint's last evaluation carries
 /// `eval/greedy_success_rate`; 5, `[hgr.student_finetune]`'s `fresh_value` and
-/// `restart_optimizer`; 6, its `lr_scale` and `epochs`.
+/// `restart_optimizer`; 6, its `gae_lambda`, `lr_scale` and `epochs`, and
+/// `hgr.teacher_log_std`.
 pub const CHECKPOINT_VERSION: u16 = 6;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).

@@ -118,6 +118,11 @@ fn bad_config_values_are_rejected_by_key() {
         ("c.toml", "[flat]\nnum_envs = 0\n", &["flat.num_envs"]),
         (
             "c.toml",
+            "[hgr]\nteacher_log_std = 3\n",
+            &["teacher_log_std", "3"],
+        ),
+        (
+            "c.toml",
             "[hgr.student_finetune]\nlr_scale = 0\n",
             &["student_finetune.lr_scale"],
         ),

@@ -295,6 +295,35 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
 }
 
 #[test]
+fn the_teachers_initial_log_std_is_the_configs_and_only_fine_tuning_sees_it() {
+    let mut quiet = small(5);
+    quiet.teacher_log_std = -1.0;
+    let mut a = HgrTrainer::new(small(5)).unwrap();
+    let mut b = HgrTrainer::new(quiet).unwrap();
+    assert!(a.teacher().log_std.iter().all(|&l| l == 0.0));
+    assert!(b.teacher().log_std.iter().all(|&l| l == -1.0));
+    let mut rest = b.teacher().clone();
+    rest.log_std = a.teacher().log_std;
+    assert!(
+        same_bits(a.teacher(), &rest),
+        "nothing else of the teacher differs"
+    );
+    while a.stage() == Stage::Pretrain {
+        a.iterate().unwrap();
+        b.iterate().unwrap();
+        assert!(
+            same_bits(a.student(), b.student()),
+            "pretraining is the same"
+        );
+    }
+    while !a.finished() {
+        a.iterate().unwrap();
+        b.iterate().unwrap();
+    }
+    assert!(!same_bits(a.student(), b.student()), "fine-tuning parts");
+}
+
+#[test]
 fn fine_tuning_steps_at_the_scaled_rate_in_a_run_without_pretraining() {
     // With no pretraining the whole run is fine-tuning: `lr_scale` 0.5 over lr 0.002 and
     // lr 0.001 itself train the same bits, and differ from lr 0.002.
