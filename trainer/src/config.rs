@@ -205,7 +205,8 @@ pub struct HgrFile {
     pub finetune: bool,
     /// Fine-tuning trains the student too (the paper: on); off trains only the teacher.
     pub finetune_student: bool,
-    /// How fine-tuning trains the student: `ent_coef` (0) and `norm_adv` (false); its
+    /// How fine-tuning trains the student (`StudentFinetune`: entropy, advantages,
+    /// discount, λ, temperature, rate, epochs, and the switch between the stages); its
     /// other PPO settings are `student_ppo`'s.
     pub student_finetune: crate::hgr::StudentFinetune,
     /// Steps between teacher decisions, T_Tea (paper: 5).
