@@ -57,10 +57,10 @@ struct DiagnoseArgs {
     /// The task to play (the student's skills may transfer). [default: the run's]
     #[arg(long, value_name = "N")]
     task: Option<u8>,
-    /// Episodes per row. [default: 1000]
+    /// Episodes per row.
     #[arg(long, value_name = "N", default_value_t = 1000)]
     episodes: u64,
-    /// First seed (seeds stay below 2^63, which training never uses). [default: 0]
+    /// First seed (seeds stay below 2^63, which training never uses).
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed_offset: u64,
 }
@@ -69,13 +69,13 @@ struct DiagnoseArgs {
 struct ExperimentArgs {
     /// The experiment (see above).
     name: String,
-    /// Seeds 1..=N per row. [default: 3]
+    /// Seeds 1..=N per row.
     #[arg(long, value_name = "N", default_value_t = 3)]
     seeds: u64,
-    /// Environment steps per run. [default: 2000000]
+    /// Environment steps per run.
     #[arg(long, value_name = "N", default_value_t = 2_000_000)]
     steps: u64,
-    /// Map size. [default: 9]
+    /// Map size.
     #[arg(long, value_name = "N", default_value_t = 9)]
     size: usize,
     /// Runs at once. [default: the number of cores]

@@ -778,3 +778,39 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
     );
     assert!(!tmp.path().join("bad").exists());
 }
+
+/// `--help` of every subcommand succeeds, gives every option an explanation, and names each
+/// option's default once (clap adds `[default: …]` for a `default_value_t`; a doc comment
+/// that also wrote one printed it twice).
+#[test]
+fn every_subcommands_help_explains_its_options_and_names_each_default_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    for sub in ["train", "experiment", "diagnose"] {
+        let out = trainer(tmp.path(), &[sub, "--help"]);
+        assert!(out.status.success(), "{sub} --help: {}", stderr(&out));
+        let help = String::from_utf8_lossy(&out.stdout).into_owned();
+        // Each option's block: its flag line and the explanation under it.
+        let mut blocks: Vec<String> = Vec::new();
+        for line in help.lines() {
+            let indent = line.len() - line.trim_start().len();
+            if line.trim_start().starts_with('-') && indent < 8 {
+                blocks.push(format!("{line}\n"));
+            } else if let Some(b) = blocks.last_mut().filter(|_| indent >= 8) {
+                b.push_str(line);
+                b.push('\n');
+            }
+        }
+        assert!(blocks.len() >= 3, "{sub} --help lists its options:\n{help}");
+        for block in &blocks {
+            assert!(
+                // The explanation is on the lines under the flag, or beside it (short help).
+                block.lines().count() >= 2 || block.trim().contains("  "),
+                "{sub}: option without an explanation: {block}"
+            );
+            assert!(
+                block.matches("[default:").count() <= 1,
+                "{sub}: a default named twice: {block}"
+            );
+        }
+    }
+}
