@@ -74,9 +74,14 @@ impl std::fmt::Debug for CodeMap {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
-    /// Entropy bonus of the student's fine-tuning updates (0: the paper gives an entropy
-    /// bonus only to the monitor, β). With no task reward in a batch the bonus is the only
-    /// signal left, and it flattens the pretrained policy.
+    /// Entropy bonus of the student's fine-tuning updates (0.001, a tenth of pretraining's;
+    /// the paper gives one only to the monitor, β). With no task reward in a batch the bonus
+    /// is the only signal left: at 0.01 (with normalised advantages) it flattens the
+    /// pretrained policy, and at 0.003 fine-tuning is slow (Task 3 9×9, seeds 1–6, eval
+    /// 0.02–0.60 at 31 M steps). At 0 the student's entropy can collapse while the task
+    /// reward is still rare: with the quiet teacher (`HgrConfig::teacher_log_std` −3) seed
+    /// 2's fell from 0.8 to 0.1 in the first 2 M steps of fine-tuning, and its deployed
+    /// agent ended at 0.385. 0.001 keeps it from that and learns the task fastest.
     pub ent_coef: f32,
     /// Normalise the student's advantages per minibatch (off). In a batch without a
     /// success the advantages are only the value head's errors; normalised to unit size,
@@ -143,7 +148,7 @@ pub struct StudentFinetune {
 impl Default for StudentFinetune {
     fn default() -> Self {
         StudentFinetune {
-            ent_coef: 0.0,
+            ent_coef: 0.001,
             norm_adv: false,
             gamma: 0.99,
             temperature: 1.0,
@@ -219,13 +224,16 @@ pub struct HgrConfig {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
     pub teacher_decisions: usize,
-    /// Initial log-std of the teacher's Gaussian over raw actions, every component (0).
+    /// Initial log-std of the teacher's Gaussian over raw actions, every component (−3).
     /// A raw action a becomes the code clip(0.3·a, −1, 1)·5, so at 0 a fresh teacher's
-    /// codes are noise of std 1.5 in every component around a mean near 0. At −1 (std
-    /// 0.55) fine-tuning starts faster on Task 3 9×9 (seeds 1–6, eval 0.67 against 0.41 at
-    /// 35 M steps, 0.77 against 0.61 at 40 M) but ends where the default does: deployed
-    /// 0.970 / 0.691 / 0.930 / 0.941 / 0.780 / 0.929 against 0.903 / 0.803 / 0.941 /
-    /// 0.969 / 0.803 / 0.810 at 50 M.
+    /// codes are noise of std 1.5 in every component around a mean near 0, and at −3 of
+    /// std 0.075. On Task 3 9×9 the teacher does not learn useful subgoals (README, "Why
+    /// fine-tuning is slow"): the student learns the task alone, and the teacher's noise
+    /// is noise in the student's input. A quiet teacher lets it learn faster (seeds 1–6,
+    /// eval at 35 M steps 0.41 at 0, 0.67 at −1), but with no entropy bonus for the student
+    /// one seed in six then stalls (seed 2 deployed 0.803 at 0, 0.691 at −1, 0.421 at −2,
+    /// 0.385 at −3); with `student_finetune.ent_coef` 0.001 none does (README, "Learning
+    /// curves on Task 3 9×9").
     pub teacher_log_std: f32,
     /// Episodes per environment per fine-tuning iteration (4: with 64 environments, 256
     /// episodes, 10,240 student steps and 2,048 teacher decisions per update). The task
@@ -286,7 +294,7 @@ impl HgrConfig {
             student_finetune: StudentFinetune::default(),
             t_teacher: 5,
             teacher_decisions: 8,
-            teacher_log_std: 0.0,
+            teacher_log_std: -3.0,
             episodes_per_iteration: 4,
             monitor_ppo: PpoConfig {
                 ent_coef: 0.01,

@@ -224,12 +224,15 @@ fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
 
 #[test]
 fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
-    // `student_finetune` (entropy 0, raw advantages, discount 0.99, softmax temperature 1
-    // by default) is the student's PPO in fine-tuning only: a run that differs from
+    // `student_finetune` (entropy 0.001, raw advantages, discount 0.99, softmax temperature
+    // 1 by default) is the student's PPO in fine-tuning only: a run that differs from
     // the default in any one of them pretrains the same bits and then parts.
     let cfg = small(6);
     let ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
-    assert_eq!((ppo.ent_coef, ppo.norm_adv, ppo.gamma), (0.0, false, 0.99));
+    assert_eq!(
+        (ppo.ent_coef, ppo.norm_adv, ppo.gamma),
+        (0.001, false, 0.99)
+    );
     let f = &cfg.student_finetune;
     assert_eq!((f.temperature, f.temperature_end), (1.0, 1.0));
     assert_eq!(ppo.lr, cfg.student_ppo.lr);
@@ -296,12 +299,13 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
 
 #[test]
 fn the_teachers_initial_log_std_is_the_configs_and_only_fine_tuning_sees_it() {
-    let mut quiet = small(5);
-    quiet.teacher_log_std = -1.0;
+    assert_eq!(small(5).teacher_log_std, -3.0, "the default");
+    let mut wide = small(5);
+    wide.teacher_log_std = 0.0;
     let mut a = HgrTrainer::new(small(5)).unwrap();
-    let mut b = HgrTrainer::new(quiet).unwrap();
-    assert!(a.teacher().log_std.iter().all(|&l| l == 0.0));
-    assert!(b.teacher().log_std.iter().all(|&l| l == -1.0));
+    let mut b = HgrTrainer::new(wide).unwrap();
+    assert!(a.teacher().log_std.iter().all(|&l| l == -3.0));
+    assert!(b.teacher().log_std.iter().all(|&l| l == 0.0));
     let mut rest = b.teacher().clone();
     rest.log_std = a.teacher().log_std;
     assert!(
