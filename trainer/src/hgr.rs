@@ -69,8 +69,10 @@ impl std::fmt::Debug for CodeMap {
 /// because the task reward is rare (1–2% of Task 3 9×9 episodes when fine-tuning
 /// begins). With the pretraining's settings (entropy 0.01, normalised advantages, and the
 /// teacher's entropy bonus) the student unlearns its pretraining and Task 3 9×9 ends at
-/// 9% ± 1% eval at 50 M steps; with these defaults (and none for the teacher) at 49% ± 25%
-/// with 2 episodes per update, 84% ± 2% with 4 (3 seeds; the README's learning curves).
+/// 9% ± 1% eval at 50 M steps; with no entropy bonus and raw advantages (and none for the
+/// teacher) at 49% ± 25% with 2 episodes per update, 84% ± 2% with 4 (3 seeds); with
+/// today's defaults (a bonus of 0.001, the teacher at log-std −3) 0.929 ± 0.084 (9 seeds;
+/// the README's learning curves).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
@@ -232,8 +234,9 @@ pub struct HgrConfig {
     /// is noise in the student's input. A quiet teacher lets it learn faster (seeds 1–6,
     /// eval at 35 M steps 0.41 at 0, 0.67 at −1), but with no entropy bonus for the student
     /// one seed in six then stalls (seed 2 deployed 0.803 at 0, 0.691 at −1, 0.421 at −2,
-    /// 0.385 at −3); with `student_finetune.ent_coef` 0.001 none does (README, "Learning
-    /// curves on Task 3 9×9").
+    /// 0.385 at −3); with `student_finetune.ent_coef` 0.001 none of the six does (deployed
+    /// 0.967–0.982; seeds 7–9, run after the choice, 0.813 / 0.965 / 0.830; README,
+    /// "Learning curves on Task 3 9×9").
     pub teacher_log_std: f32,
     /// Episodes per environment per fine-tuning iteration (4: with 64 environments, 256
     /// episodes, 10,240 student steps and 2,048 teacher decisions per update). The task
