@@ -268,14 +268,29 @@ pub fn evaluate<const OBS: usize, const H: usize, const K: usize, const A: usize
     decoding: Decoding,
     seeds: impl IntoIterator<Item = u64>,
 ) -> Result<MazeEval, Error> {
+    evaluate_each(agent, task, decoding, seeds, &mut |_, _| {})
+}
+
+/// [`evaluate`], telling `episode` each seed and whether its episode completed the task,
+/// in seed order (so a caller can list the layouts the agent fails on).
+#[cfg_attr(feature = "std", inline(always))]
+pub fn evaluate_each<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    task: Option<u8>,
+    decoding: Decoding,
+    seeds: impl IntoIterator<Item = u64>,
+    episode: &mut dyn FnMut(u64, bool),
+) -> Result<MazeEval, Error> {
     let mut eval = MazeEval::default();
     for seed in seeds {
         let ret = maze_rollout_decoded(agent, seed, task, decoding, &mut |_| Ok(()))?;
         eval.episodes += 1;
         // The only reward is 1 on the step that completes the task, so a positive return
         // is a completed episode.
-        eval.successes += u64::from(ret > 0.0);
+        let completed = ret > 0.0;
+        eval.successes += u64::from(completed);
         eval.total_reward += f64::from(ret);
+        episode(seed, completed);
     }
     Ok(eval)
 }

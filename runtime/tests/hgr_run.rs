@@ -1,6 +1,6 @@
 //! The `hgr-run` binary on the committed fixture blobs: `eval` prints the figure
-//! `hgr_runtime::maze::evaluate` computes in-process, accepts another task than the trained
-//! one, and refuses a wrong size, a non-MazeBase blob, a bad file or an out-of-range
+//! `hgr_runtime::maze::evaluate` computes in-process, lists the failed seeds on request,
+//! accepts another task than the trained one, and refuses a wrong size, a non-MazeBase blob, a bad file or an out-of-range
 //! argument with one line on stderr and a non-zero exit.
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -162,4 +162,87 @@ fn eval_refuses_bad_input_with_one_line() {
             .collect::<Vec<_>>(),
         &["could not load", "HGRB"],
     );
+}
+
+#[test]
+fn eval_lists_the_failed_seeds_it_is_asked_for() {
+    // The random fixture completes some Task 1 layouts and fails others: the listed seeds
+    // are the first failures of the runtime's own rollouts, and the count is all of them.
+    let blob = fixture("maze9-task1-random");
+    let path = blob.to_str().unwrap();
+    let mut agent = Maze9Agent::boxed();
+    agent.load(&std::fs::read(&blob).unwrap()).unwrap();
+    let decoding = hgr_runtime::maze::Decoding::Effective;
+    let failed: Vec<u64> = (5..305)
+        .filter(|&seed| {
+            let ret = hgr_runtime::maze::maze_rollout_decoded(
+                &*agent,
+                seed,
+                Some(1),
+                decoding,
+                &mut |_| Ok(()),
+            )
+            .unwrap();
+            ret <= 0.0
+        })
+        .collect();
+    assert!(
+        failed.len() > 4 && failed.len() < 300,
+        "the fixture both completes and fails layouts ({} failures)",
+        failed.len()
+    );
+    let run = |failures: &str| {
+        let mut args = vec![
+            "eval",
+            path,
+            "--task",
+            "1",
+            "--size",
+            "9",
+            "--episodes",
+            "300",
+            "--seed-offset",
+            "5",
+        ];
+        if !failures.is_empty() {
+            args.extend(["--failures", failures]);
+        }
+        let out = hgr_run(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let first: Vec<String> = failed.iter().take(4).map(u64::to_string).collect();
+    let stdout = run("4");
+    let line = format!(
+        "failed seeds (first 4 of {}): {}",
+        failed.len(),
+        first.join(" ")
+    );
+    assert!(stdout.contains(&line), "{line:?} not in:\n{stdout}");
+    // The blob's task, so the hint replays the first of them as eval played it.
+    let hint = format!(
+        "watch one: hgr-run replay {path} --seed {} --decoding effective --frames",
+        failed[0]
+    );
+    assert!(stdout.contains(&hint), "{hint:?} not in:\n{stdout}");
+    // Asking for more than there are lists them all.
+    let all: Vec<String> = failed.iter().map(u64::to_string).collect();
+    assert!(stdout_has(
+        &run("1000"),
+        &format!(
+            "failed seeds (first {n} of {n}): {}",
+            all.join(" "),
+            n = failed.len()
+        )
+    ));
+    // Without the option, no list.
+    assert!(!run("").contains("failed seeds"));
+}
+
+fn stdout_has(stdout: &str, line: &str) -> bool {
+    stdout.lines().any(|l| l == line)
 }

@@ -81,6 +81,10 @@ enum Command {
         /// logit over all actions.
         #[arg(long, value_enum, default_value_t = DecodingArg::Effective)]
         decoding: DecodingArg,
+        /// Also list the first N seeds whose episode failed (the layouts to look at with
+        /// `replay --frames`).
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        failures: usize,
     },
 }
 
@@ -133,6 +137,7 @@ fn eval(
     episodes: u64,
     seed_offset: u64,
     decoding: Decoding,
+    failures: usize,
 ) -> Result<()> {
     let end = seed_offset
         .checked_add(episodes)
@@ -164,8 +169,20 @@ fn eval(
             path.display()
         );
     }
-    let result = hgr_runtime::maze::evaluate(&*agent, Some(task), decoding, seed_offset..end)
-        .with_context(|| format!("could not evaluate {}", path.display()))?;
+    let mut failed = Vec::new();
+    let result = hgr_runtime::maze::evaluate_each(
+        &*agent,
+        Some(task),
+        decoding,
+        seed_offset..end,
+        &mut |seed, completed| {
+            if !completed && failed.len() < failures {
+                failed.push(seed);
+            }
+        },
+    )
+    .with_context(|| format!("could not evaluate {}", path.display()))?;
+    let blob_task = trained;
     let trained = trained.map_or_else(|| "no task".to_owned(), |t| format!("task {t}"));
     println!(
         "{}: MazeBase {width}x{height} (trained on {trained}), task {task}, {episodes} \
@@ -180,6 +197,29 @@ fn eval(
         result.episodes
     );
     println!("mean_reward {:.4}", result.mean_reward());
+    if failures > 0 {
+        let seeds: Vec<String> = failed.iter().map(u64::to_string).collect();
+        println!(
+            "failed seeds (first {} of {}): {}",
+            failed.len(),
+            result.episodes - result.successes,
+            if seeds.is_empty() {
+                "none".to_owned()
+            } else {
+                seeds.join(" ")
+            }
+        );
+        // `replay` plays the blob's own task.
+        if let (Some(&first), Some(t)) = (failed.first(), blob_task)
+            && t == task
+        {
+            println!(
+                "watch one: hgr-run replay {} --seed {first} --decoding {} --frames",
+                path.display(),
+                decoding.name()
+            );
+        }
+    }
     Ok(())
 }
 
@@ -220,6 +260,7 @@ fn main() -> ExitCode {
             episodes,
             seed_offset,
             decoding,
+            failures,
         } => eval(
             blob,
             *task,
@@ -227,6 +268,7 @@ fn main() -> ExitCode {
             *episodes,
             *seed_offset,
             (*decoding).into(),
+            *failures,
         ),
     };
     match result {
