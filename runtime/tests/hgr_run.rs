@@ -14,6 +14,14 @@ fn fixture(case: &str) -> PathBuf {
         .join("agent.hgrb")
 }
 
+/// The random 9×9 Task 1 fixture: its path, and the agent loaded in-process.
+fn random_maze9() -> (PathBuf, Box<Maze9Agent>) {
+    let blob = fixture("maze9-task1-random");
+    let mut agent = Maze9Agent::boxed();
+    agent.load(&std::fs::read(&blob).unwrap()).unwrap();
+    (blob, agent)
+}
+
 fn hgr_run(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hgr-run"))
         .args(args)
@@ -35,10 +43,8 @@ fn refused(args: &[&str], needles: &[&str]) {
 
 #[test]
 fn eval_prints_the_success_rate_of_the_runtime_evaluation() {
-    let blob = fixture("maze9-task1-random");
+    let (blob, agent) = random_maze9();
     let path = blob.to_str().unwrap();
-    let mut agent = Maze9Agent::boxed();
-    agent.load(&std::fs::read(&blob).unwrap()).unwrap();
     for task in ["1", "3"] {
         let out = hgr_run(&[
             "eval",
@@ -168,10 +174,8 @@ fn eval_refuses_bad_input_with_one_line() {
 fn eval_lists_the_failed_seeds_it_is_asked_for() {
     // The random fixture completes some Task 1 layouts and fails others: the listed seeds
     // are the first failures of the runtime's own rollouts, and the count is all of them.
-    let blob = fixture("maze9-task1-random");
+    let (blob, agent) = random_maze9();
     let path = blob.to_str().unwrap();
-    let mut agent = Maze9Agent::boxed();
-    agent.load(&std::fs::read(&blob).unwrap()).unwrap();
     let decoding = hgr_runtime::maze::Decoding::Effective;
     let failed: Vec<u64> = (5..305)
         .filter(|&seed| {
