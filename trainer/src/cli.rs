@@ -149,10 +149,11 @@ struct TrainArgs {
     /// random codes and nothing more is trained.
     #[arg(long)]
     no_finetune: bool,
-    /// HGR on MazeBase: fine-tune the pretrained student and φ of the run in DIR (its
-    /// checkpoint.bin) with a new teacher instead of pretraining one; pretraining is then
-    /// 0 steps (--pretrain-steps, if given, must be 0). DIR's map size and encoder must be
-    /// this run's; its task may differ (a student pretrained once, fine-tuned per task).
+    /// HGR on MazeBase: fine-tune the student and φ of the run in DIR (its checkpoint.bin:
+    /// the pretrained ones if DIR stopped at its pretraining, and the run says which) with
+    /// a new teacher instead of pretraining one; pretraining is then 0 steps
+    /// (--pretrain-steps, if given, must be 0). DIR's map size and encoder must be this
+    /// run's; its task may differ (a student pretrained once, fine-tuned per task).
     #[arg(long, value_name = "DIR")]
     student_from: Option<PathBuf>,
     /// Run folder; it must not hold a run already.
@@ -406,7 +407,46 @@ fn announce(dir: &RunDir, cfg: &RunConfig, resuming: bool, step: u64) {
             cfg.total_steps,
             dir.root().display()
         );
+        if let Some(note) = cfg.student_from.as_deref().and_then(source_student) {
+            eprintln!("{note}");
+        }
     }
+}
+
+/// Which student `--student-from SRC` loads, from SRC's `metrics.csv`: the checkpoint holds
+/// the latest one, which is the pretrained student only if SRC stopped at its pretraining
+/// (`None` if the file cannot be read).
+fn source_student(src: &str) -> Option<String> {
+    let csv = std::fs::read_to_string(Path::new(src).join(RunDir::METRICS)).ok()?;
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let column = |name: &str| header.iter().position(|c| *c == name);
+    let (stage, step) = (column("stage")?, column("global_step")?);
+    let (mut pretrain_end, mut last, mut finetune_epochs) = (0u64, 0u64, 0u64);
+    for row in lines {
+        let fields: Vec<&str> = row.split(',').collect();
+        let at = fields.get(step)?.parse().ok()?;
+        last = at;
+        match *fields.get(stage)? {
+            "0" => pretrain_end = at,
+            _ => finetune_epochs += 1,
+        }
+    }
+    Some(if finetune_epochs == 0 {
+        format!("student from {src}: its pretrained student ({pretrain_end} steps)")
+    } else if pretrain_end == 0 {
+        format!(
+            "student from {src}: the student of its checkpoint at step {last}, which it \
+             fine-tuned for {finetune_epochs} epochs (it did not pretrain)"
+        )
+    } else {
+        format!(
+            "student from {src}: the student of its checkpoint at step {last}, which has \
+             fine-tuned for {finetune_epochs} epochs after {pretrain_end} steps of \
+             pretraining (a run that stops at its pretraining, --steps P --pretrain-steps P, \
+             keeps the pretrained one)"
+        )
+    })
 }
 
 /// Defaults, then the config file, then the options; each option checked by name, then the

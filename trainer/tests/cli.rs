@@ -693,6 +693,11 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
     ];
     let out = trainer(tmp.path(), &args);
     assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("its pretrained student ("),
+        "{}",
+        stderr(&out)
+    );
 
     let load = |run: &str| {
         let dir = tmp.path().join(run);
@@ -726,6 +731,26 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert!(!rows.is_empty());
     assert!(rows.iter().all(|l| l.split(',').nth(stage) == Some("1")));
+
+    // A source that went on to fine-tune holds its fine-tuned student, and the run says so.
+    let longer = SOURCE_CONFIG.replace("total_steps = 6000", "total_steps = 8000");
+    fs::write(tmp.path().join("long.toml"), longer).unwrap();
+    let out = trainer(
+        tmp.path(),
+        &["train", "--config", "long.toml", "--out", "long"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mut again = args;
+    again[6] = "long";
+    again[8] = "ft-long";
+    let out = trainer(tmp.path(), &again);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("which has fine-tuned for")
+            && stderr(&out).contains("steps of pretraining"),
+        "{}",
+        stderr(&out)
+    );
 
     // Sources that do not fit are refused before a run folder exists.
     let cases: &[(&[&str], &str)] = &[
