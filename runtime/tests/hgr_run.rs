@@ -1,7 +1,8 @@
 //! The `hgr-run` binary on the committed fixture blobs: `eval` prints the figure
 //! `hgr_runtime::maze::evaluate` computes in-process, lists the failed seeds on request,
-//! accepts another task than the trained one, and refuses a wrong size, a non-MazeBase blob, a bad file or an out-of-range
-//! argument with one line on stderr and a non-zero exit.
+//! accepts another task than the trained one, and refuses a wrong size, a non-MazeBase
+//! blob, a bad file or an out-of-range argument with one line on stderr and a non-zero
+//! exit.
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
