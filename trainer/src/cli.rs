@@ -432,8 +432,19 @@ fn source_student(src: &str) -> Option<String> {
             _ => finetune_epochs += 1,
         }
     }
+    // A source that kept its student frozen in fine-tuning still holds the student it began
+    // fine-tuning with.
+    let frozen = std::fs::read_to_string(Path::new(src).join(RunDir::CONFIG))
+        .ok()
+        .and_then(|text| RunConfig::parse(&text, true).ok())
+        .is_some_and(|c| !c.hgr.finetune_student);
     Some(if finetune_epochs == 0 {
         format!("student from {src}: its pretrained student ({pretrain_end} steps)")
+    } else if frozen {
+        format!(
+            "student from {src}: its student, which its fine-tuning left as it was \
+             (hgr.finetune_student = false)"
+        )
     } else if pretrain_end == 0 {
         format!(
             "student from {src}: the student of its checkpoint at step {last}, which it \

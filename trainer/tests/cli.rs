@@ -751,6 +751,16 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
         "{}",
         stderr(&out)
     );
+    // The first fine-tuning run kept its student frozen: it still holds the source's.
+    again[6] = "ft";
+    again[8] = "ft-frozen";
+    let out = trainer(tmp.path(), &again);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("its student, which its fine-tuning left as it was"),
+        "{}",
+        stderr(&out)
+    );
 
     // Sources that do not fit are refused before a run folder exists.
     let cases: &[(&[&str], &str)] = &[
