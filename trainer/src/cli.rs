@@ -413,49 +413,45 @@ fn announce(dir: &RunDir, cfg: &RunConfig, resuming: bool, step: u64) {
     }
 }
 
-/// Which student `--student-from SRC` loads, from SRC's `metrics.csv`: the checkpoint holds
-/// the latest one, which is the pretrained student only if SRC stopped at its pretraining
-/// (`None` if the file cannot be read).
+/// Which student `--student-from SRC` loads, from SRC's config and task epochs: the
+/// checkpoint holds the latest one, which is the pretrained student only if SRC stopped at
+/// its pretraining or kept its student frozen (`None` if SRC's files cannot be read).
 fn source_student(src: &str) -> Option<String> {
-    let csv = std::fs::read_to_string(Path::new(src).join(RunDir::METRICS)).ok()?;
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let column = |name: &str| header.iter().position(|c| *c == name);
-    let (stage, step) = (column("stage")?, column("global_step")?);
-    let (mut pretrain_end, mut last, mut finetune_epochs) = (0u64, 0u64, 0u64);
-    for row in lines {
-        let fields: Vec<&str> = row.split(',').collect();
-        let at = fields.get(step)?.parse().ok()?;
-        last = at;
-        match *fields.get(stage)? {
-            "0" => pretrain_end = at,
-            _ => finetune_epochs += 1,
+    use hgr_trainer::table::{Measure, RunCurve};
+    let dir = RunDir::open(Path::new(src)).ok()?;
+    let cfg = RunConfig::parse(&dir.read_config().ok()?, true).ok()?;
+    let curve = RunCurve::read(&dir.path(RunDir::METRICS), &Measure::MAZE).ok()?;
+    let pretrain = if cfg.hgr.pretrain {
+        cfg.hgr
+            .pretrain_steps
+            .unwrap_or_else(|| HgrConfig::default_pretrain_steps(cfg.total_steps))
+    } else {
+        0
+    };
+    let (epochs, last) = match curve.epochs.last() {
+        None => {
+            return Some(format!(
+                "student from {src}: its pretrained student ({pretrain} steps)"
+            ));
         }
-    }
-    // A source that kept its student frozen in fine-tuning still holds the student it began
-    // fine-tuning with.
-    let frozen = std::fs::read_to_string(Path::new(src).join(RunDir::CONFIG))
-        .ok()
-        .and_then(|text| RunConfig::parse(&text, true).ok())
-        .is_some_and(|c| !c.hgr.finetune_student);
-    Some(if finetune_epochs == 0 {
-        format!("student from {src}: its pretrained student ({pretrain_end} steps)")
-    } else if frozen {
+        Some(&(step, _)) => (curve.epochs.len(), step),
+    };
+    Some(if !cfg.hgr.finetune_student {
         format!(
             "student from {src}: its student, which its fine-tuning left as it was \
              (hgr.finetune_student = false)"
         )
-    } else if pretrain_end == 0 {
+    } else if pretrain == 0 {
         format!(
             "student from {src}: the student of its checkpoint at step {last}, which it \
-             fine-tuned for {finetune_epochs} epochs (it did not pretrain)"
+             fine-tuned for {epochs} epochs (it did not pretrain)"
         )
     } else {
         format!(
             "student from {src}: the student of its checkpoint at step {last}, which has \
-             fine-tuned for {finetune_epochs} epochs after {pretrain_end} steps of \
-             pretraining (a run that stops at its pretraining, --steps P --pretrain-steps P, \
-             keeps the pretrained one)"
+             fine-tuned for {epochs} epochs after {pretrain} steps of pretraining (a run \
+             that stops at its pretraining, --steps P --pretrain-steps P, keeps the \
+             pretrained one)"
         )
     })
 }
