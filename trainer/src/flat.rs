@@ -527,4 +527,9 @@ impl crate::run::Algorithm for FlatTrainer {
     fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
         Ok(None)
     }
+
+    fn learned(&self) -> Vec<&[f32]> {
+        use crate::grad::Tensors;
+        crate::run::learned_of([self.net.tensors()], [&self.opt])
+    }
 }

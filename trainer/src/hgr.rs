@@ -1610,4 +1610,16 @@ impl crate::run::Algorithm for HgrTrainer {
             )
         })
     }
+
+    fn learned(&self) -> Vec<&[f32]> {
+        use crate::grad::Tensors;
+        crate::run::learned_of(
+            [
+                self.monitor.tensors(),
+                self.student.tensors(),
+                self.teacher.tensors(),
+            ],
+            [&self.monitor_opt, &self.student_opt, &self.teacher_opt],
+        )
+    }
 }

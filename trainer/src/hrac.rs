@@ -502,6 +502,10 @@ impl crate::run::Algorithm for HracTrainer {
     fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
         Ok(None)
     }
+
+    fn learned(&self) -> Vec<&[f32]> {
+        crate::run::Algorithm::learned(&self.inner)
+    }
 }
 
 #[cfg(test)]

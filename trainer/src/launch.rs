@@ -23,86 +23,107 @@ pub fn train(
     announce: impl FnOnce(u64),
 ) -> Result<RunSummary> {
     let ck_path = dir.path(RunDir::CHECKPOINT);
-    let ck_err = |e: String| anyhow!("{}: {e}", ck_path.display());
-    fn go<A: Algorithm>(
-        mut alg: A,
-        dir: &RunDir,
-        opts: &RunOptions,
-        announce: impl FnOnce(u64),
-    ) -> Result<RunSummary> {
-        announce(alg.global_step());
-        run::train(&mut alg, dir, opts)
+    let mut alg = build(cfg, checkpoint).map_err(|e| match e {
+        BuildError::Checkpoint(e) => anyhow!("{}: {e}", ck_path.display()),
+        BuildError::Other(e) => e,
+    })?;
+    announce(alg.global_step());
+    run::train(&mut *alg, dir, opts)
+}
+
+/// Why [`build`] failed: the checkpoint was refused, or anything else.
+#[derive(Debug)]
+pub enum BuildError {
+    /// The checkpoint does not restore (the message says why).
+    Checkpoint(String),
+    /// The config, the environment or `student_from`.
+    Other(anyhow::Error),
+}
+
+impl std::fmt::Display for BuildError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BuildError::Checkpoint(e) => write!(f, "{e}"),
+            BuildError::Other(e) => write!(f, "{e:#}"),
+        }
     }
-    match cfg.algo {
+}
+
+impl std::error::Error for BuildError {}
+
+/// The algorithm `cfg` names, restored from `checkpoint` when given, else new (with
+/// `student_from`'s student loaded).
+pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algorithm>, BuildError> {
+    let other = |e: String| BuildError::Other(anyhow!(e));
+    fn boxed<A: Algorithm + 'static>(a: A) -> Box<dyn Algorithm> {
+        Box::new(a)
+    }
+    Ok(match cfg.algo {
         // AntGather: HGR (and its variants), HRAC and SNN4HRL; validate refuses flat on it.
         Algo::Hrac if cfg.env.name == EnvName::Ant => {
-            let c = cfg.ant_hrac_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => AntHracTrainer::restore(c, b).map_err(ck_err)?,
-                None => AntHracTrainer::new(c).map_err(|e| anyhow!(e))?,
-            };
-            go(alg, dir, opts, announce)
+            let c = cfg.ant_hrac_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => AntHracTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => AntHracTrainer::new(c).map_err(other)?,
+            })
         }
         Algo::Snn4hrl if cfg.env.name == EnvName::Ant => {
-            let c = cfg.ant_snn_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => AntSnnTrainer::restore(c, b).map_err(ck_err)?,
-                None => AntSnnTrainer::new(c).map_err(|e| anyhow!(e))?,
-            };
-            go(alg, dir, opts, announce)
+            let c = cfg.ant_snn_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => AntSnnTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => AntSnnTrainer::new(c).map_err(other)?,
+            })
         }
         Algo::Hgr if cfg.env.name == EnvName::Ant => {
-            let c = cfg.ant_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => AntHgrTrainer::restore(c, b).map_err(ck_err)?,
-                None => AntHgrTrainer::new(c).map_err(|e| anyhow!(e))?,
-            };
-            go(alg, dir, opts, announce)
+            let c = cfg.ant_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => AntHgrTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => AntHgrTrainer::new(c).map_err(other)?,
+            })
         }
         Algo::Flat => {
-            let c = cfg.flat_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => FlatTrainer::restore(c, b).map_err(ck_err)?,
-                None => FlatTrainer::new(c).map_err(|e| anyhow!(e))?,
-            };
-            go(alg, dir, opts, announce)
+            let c = cfg.flat_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => FlatTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => FlatTrainer::new(c).map_err(other)?,
+            })
         }
         Algo::Hgr => {
-            let c = cfg.hgr_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => HgrTrainer::restore(c, b).map_err(ck_err)?,
+            let c = cfg.hgr_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => HgrTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
                 None => {
-                    let mut t = HgrTrainer::new(c).map_err(|e| anyhow!(e))?;
+                    let mut t = HgrTrainer::new(c).map_err(other)?;
                     if let Some(src) = &cfg.student_from {
                         let path = std::path::Path::new(src).join(RunDir::CHECKPOINT);
                         let bytes = std::fs::read(&path).map_err(|e| {
-                            anyhow!("student_from: could not read {}: {e}", path.display())
+                            other(format!(
+                                "student_from: could not read {}: {e}",
+                                path.display()
+                            ))
                         })?;
                         t.load_student(&bytes)
-                            .map_err(|e| anyhow!("student_from {}: {e}", path.display()))?;
+                            .map_err(|e| other(format!("student_from {}: {e}", path.display())))?;
                     }
                     t
                 }
-            };
-            go(alg, dir, opts, announce)
+            })
         }
         Algo::Hrac => {
-            let c = cfg.hrac_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => HracTrainer::restore(c, b).map_err(ck_err)?,
-                None => HracTrainer::new(c).map_err(|e| anyhow!(e))?,
-            };
-            go(alg, dir, opts, announce)
+            let c = cfg.hrac_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => HracTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => HracTrainer::new(c).map_err(other)?,
+            })
         }
         Algo::Snn4hrl => {
-            let c = cfg.snn_config().map_err(|e| anyhow!(e))?;
-            let alg = match checkpoint {
-                Some(b) => SnnTrainer::restore(c, b).map_err(ck_err)?,
-                None => SnnTrainer::new(c).map_err(|e| anyhow!(e))?,
-            };
-            go(alg, dir, opts, announce)
+            let c = cfg.snn_config().map_err(other)?;
+            boxed(match checkpoint {
+                Some(b) => SnnTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => SnnTrainer::new(c).map_err(other)?,
+            })
         }
-    }
+    })
 }
 
 /// The run's options from its config (`title` names the algorithm, task, map and seed, or

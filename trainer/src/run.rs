@@ -65,6 +65,42 @@ pub trait Algorithm {
     fn blob_note(&self) -> Option<String> {
         None
     }
+
+    /// Every learned tensor: each network's weights, then each optimiser's running means,
+    /// in a fixed order. What [`digest`] hashes and the pin tests compare.
+    fn learned(&self) -> Vec<&[f32]>;
+}
+
+/// The tensors of `nets` followed by the running means of `opts` (an [`Algorithm::learned`]).
+pub fn learned_of<'a>(
+    nets: impl IntoIterator<Item = Vec<&'a [f32]>>,
+    opts: impl IntoIterator<Item = &'a crate::optim::RmsProp>,
+) -> Vec<&'a [f32]> {
+    let mut out: Vec<&[f32]> = nets.into_iter().flatten().collect();
+    for opt in opts {
+        out.extend(opt.state().iter().map(Vec::as_slice));
+    }
+    out
+}
+
+/// A 64-bit FNV-1a digest of tensors: each one's length, then its values' bits, in order.
+/// Two states have the same digest when they are the same bits (up to hash collisions).
+pub fn digest(tensors: &[&[f32]]) -> u64 {
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(PRIME);
+        }
+    };
+    for t in tensors {
+        eat(&(t.len() as u64).to_le_bytes());
+        for v in *t {
+            eat(&v.to_bits().to_le_bytes());
+        }
+    }
+    h
 }
 
 /// Refuses to restore a checkpoint whose saved config is not the run's.
@@ -598,7 +634,11 @@ pub struct RunSummary {
 
 /// Trains `alg` in `dir` until `opts.total_steps`, starting from whatever step `alg` is at
 /// (0 for a new run, the checkpoint's for a resumed one).
-pub fn train<A: Algorithm>(alg: &mut A, dir: &RunDir, opts: &RunOptions) -> Result<RunSummary> {
+pub fn train<A: Algorithm + ?Sized>(
+    alg: &mut A,
+    dir: &RunDir,
+    opts: &RunOptions,
+) -> Result<RunSummary> {
     let start_step = alg.global_step();
     let (mut log, mut points) =
         MetricsLog::open(&dir.path(RunDir::METRICS), start_step, opts.curve.series)?;

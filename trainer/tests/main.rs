@@ -12,6 +12,7 @@ mod game;
 mod gradcheck;
 mod hgr;
 mod oracle;
+mod pins;
 mod ppo;
 mod util;
 mod variants;

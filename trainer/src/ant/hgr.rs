@@ -1326,4 +1326,16 @@ impl crate::run::Algorithm for AntHgrTrainer {
             AntHgrTrainer::export_blob(self).context("could not encode the ant HGR agent")?;
         Ok(Some(blob))
     }
+
+    fn learned(&self) -> Vec<&[f32]> {
+        use crate::grad::Tensors;
+        crate::run::learned_of(
+            [
+                self.monitor.tensors(),
+                self.student.tensors(),
+                self.teacher.tensors(),
+            ],
+            [&self.monitor_opt, &self.student_opt, &self.teacher_opt],
+        )
+    }
 }

@@ -335,4 +335,8 @@ impl crate::run::Algorithm for AntHracTrainer {
     fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
         Ok(None)
     }
+
+    fn learned(&self) -> Vec<&[f32]> {
+        crate::run::Algorithm::learned(&self.inner)
+    }
 }

@@ -884,4 +884,12 @@ impl crate::run::Algorithm for AntSnnTrainer {
     fn export_blob(&self) -> anyhow::Result<Option<Vec<u8>>> {
         Ok(None)
     }
+
+    fn learned(&self) -> Vec<&[f32]> {
+        use crate::grad::Tensors;
+        crate::run::learned_of(
+            [self.skills.tensors(), self.manager.tensors()],
+            [&self.skills_opt, &self.manager_opt],
+        )
+    }
 }
