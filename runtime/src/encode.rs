@@ -7,9 +7,9 @@
 use hgr_core::policy::{EncoderForm, Phi, Student, Teacher};
 
 use crate::Error;
-use crate::agent::{layer_views, storage_index};
 use crate::crc32::Crc32;
 use crate::format::{EncoderV1, EnvV1, HeaderV1, LayerShapeV1, MAGIC, Preamble, VERSION};
+use crate::model::{layer_views, storage_index};
 use crate::spec::{Env, Spec};
 
 /// The largest header a v1 blob can have: the environment, seven varints, 32 bin values and

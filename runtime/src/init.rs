@@ -7,8 +7,8 @@
 use hgr_core::rng::Pcg32;
 
 use crate::Error;
-use crate::agent::{LayerViewMut, storage_index};
 use crate::format::{LAYER_COUNT, LayerId};
+use crate::model::{LayerViewMut, storage_index};
 use crate::spec::Spec;
 
 /// Fills the actual shape of each layer (the storage must be zero outside it).

@@ -28,6 +28,7 @@ pub mod format;
 pub mod init;
 pub mod load;
 pub mod maze;
+mod model;
 pub mod rollout;
 pub mod spec;
 pub mod trace;

@@ -8,9 +8,9 @@
 use hgr_core::policy::EncoderForm;
 
 use crate::Error;
-use crate::agent::{Agent, layer_views_mut, storage_index};
 use crate::crc32::crc32;
 use crate::format::{EncoderV1, EnvV1, HeaderV1, LAYER_COUNT, MAGIC, Preamble, VERSION};
+use crate::model::{Agent, layer_views_mut, storage_index};
 use crate::spec::{Env, Spec};
 
 /// A blob that passed every check: its spec and each layer's weight bytes.
