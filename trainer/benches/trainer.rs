@@ -5,11 +5,11 @@ use hgr_core::maze;
 use std::time::{Duration, Instant};
 
 use hgr_core::rng::Pcg32;
-use hgr_trainer::ant::gather::{AntGather, OBS_GATHER};
-use hgr_trainer::ant::hgr::{AntHgrConfig, AntHgrSettings, AntHgrTrainer};
-use hgr_trainer::ant::{Action, BIN_TORQUES, N_BINS, load_model};
-use hgr_trainer::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer};
+use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
+use hgr_trainer::env::ant::{Action, BIN_TORQUES, N_BINS, load_model};
 use mujoco_rs::prelude::MjData;
 
 /// Flat PPO on 9×9 Task 3 with the default settings (64 environments × 64 steps per

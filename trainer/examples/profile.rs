@@ -6,8 +6,8 @@
 //! (threads: 2 by default; one thread gives counts free of the pool's idle spinning, and the
 //! same weights)
 use hgr_core::maze;
-use hgr_trainer::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -38,7 +38,7 @@ fn main() {
             );
             // A digest of the weights' bits, to compare the results of two builds.
             let mut digest = 0xcbf2_9ce4_8422_2325u64;
-            for tensor in hgr_trainer::grad::Tensors::tensors(t.net()) {
+            for tensor in hgr_trainer::engine::grad::Tensors::tensors(t.net()) {
                 for v in tensor {
                     digest = (digest ^ u64::from(v.to_bits())).wrapping_mul(0x100_0000_01b3);
                 }

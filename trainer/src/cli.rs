@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
+use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::algo::variants::Variant;
 use hgr_trainer::config::{Algo, EnvName, RunConfig};
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer};
 use hgr_trainer::run::{Algorithm, RunDir};
-use hgr_trainer::variants::Variant;
 
 /// Train HGR agents on MazeBase and AntGather and export their weight blobs.
 #[derive(Debug, Parser)]
@@ -184,7 +184,7 @@ pub(crate) fn run(cli: Cli) -> Result<()> {
 }
 
 fn diagnose(args: DiagnoseArgs) -> Result<()> {
-    use hgr_trainer::oracle::{self, Proposer};
+    use hgr_trainer::algo::oracle::{self, Proposer};
     if args.episodes == 0 {
         bail!("--episodes 0: must be at least 1");
     }
@@ -213,7 +213,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
         .map_err(|e| anyhow!("--task {task}: {e}"))?;
     let seeds = || {
         (0..args.episodes)
-            .map(|i| args.seed_offset.wrapping_add(i) & !hgr_trainer::hgr::TRAINING_SEED_BIT)
+            .map(|i| args.seed_offset.wrapping_add(i) & !hgr_trainer::algo::hgr::TRAINING_SEED_BIT)
     };
     let report = oracle::diagnose(
         t.student(),
@@ -417,7 +417,7 @@ fn announce(dir: &RunDir, cfg: &RunConfig, resuming: bool, step: u64) {
 /// checkpoint holds the latest one, which is the pretrained student only if SRC stopped at
 /// its pretraining or kept its student frozen (`None` if SRC's files cannot be read).
 fn source_student(src: &str) -> Option<String> {
-    use hgr_trainer::table::{Measure, RunCurve};
+    use hgr_trainer::experiment::table::{Measure, RunCurve};
     let dir = RunDir::open(Path::new(src)).ok()?;
     let cfg = RunConfig::parse(&dir.read_config().ok()?, true).ok()?;
     let curve = RunCurve::read(&dir.path(RunDir::METRICS), &Measure::MAZE).ok()?;
@@ -608,7 +608,7 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         let bytes =
             std::fs::read(&ck).with_context(|| format!("--student-from {}", ck.display()))?;
         let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
-        hgr_trainer::hgr::HgrTrainer::pretrained_student(&hgr, &bytes)
+        hgr_trainer::algo::hgr::HgrTrainer::pretrained_student(&hgr, &bytes)
             .map_err(|e| anyhow!("--student-from {}: {e}", ck.display()))?;
     }
     Ok(cfg)

@@ -17,11 +17,11 @@ use hgr_core::maze;
 use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
 
-use crate::ant::hgr::{AntHgrConfig, AntHgrSettings};
-use crate::flat::FlatConfig;
-use crate::game::GameConfig;
-use crate::hgr::HgrConfig;
-use crate::ppo::PpoConfig;
+use crate::algo::flat::FlatConfig;
+use crate::algo::game::GameConfig;
+use crate::algo::hgr::HgrConfig;
+use crate::algo::hgr::ant::{AntHgrConfig, AntHgrSettings};
+use crate::engine::ppo::PpoConfig;
 
 /// Which trainer a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -32,10 +32,10 @@ pub enum Algo {
     /// Flat PPO on the task (the no-hierarchy reference).
     Flat,
     /// HRAC: HGR's machinery with the teacher's codes projected onto the k-step adjacent
-    /// region ([`crate::hrac`]; settings in `[hgr]` and `[hrac]`).
+    /// region ([`crate::algo::hrac`]; settings in `[hgr]` and `[hrac]`).
     Hrac,
     /// SNN4HRL: skills with a mutual-information bonus, then a manager
-    /// ([`crate::snn4hrl`]; settings in `[snn4hrl]`).
+    /// ([`crate::algo::snn4hrl`]; settings in `[snn4hrl]`).
     Snn4hrl,
 }
 
@@ -208,7 +208,7 @@ pub struct HgrFile {
     /// How fine-tuning trains the student (`StudentFinetune`: entropy, advantages,
     /// discount, λ, temperature, rate, epochs, and the switch between the stages); its
     /// other PPO settings are `student_ppo`'s.
-    pub student_finetune: crate::hgr::StudentFinetune,
+    pub student_finetune: crate::algo::hgr::StudentFinetune,
     /// Steps between teacher decisions, T_Tea (paper: 5).
     pub t_teacher: usize,
     /// Teacher decisions per episode (8).
@@ -448,16 +448,16 @@ pub struct RunConfig {
     /// Flat PPO settings (used when `algo = "flat"`).
     pub flat: FlatFile,
     /// HRAC's region (used when `algo = "hrac"`, with `[hgr]`).
-    pub hrac: crate::hrac::HracSettings,
+    pub hrac: crate::algo::hrac::HracSettings,
     /// SNN4HRL settings (used when `algo = "snn4hrl"`).
-    pub snn4hrl: crate::snn4hrl::SnnSettings,
+    pub snn4hrl: crate::algo::snn4hrl::SnnSettings,
     /// HGR on AntGather (used when `env.name = "ant"`, by HGR, its variants and HRAC).
     pub ant: AntHgrSettings,
     /// HRAC's region on AntGather (used when `algo = "hrac"` and `env.name = "ant"`, with
     /// `[ant]`).
-    pub ant_hrac: crate::ant::hrac::AntHracSettings,
+    pub ant_hrac: crate::algo::hrac::ant::AntHracSettings,
     /// SNN4HRL on AntGather (used when `algo = "snn4hrl"` and `env.name = "ant"`).
-    pub ant_snn4hrl: crate::ant::snn4hrl::AntSnnSettings,
+    pub ant_snn4hrl: crate::algo::snn4hrl::ant::AntSnnSettings,
     /// HGR on MazeBase: start from the student and φ of another HGR run (the run folder's
     /// `checkpoint.bin`) instead of pretraining one; `hgr.pretrain_steps` must be 0. The
     /// source's map size and encoder must match this run's; its task may differ. Read once
@@ -553,18 +553,18 @@ impl RunConfig {
     }
 
     /// The HRAC trainer's config, validated (HGR's from `[hgr]`, the region from `[hrac]`).
-    pub fn hrac_config(&self) -> Result<crate::hrac::HracConfig, String> {
+    pub fn hrac_config(&self) -> Result<crate::algo::hrac::HracConfig, String> {
         let hgr = self.hgr_config()?;
         self.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
-        Ok(crate::hrac::HracConfig {
+        Ok(crate::algo::hrac::HracConfig {
             hgr,
             hrac: self.hrac.clone(),
         })
     }
 
     /// The SNN4HRL trainer's config, validated (keys under `snn4hrl.`).
-    pub fn snn_config(&self) -> Result<crate::snn4hrl::SnnConfig, String> {
-        let cfg = crate::snn4hrl::SnnConfig {
+    pub fn snn_config(&self) -> Result<crate::algo::snn4hrl::SnnConfig, String> {
+        let cfg = crate::algo::snn4hrl::SnnConfig {
             maze: self.maze()?,
             seed: self.seed,
             total_steps: self.total_steps,
@@ -672,20 +672,20 @@ impl RunConfig {
 
     /// The AntGather HRAC trainer's config, validated (the ant's HGR from `[ant]`, the
     /// region from `[ant_hrac]`).
-    pub fn ant_hrac_config(&self) -> Result<crate::ant::hrac::AntHracConfig, String> {
+    pub fn ant_hrac_config(&self) -> Result<crate::algo::hrac::ant::AntHracConfig, String> {
         let hgr = self.ant_config()?;
         self.ant_hrac
             .validate()
             .map_err(|e| format!("ant_hrac.{e}"))?;
-        Ok(crate::ant::hrac::AntHracConfig {
+        Ok(crate::algo::hrac::ant::AntHracConfig {
             hgr,
             hrac: self.ant_hrac.clone(),
         })
     }
 
     /// The AntGather SNN4HRL trainer's config, validated (keys under `ant_snn4hrl.`).
-    pub fn ant_snn_config(&self) -> Result<crate::ant::snn4hrl::AntSnnConfig, String> {
-        let cfg = crate::ant::snn4hrl::AntSnnConfig {
+    pub fn ant_snn_config(&self) -> Result<crate::algo::snn4hrl::ant::AntSnnConfig, String> {
+        let cfg = crate::algo::snn4hrl::ant::AntSnnConfig {
             seed: self.seed,
             total_steps: self.total_steps,
             snn: self.ant_snn4hrl.clone(),
@@ -696,7 +696,7 @@ impl RunConfig {
 
     /// The run directory's default name, from the config and seed:
     /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`, where an HGR run with switches off is named
-    /// by its variant ([`crate::variants::Variant::of`]: `hsp`, `hgr-relay-only`, ...), or
+    /// by its variant ([`crate::algo::variants::Variant::of`]: `hsp`, `hgr-relay-only`, ...), or
     /// `{variant}-ant-seed{S}` on AntGather (the variant of the `[ant]` section's switches).
     pub fn run_name(&self) -> String {
         if self.env.name == EnvName::Ant {
@@ -705,12 +705,13 @@ impl RunConfig {
             probe.hgr.game.auxiliary_penalty = self.ant.game.auxiliary_penalty;
             probe.hgr.pretrain = self.ant.pretrain;
             probe.hgr.finetune = self.ant.finetune;
-            let name = crate::variants::Variant::of(&probe).map_or(self.algo.name(), |v| v.name());
+            let name =
+                crate::algo::variants::Variant::of(&probe).map_or(self.algo.name(), |v| v.name());
             return format!("{name}-ant-seed{}", self.seed);
         }
         format!(
             "{}-maze-task{}-{}x{}-seed{}",
-            crate::variants::Variant::of(self).map_or(self.algo.name(), |v| v.name()),
+            crate::algo::variants::Variant::of(self).map_or(self.algo.name(), |v| v.name()),
             self.env.task,
             self.env.width,
             self.env.height,

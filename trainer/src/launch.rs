@@ -2,15 +2,15 @@
 //! run of `trainer experiment` do.
 use anyhow::{Result, anyhow};
 
-use crate::ant::hgr::AntHgrTrainer;
-use crate::ant::hrac::AntHracTrainer;
-use crate::ant::snn4hrl::AntSnnTrainer;
+use crate::algo::flat::FlatTrainer;
+use crate::algo::hgr::HgrTrainer;
+use crate::algo::hgr::ant::AntHgrTrainer;
+use crate::algo::hrac::HracTrainer;
+use crate::algo::hrac::ant::AntHracTrainer;
+use crate::algo::snn4hrl::SnnTrainer;
+use crate::algo::snn4hrl::ant::AntSnnTrainer;
 use crate::config::{Algo, EnvName, RunConfig};
-use crate::flat::FlatTrainer;
-use crate::hgr::HgrTrainer;
-use crate::hrac::HracTrainer;
 use crate::run::{self, Algorithm, Curve, RunDir, RunOptions, RunSummary};
-use crate::snn4hrl::SnnTrainer;
 
 /// Builds the algorithm `cfg` names (from `checkpoint` when given, else new) and trains it
 /// in `dir` until `opts.total_steps`. `announce` is called once the algorithm exists, with
@@ -130,7 +130,7 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
 /// AntGather; the curve is success rates on MazeBase, episode rewards on AntGather).
 pub fn options(cfg: &RunConfig, progress: bool) -> RunOptions {
     let ant = cfg.env.name == EnvName::Ant;
-    let variant = crate::variants::Variant::of(cfg).map_or(cfg.algo.name(), |v| v.name());
+    let variant = crate::algo::variants::Variant::of(cfg).map_or(cfg.algo.name(), |v| v.name());
     RunOptions {
         total_steps: cfg.total_steps,
         checkpoint_every: cfg.checkpoint_every,

@@ -2,11 +2,11 @@
 //! sensor bins for hand-placed objects, catching and its rewards, death, reset determinism,
 //! the action mapping and real contact forces.
 use hgr_core::rng::Pcg32;
-use hgr_trainer::ant::gather::{
+use hgr_trainer::env::ant::gather::{
     AntGather, EPISODE_STEPS, Kind, N_APPLES, N_BOMBS, OBS_APPLES, OBS_BOMBS, OBS_GATHER, Object,
     place_objects, sensors,
 };
-use hgr_trainer::ant::{
+use hgr_trainer::env::ant::{
     Action, Ant, BIN_TORQUES, BadBin, DEATH_REWARD, EPSILON, N_BINS, N_CFRC, OBS_ANT, OBS_CFRC,
     OBS_QPOS, OBS_QVEL, OBS_TORSO_POS, OBS_TORSO_ROT, bin_torque, distance, load_model,
 };

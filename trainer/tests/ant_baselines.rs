@@ -3,15 +3,17 @@
 //! the mutual-information bonus reads the x-y grid, and bad settings are refused by key.
 use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
-use hgr_trainer::ant::gather::{AntGather, OBS_GATHER};
-use hgr_trainer::ant::hgr::{AntHgrConfig, AntHgrSettings, Stage};
-use hgr_trainer::ant::hrac::{AntHracConfig, AntHracSettings, AntHracTrainer};
-use hgr_trainer::ant::nets::CODE;
-use hgr_trainer::ant::snn4hrl::{AntSnnConfig, AntSnnSettings, AntSnnTrainer, cell_of, mi_bonus};
-use hgr_trainer::ant::{OBS_ANT, load_model};
-use hgr_trainer::grad::Tensors;
-use hgr_trainer::hrac::{CODE_BOUND, project_code};
-use hgr_trainer::metrics::Row;
+use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, Stage};
+use hgr_trainer::algo::hrac::ant::{AntHracConfig, AntHracSettings, AntHracTrainer};
+use hgr_trainer::algo::hrac::{CODE_BOUND, project_code};
+use hgr_trainer::algo::snn4hrl::ant::{
+    AntSnnConfig, AntSnnSettings, AntSnnTrainer, cell_of, mi_bonus,
+};
+use hgr_trainer::engine::grad::Tensors;
+use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
+use hgr_trainer::env::ant::{OBS_ANT, load_model};
+use hgr_trainer::nets::ant::CODE;
+use hgr_trainer::run::metrics::Row;
 
 fn bits<T: Tensors + ?Sized>(net: &T) -> Vec<u32> {
     net.tensors()
@@ -63,7 +65,7 @@ fn on_baseline<T>(threads: usize, f: impl FnOnce() -> T + Send) -> T
 where
     T: Send,
 {
-    hgr_trainer::simd::baseline_pool(threads).install(f)
+    hgr_trainer::engine::simd::baseline_pool(threads).install(f)
 }
 
 /// Pretraining, then fine-tuning with the region.
@@ -359,6 +361,6 @@ fn ant_baseline_settings_refuse_bad_values_by_key() {
     let (h, s) = (AntHracSettings::default(), AntSnnSettings::default());
     assert_eq!((h.k, h.quantile), (50, 0.9));
     assert_eq!((s.t_manager, s.decisions), (50, 20));
-    assert_eq!(hgr_trainer::ant::nets::SKILLS, 6);
+    assert_eq!(hgr_trainer::nets::ant::SKILLS, 6);
     assert_eq!(s.manager_ppo.ent_coef, 0.01);
 }

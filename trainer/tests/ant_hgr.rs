@@ -4,13 +4,13 @@
 //! the game keeps its bookkeeping on the ant.
 use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
-use hgr_trainer::ant::gather::{AntGather, OBS_GATHER};
-use hgr_trainer::ant::hgr::{AntHgrConfig, AntHgrSettings, AntHgrTrainer, Stage};
-use hgr_trainer::ant::nets::{AntGoal, AntStudentInput, AntStudentModel, CODE, action_layout};
-use hgr_trainer::ant::{OBS_ANT, action_of, load_model};
-use hgr_trainer::grad::Tensors;
-use hgr_trainer::loss::{self, LossStats, Target};
-use hgr_trainer::ppo::{PpoConfig, PpoModel};
+use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer, Stage};
+use hgr_trainer::engine::grad::Tensors;
+use hgr_trainer::engine::loss::{self, LossStats, Target};
+use hgr_trainer::engine::ppo::{PpoConfig, PpoModel};
+use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
+use hgr_trainer::env::ant::{OBS_ANT, action_of, load_model};
+use hgr_trainer::nets::ant::{AntGoal, AntStudentInput, AntStudentModel, CODE, action_layout};
 
 use crate::util::{check_all, randomise};
 
@@ -76,7 +76,7 @@ fn ant_hgr_vector_builds_give_the_baseline_bits() {
     // The ant's dense 125/145-value inputs and 8 × 5 heads run the same `simd::widest`
     // paths as the maze's networks: the baseline build must give the same checkpoint.
     let widest = two_iterations(small(4), 1);
-    let baseline = two_iterations_on(small(4), hgr_trainer::simd::baseline_pool(1));
+    let baseline = two_iterations_on(small(4), hgr_trainer::engine::simd::baseline_pool(1));
     assert_eq!(bits(widest.monitor()), bits(baseline.monitor()));
     assert_eq!(bits(widest.student()), bits(baseline.student()));
     assert_eq!(bits(widest.teacher()), bits(baseline.teacher()));
@@ -126,7 +126,7 @@ fn exported_ant_blob_in_the_runtime_gives_the_trainers_greedy_actions() {
         for (k, &b) in ours.iter().enumerate() {
             assert_eq!(
                 f64::from(torques[k]),
-                hgr_trainer::ant::BIN_TORQUES[usize::from(b)]
+                hgr_trainer::env::ant::BIN_TORQUES[usize::from(b)]
             );
         }
         assert_eq!(
@@ -239,7 +239,7 @@ fn ant_switches_pick_the_stages_and_the_game_rules() {
 
 #[test]
 fn round_book_keeps_the_penalty_and_relay_rules() {
-    use hgr_trainer::game::{GameConfig, RoundBook};
+    use hgr_trainer::algo::game::{GameConfig, RoundBook};
     let cfg = GameConfig::default();
     let mut book = RoundBook::default();
     book.start_game();

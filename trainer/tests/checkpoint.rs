@@ -1,9 +1,9 @@
 //! Flat PPO and HGR checkpoints in-process: a restored run continues with the same bits,
 //! and a corrupt, truncated, foreign or mismatched checkpoint is refused with a reason.
 use hgr_core::maze;
-use hgr_trainer::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::hgr::{HgrConfig, HgrStats, HgrTrainer, Stage};
-use hgr_trainer::maze_nets::same_bits;
+use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::algo::hgr::{HgrConfig, HgrStats, HgrTrainer, Stage};
+use hgr_trainer::nets::maze::same_bits;
 use hgr_trainer::run::{self, Algorithm};
 
 fn small(seed: u64) -> FlatConfig {

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use hgr_trainer::algo::flat::FlatTrainer;
+use hgr_trainer::algo::hgr::HgrTrainer;
 use hgr_trainer::config::RunConfig;
-use hgr_trainer::flat::FlatTrainer;
-use hgr_trainer::hgr::HgrTrainer;
 use hgr_trainer::run::{Algorithm, RunDir};
 
 fn trainer(cwd: &Path, args: &[&str]) -> Output {
@@ -523,7 +523,7 @@ fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     let cfg = RunConfig::parse(&cfg_text, true).unwrap();
     assert_eq!(cfg.ant.pretrain_steps, Some(2000));
     assert_eq!(cfg.ant.game.t_monitor, 50);
-    let at_kill = hgr_trainer::ant::hgr::AntHgrTrainer::restore(
+    let at_kill = hgr_trainer::algo::hgr::ant::AntHgrTrainer::restore(
         cfg.ant_config().unwrap(),
         &fs::read(&ckpt).unwrap(),
     )
@@ -716,11 +716,11 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
     assert_eq!(ft_cfg.student_from.as_deref(), abs.to_str());
     assert_eq!(ft_cfg.hgr.pretrain_steps, Some(0));
     // The frozen student is the source's, bit for bit; the new teacher has trained.
-    assert!(hgr_trainer::maze_nets::same_bits(
+    assert!(hgr_trainer::nets::maze::same_bits(
         ft.student(),
         src.student()
     ));
-    assert!(!hgr_trainer::maze_nets::same_bits(
+    assert!(!hgr_trainer::nets::maze::same_bits(
         ft.teacher(),
         src.teacher()
     ));

@@ -174,7 +174,7 @@ fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
 
 #[test]
 fn antgather_tables_read_episode_rewards() {
-    use hgr_trainer::table::{Measure, RunCurve};
+    use hgr_trainer::experiment::table::{Measure, RunCurve};
     let csv = "global_step,stage,charts/success_rate,charts/episode_reward,eval/episode_reward\n\
                10,0,0.5,0,0\n20,1,0.0,-2.5,-1\n30,1,0.0,1.5,0.5\n";
     let c = RunCurve::parse_measure(csv, &Measure::ANT).unwrap();

@@ -1,6 +1,6 @@
 //! `hgr_core::expf` against `libm::expf` on every f32, as the trainer runs it: compiled for
 //! the widest vector instructions of this CPU (`simd::widest`) and for the baseline.
-use hgr_trainer::simd;
+use hgr_trainer::engine::simd;
 
 /// Compares the lanes form with `libm::expf` on every bit pattern in `range` (a multiple of
 /// 16 long), 16 lanes a call; returns the first mismatch.

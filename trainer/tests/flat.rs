@@ -1,7 +1,7 @@
 //! Flat PPO on MazeBase: learning, and bit-identical weights whatever the thread count.
 use hgr_core::maze;
-use hgr_trainer::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::maze_nets::same_bits;
+use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
+use hgr_trainer::nets::maze::same_bits;
 
 fn pool(threads: usize) -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new()
@@ -70,7 +70,7 @@ fn vector_builds_give_the_baseline_bits() {
         trainer
     };
     let widest = run(pool(2));
-    let baseline = run(hgr_trainer::simd::baseline_pool(2));
+    let baseline = run(hgr_trainer::engine::simd::baseline_pool(2));
     assert!(same_bits(widest.net(), baseline.net()));
 }
 
@@ -78,14 +78,17 @@ fn vector_builds_give_the_baseline_bits() {
 fn the_baseline_build_is_chosen_per_pool_not_for_the_process() {
     // A test running the baseline build must leave the tests beside it alone: a
     // process-wide switch made the AntGather resume test fail whenever it overlapped one.
-    let widest = hgr_trainer::simd::selected();
-    let inside = hgr_trainer::simd::baseline_pool(2).install(|| {
-        let here = hgr_trainer::simd::selected();
-        let (a, b) = rayon::join(hgr_trainer::simd::selected, hgr_trainer::simd::selected);
+    let widest = hgr_trainer::engine::simd::selected();
+    let inside = hgr_trainer::engine::simd::baseline_pool(2).install(|| {
+        let here = hgr_trainer::engine::simd::selected();
+        let (a, b) = rayon::join(
+            hgr_trainer::engine::simd::selected,
+            hgr_trainer::engine::simd::selected,
+        );
         // Meanwhile another pool and this test's own thread keep the widest build.
-        let other = pool(1).install(hgr_trainer::simd::selected);
+        let other = pool(1).install(hgr_trainer::engine::simd::selected);
         (here, a, b, other)
     });
     assert_eq!(inside, ("baseline", "baseline", "baseline", widest));
-    assert_eq!(hgr_trainer::simd::selected(), widest);
+    assert_eq!(hgr_trainer::engine::simd::selected(), widest);
 }

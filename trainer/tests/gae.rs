@@ -1,7 +1,7 @@
 //! GAE against its definition as a plain double loop: `Â_t = Σ_k (γλ)^k δ_{t+k}`, cut at
 //! the end of an episode.
 use hgr_core::rng::Pcg32;
-use hgr_trainer::ppo::gae;
+use hgr_trainer::engine::ppo::gae;
 
 fn reference(
     rewards: &[f32],

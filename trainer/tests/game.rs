@@ -5,8 +5,8 @@ use std::collections::VecDeque;
 
 use hgr_core::maze::{Action, State, Task};
 use hgr_core::rng::Pcg32;
-use hgr_trainer::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
-use hgr_trainer::ppo::gae_discounted;
+use hgr_trainer::algo::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
+use hgr_trainer::engine::ppo::gae_discounted;
 
 const R: u8 = Action::Right as u8;
 const U: u8 = Action::Up as u8;

@@ -9,8 +9,8 @@ use hgr_core::policy::{
     Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
 };
 use hgr_core::rng::Pcg32;
-use hgr_trainer::grad::{self, Tensors};
-use hgr_trainer::loss::{self, LossCoefs, LossStats, Target};
+use hgr_trainer::engine::grad::{self, Tensors};
+use hgr_trainer::engine::loss::{self, LossCoefs, LossStats, Target};
 
 use crate::util::{check_all, randomise};
 
@@ -585,8 +585,8 @@ fn student_chunk_grad_matches_the_per_sample_sum() {
 
 #[test]
 fn student_model_sample_grad_matches_finite_differences_for_every_goal_form() {
-    use hgr_trainer::maze_nets::{Goal, SparseObs, StudentInput, StudentModel};
-    use hgr_trainer::ppo::PpoModel;
+    use hgr_trainer::engine::ppo::PpoModel;
+    use hgr_trainer::nets::maze::{Goal, SparseObs, StudentInput, StudentModel};
     let mut rng = Pcg32::new(5, 5);
     let mut model = StudentModel::new(&mut rng);
     // Larger weights than the initialisation, so every path carries gradient.
@@ -667,7 +667,7 @@ fn monitor_block_forward_is_the_cores_forward() {
                     .map(|i| (block.logits(i).to_vec(), block.value(i)))
                     .collect::<Vec<_>>()
             };
-            let widest = hgr_trainer::simd::widest(run);
+            let widest = hgr_trainer::engine::simd::widest(run);
             for (build, got) in [("baseline", run()), ("widest", widest)] {
                 for (i, (logits, value)) in got.iter().enumerate() {
                     let mut a = MonitorActs::ZERO;

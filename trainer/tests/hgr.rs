@@ -1,8 +1,8 @@
 //! HGR on MazeBase: both stages run, the stage switches, and the same seed gives the same
 //! weights on one thread or two.
 use hgr_core::maze;
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer, Stage, StudentFinetune};
-use hgr_trainer::maze_nets::same_bits;
+use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer, Stage, StudentFinetune};
+use hgr_trainer::nets::maze::same_bits;
 
 fn small(seed: u64) -> HgrConfig {
     let mut cfg = HgrConfig::new(maze::Config::new(7, 7, 3).unwrap(), seed, 6_000);
@@ -143,7 +143,7 @@ fn every_row_reports_the_latest_evaluation_on_unseen_seeds() {
 #[test]
 fn hgr_vector_builds_give_the_baseline_bits() {
     let (widest, _) = run(small(8), 2);
-    let (baseline, _) = run_on(small(8), hgr_trainer::simd::baseline_pool(2));
+    let (baseline, _) = run_on(small(8), hgr_trainer::engine::simd::baseline_pool(2));
     assert!(same_bits(widest.student(), baseline.student()));
     assert!(same_bits(widest.teacher(), baseline.teacher()));
     assert!(same_bits(widest.monitor(), baseline.monitor()));
@@ -153,7 +153,7 @@ fn hgr_vector_builds_give_the_baseline_bits() {
 fn a_difference_encoder_run_deploys_g_as_z_minus_phi_of_the_state() {
     use hgr_core::maze::{ActiveIndices, State};
     use hgr_core::policy::{EncoderForm, Obs};
-    use hgr_trainer::maze_nets::{self, Goal};
+    use hgr_trainer::nets::maze::{self as maze_nets, Goal};
     let mut cfg = small(8);
     cfg.encoder = EncoderForm::Difference;
     let (t, stages) = run(cfg.clone(), 2);

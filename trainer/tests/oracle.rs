@@ -2,8 +2,8 @@
 use std::collections::{HashSet, VecDeque};
 
 use hgr_core::maze::{self, Action, State, Task};
-use hgr_trainer::hgr::{HgrConfig, HgrTrainer, Stage};
-use hgr_trainer::oracle::solve;
+use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer, Stage};
+use hgr_trainer::algo::oracle::solve;
 
 /// Runs `plan` from `s`; whether its last step (and only it) completes the task.
 fn completes(s: &State, plan: &[Action]) -> bool {
@@ -110,7 +110,7 @@ fn pretraining_raises_the_students_reach_rate() {
 
 #[test]
 fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
-    use hgr_trainer::oracle::{Proposer, StudentPolicy, phases};
+    use hgr_trainer::algo::oracle::{Proposer, StudentPolicy, phases};
     let policy = |greedy: bool| {
         if greedy {
             StudentPolicy::Greedy

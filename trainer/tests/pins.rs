@@ -11,10 +11,10 @@
 //! the 400 k-step Task 3 9×9 reference run, whose exported `agent.blob` is pinned by its
 //! SHA-256 (the digest `sha256sum agent.blob` prints).
 use expect_test::{Expect, expect};
+use hgr_trainer::algo::variants::Variant;
 use hgr_trainer::config::RunConfig;
 use hgr_trainer::launch;
 use hgr_trainer::run::{self, RunDir};
-use hgr_trainer::variants::Variant;
 use sha2::Digest;
 
 /// Trains `cfg` in a fresh run folder; "steps S epochs E digest D", and the folder.

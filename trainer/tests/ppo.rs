@@ -1,9 +1,9 @@
 //! The PPO update: errors on non-finite losses without touching the weights.
 use hgr_core::rng::Pcg32;
-use hgr_trainer::grad::{ChunkScratch, Tensors};
-use hgr_trainer::loss::{LossCoefs, LossStats, Target};
-use hgr_trainer::maze_nets::{self, MonitorInput, SparseObs, same_bits};
-use hgr_trainer::ppo::{self, PpoConfig, PpoModel, TrainError};
+use hgr_trainer::engine::grad::{ChunkScratch, Tensors};
+use hgr_trainer::engine::loss::{LossCoefs, LossStats, Target};
+use hgr_trainer::engine::ppo::{self, PpoConfig, PpoModel, TrainError};
+use hgr_trainer::nets::maze::{self as maze_nets, MonitorInput, SparseObs, same_bits};
 
 fn batch(n: usize) -> (Vec<MonitorInput>, Vec<Target>) {
     let inputs = (0..n)
@@ -82,7 +82,7 @@ fn nan_weight_stops_at_the_loss_before_any_step() {
         }
     );
     let bits = |n: &maze_nets::MazeMonitor| {
-        hgr_trainer::grad::Tensors::tensors(n)
+        hgr_trainer::engine::grad::Tensors::tensors(n)
             .iter()
             .flat_map(|t| t.iter().map(|v| v.to_bits()))
             .collect::<Vec<_>>()
@@ -263,7 +263,7 @@ fn live_column_passes_match_the_passes_over_every_element() {
         .unwrap();
         assert_eq!(st, sd, "update {u}: statistics");
         assert!(same_bits(&*tracked, &*dense.0), "update {u}: weights");
-        let bits = |o: &hgr_trainer::optim::RmsProp| -> Vec<Vec<u32>> {
+        let bits = |o: &hgr_trainer::engine::optim::RmsProp| -> Vec<Vec<u32>> {
             o.state()
                 .iter()
                 .map(|v| v.iter().map(|x| x.to_bits()).collect())
@@ -281,7 +281,7 @@ fn live_column_passes_match_the_passes_over_every_element() {
 /// must be `#[inline(always)]`, as the PPO update's is: a closure that is not inlined is
 /// compiled without the vector features, and the comparison would prove nothing).
 fn ant_categorical(logits: &[[f32; 40]], actions: &[[u8; 8]]) -> Vec<u32> {
-    use hgr_trainer::ant::nets::action_layout;
+    use hgr_trainer::nets::ant::action_layout;
     let coefs = PpoConfig::default().coefs();
     let t = Target {
         logp_old: -8.0,
@@ -294,10 +294,10 @@ fn ant_categorical(logits: &[[f32; 40]], actions: &[[u8; 8]]) -> Vec<u32> {
     for (l, a) in logits.iter().zip(actions) {
         let mut d = [0.0f32; 40];
         let mut stats = LossStats::default();
-        let v = hgr_trainer::simd::widest(
+        let v = hgr_trainer::engine::simd::widest(
             #[inline(always)]
             || {
-                hgr_trainer::loss::categorical(
+                hgr_trainer::engine::loss::categorical(
                     l,
                     action_layout(),
                     a,
@@ -336,7 +336,7 @@ fn categorical_on_the_ant_heads_gives_the_baseline_bits() {
         .collect();
     let widest = ant_categorical(&logits, &actions);
     let baseline =
-        hgr_trainer::simd::baseline_pool(1).install(|| ant_categorical(&logits, &actions));
+        hgr_trainer::engine::simd::baseline_pool(1).install(|| ant_categorical(&logits, &actions));
     let differing = widest.iter().zip(&baseline).filter(|(a, b)| a != b).count();
     assert_eq!(
         differing,

@@ -1,6 +1,6 @@
 //! Shared helpers for the trainer's tests.
 use hgr_core::rng::Pcg32;
-use hgr_trainer::grad::Tensors;
+use hgr_trainer::engine::grad::Tensors;
 
 /// Fills every parameter with uniform values in `[-scale, scale)`.
 pub(crate) fn randomise<T: Tensors>(net: &mut T, rng: &mut Pcg32, scale: f32) {

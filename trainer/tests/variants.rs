@@ -3,11 +3,13 @@
 //! switches only which stage trains.
 use hgr_core::maze::{Action, State, Task};
 use hgr_core::rng::Pcg32;
+use hgr_trainer::algo::game::{
+    Decision, GameConfig, GameRecord, GameRunner, Players, RoundSummary,
+};
+use hgr_trainer::algo::hgr::{HgrTrainer, Stage};
+use hgr_trainer::algo::variants::Variant;
 use hgr_trainer::config::RunConfig;
-use hgr_trainer::game::{Decision, GameConfig, GameRecord, GameRunner, Players, RoundSummary};
-use hgr_trainer::hgr::{HgrTrainer, Stage};
-use hgr_trainer::maze_nets::same_bits;
-use hgr_trainer::variants::Variant;
+use hgr_trainer::nets::maze::same_bits;
 
 /// The monitor moves right once and stops, every round; the student always plays `student`
 /// (right: it reaches the target; stop: it fails).

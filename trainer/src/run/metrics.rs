@@ -5,7 +5,7 @@
 //! `losses/approx_kl`, `losses/clipfrac`, `losses/imitation`, `charts/SPS`,
 //! `charts/success_rate`, `charts/episodes`, `charts/episode_reward`, and, where evaluation
 //! runs, `eval/success_rate`.
-use crate::ppo::UpdateStats;
+use crate::engine::ppo::UpdateStats;
 
 /// One row of named values, in a fixed column order.
 pub type Row = Vec<(&'static str, f64)>;

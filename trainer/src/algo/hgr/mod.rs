@@ -1,4 +1,4 @@
-//! HGR on MazeBase: pretraining by the monitor–student game (Algorithm 1, [`crate::game`])
+//! HGR on MazeBase: pretraining by the monitor–student game (Algorithm 1, [`crate::algo::game`])
 //! and fine-tuning with the teacher (Algorithm 2), with the paper's switches.
 //!
 //! - **Pretraining**: every environment plays whole games each iteration; the monitor is
@@ -21,6 +21,7 @@
 //!
 //! Whole games and whole episodes per iteration mean that between iterations no episode is
 //! in flight: the run's state is the networks, optimisers, PRNG streams and counters.
+pub mod ant;
 use std::time::Instant;
 
 use hgr_core::heads;
@@ -30,16 +31,16 @@ use hgr_core::policy::{EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, 
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
-use crate::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
-use crate::grad::{load_tensors, tensors_of};
-use crate::loss::{self, Target};
-use crate::maze_nets::{
-    self, CODE, Goal, MazeMonitor, MazeTeacher, MonitorInput, SparseObs, StudentInput,
+use crate::algo::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
+use crate::engine::grad::{load_tensors, tensors_of};
+use crate::engine::loss::{self, Target};
+use crate::engine::optim::RmsProp;
+use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::nets::maze::{
+    self as maze_nets, CODE, Goal, MazeMonitor, MazeTeacher, MonitorInput, SparseObs, StudentInput,
     StudentModel, TeacherInput,
 };
-use crate::metrics::Row;
-use crate::optim::RmsProp;
-use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::run::metrics::Row;
 
 pub use hgr_core::maze::TRAINING_SEED_BIT;
 
@@ -50,7 +51,7 @@ const ENV_GROUP: usize = 4;
 pub type CodeFn = dyn Fn(&[f32; CODE], &[f32; CODE]) -> [f32; CODE] + Send + Sync;
 
 /// A map applied to every code the teacher proposes in fine-tuning, before the student acts
-/// on it: `map(proposed, φ(s_t))`. HRAC ([`crate::hrac`]) projects the proposal onto the
+/// on it: `map(proposed, φ(s_t))`. HRAC ([`crate::algo::hrac`]) projects the proposal onto the
 /// k-step adjacent region of the current state with it. The teacher still learns from its
 /// raw action: the map is part of its environment.
 #[derive(Clone)]
@@ -467,9 +468,9 @@ pub struct HgrStats {
     /// nothing; the paper's greedy agent, for comparison.
     pub eval_greedy_success_rate: f64,
     /// `eval/reach_rate` and `eval/oracle_success_rate`: the student measured with a
-    /// planner in the teacher's place ([`crate::oracle`]), on the same seeds and at the same
+    /// planner in the teacher's place ([`crate::algo::oracle`]), on the same seeds and at the same
     /// times as `eval/success_rate`.
-    pub oracle: crate::oracle::OracleReport,
+    pub oracle: crate::algo::oracle::OracleReport,
 }
 
 impl HgrStats {
@@ -485,7 +486,7 @@ impl HgrStats {
                 },
             ),
         ];
-        row.extend(crate::metrics::loss_columns(&self.student));
+        row.extend(crate::run::metrics::loss_columns(&self.student));
         let m = &self.monitor;
         row.extend([
             ("monitor/losses/policy", m.policy),
@@ -572,9 +573,9 @@ fn evaluate_blob(
     // same figure as one call over every seed).
     let agent = &*agent;
     let parts: Vec<Result<hgr_runtime::maze::MazeEval, hgr_runtime::Error>> = seeds
-        .par_chunks(crate::oracle::EVAL_BLOCK)
+        .par_chunks(crate::algo::oracle::EVAL_BLOCK)
         .map(|block| {
-            crate::simd::widest(
+            crate::engine::simd::widest(
                 #[inline(always)]
                 || hgr_runtime::maze::evaluate(agent, None, decoding, block.iter().copied()),
             )
@@ -790,7 +791,7 @@ impl HgrTrainer {
 
     /// The weight blob of the current agent (φ, student, teacher), in the runtime's format.
     pub fn export_blob(&self) -> Result<Vec<u8>, hgr_runtime::Error> {
-        crate::export::blob(
+        crate::run::export::blob(
             &self.spec()?,
             &self.student.phi,
             &self.student.student,
@@ -820,7 +821,7 @@ impl HgrTrainer {
         evaluate_blob(&self.export_blob()?, episodes, seed_offset, decoding)
     }
 
-    /// The student measured with a planner in the teacher's place ([`crate::oracle`]): reach
+    /// The student measured with a planner in the teacher's place ([`crate::algo::oracle`]): reach
     /// targets T_M optimal steps ahead within T_S steps, and task episodes with the
     /// planner's codes every T_Tea steps, on the layouts of seeds `seed_offset ..` (like
     /// [`HgrTrainer::evaluate`]).
@@ -828,12 +829,12 @@ impl HgrTrainer {
         &self,
         episodes: u64,
         seed_offset: u64,
-    ) -> Result<crate::oracle::OracleReport, hgr_core::Error> {
+    ) -> Result<crate::algo::oracle::OracleReport, hgr_core::Error> {
         let maze = self
             .cfg
             .maze
             .with_step_limit(self.cfg.episode_steps() as u16)?;
-        let settings = crate::oracle::OracleSettings {
+        let settings = crate::algo::oracle::OracleSettings {
             form: self.cfg.encoder,
             horizon: self.cfg.game.t_monitor,
             t_student: self.cfg.game.t_student,
@@ -841,7 +842,7 @@ impl HgrTrainer {
         };
         let start = seed_offset & !TRAINING_SEED_BIT;
         let end = start.saturating_add(episodes).min(TRAINING_SEED_BIT);
-        crate::oracle::diagnose(&self.student, maze, settings, start..end)
+        crate::algo::oracle::diagnose(&self.student, maze, settings, start..end)
     }
 
     /// Iterations run so far.
@@ -901,7 +902,7 @@ impl HgrTrainer {
         let last = self.last_eval;
         stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
         stats.eval_greedy_success_rate = last.map_or(f64::NAN, |e| e.greedy_success_rate);
-        stats.oracle = crate::oracle::OracleReport {
+        stats.oracle = crate::algo::oracle::OracleReport {
             reach_rate: last.map_or(f64::NAN, |e| e.reach_rate),
             oracle_success_rate: last.map_or(f64::NAN, |e| e.oracle_success_rate),
         };
@@ -928,7 +929,7 @@ impl HgrTrainer {
                             rng: &mut slot.rng,
                             target_code: None,
                         };
-                        crate::simd::widest(
+                        crate::engine::simd::widest(
                             #[inline(always)]
                             || {
                                 for _ in 0..games {
@@ -1054,7 +1055,7 @@ impl HgrTrainer {
             sps: steps as f64,
             eval_success_rate: f64::NAN,
             eval_greedy_success_rate: f64::NAN,
-            oracle: crate::oracle::OracleReport::NONE,
+            oracle: crate::algo::oracle::OracleReport::NONE,
         })
     }
 
@@ -1081,7 +1082,7 @@ impl HgrTrainer {
                     .iter_mut()
                     .map(|slot| {
                         let mut batch = EpisodeBatch::default();
-                        crate::simd::widest(
+                        crate::engine::simd::widest(
                             #[inline(always)]
                             || {
                                 for _ in 0..episodes {
@@ -1173,7 +1174,7 @@ impl HgrTrainer {
             sps: steps as f64,
             eval_success_rate: f64::NAN,
             eval_greedy_success_rate: f64::NAN,
-            oracle: crate::oracle::OracleReport::NONE,
+            oracle: crate::algo::oracle::OracleReport::NONE,
         })
     }
 }
@@ -1409,7 +1410,7 @@ struct HgrCheckpoint {
     total_steps: u64,
     env: crate::config::EnvFile,
     hgr: crate::config::HgrFile,
-    /// The networks' tensors in [`crate::grad::Tensors`] order.
+    /// The networks' tensors in [`crate::engine::grad::Tensors`] order.
     monitor: Vec<Vec<f32>>,
     student: Vec<Vec<f32>>,
     teacher: Vec<Vec<f32>>,

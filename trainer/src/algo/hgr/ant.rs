@@ -8,7 +8,7 @@
 //!   student has T_S = 70 steps on `g = φ(s*) − φ(s_t)` (the difference encoder, eq. 7);
 //!   it succeeds when its torso is within ε = 0.25 of the target's in x-y (checked before
 //!   its first step and after each). Rewards, the auxiliary penalty, the relay and the 0.7
-//!   round discount are [`crate::game`]'s ([`RoundBook`]); imitation (α1) trains the student
+//!   round discount are [`crate::algo::game`]'s ([`RoundBook`]); imitation (α1) trains the student
 //!   on the monitor's moves toward the same target.
 //! - **Fine-tuning** (Algorithm 2): whole AntGather episodes of 1000 steps; the teacher sees
 //!   all 145 values and proposes a code `z` every T_Tea = 50 steps (20 per episode), the
@@ -38,19 +38,19 @@ use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::MjModel;
 use rayon::prelude::*;
 
-use super::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
-use super::nets::{
-    self, AntGoal, AntMonitor, AntMonitorInput, AntObs, AntStudentInput, AntStudentModel,
+use crate::algo::game::{GameConfig, RoundBook};
+use crate::algo::hgr::CodeMap;
+use crate::engine::grad::{load_tensors, tensors_of};
+use crate::engine::loss::{self, Target};
+use crate::engine::optim::RmsProp;
+use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
+use crate::env::ant::{AntState, BIN_TORQUES, DEATH_REWARD, EPSILON, N_BINS, N_HEADS, OBS_ANT};
+use crate::nets::ant::{
+    self as nets, AntGoal, AntMonitor, AntMonitorInput, AntObs, AntStudentInput, AntStudentModel,
     AntTeacher, AntTeacherInput, Bins, CODE, GatherObs, HIDDEN, LOGITS,
 };
-use super::{AntState, BIN_TORQUES, DEATH_REWARD, EPSILON, N_BINS, N_HEADS, OBS_ANT};
-use crate::game::{GameConfig, RoundBook};
-use crate::grad::{load_tensors, tensors_of};
-use crate::hgr::CodeMap;
-use crate::loss::{self, Target};
-use crate::metrics::Row;
-use crate::optim::RmsProp;
-use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::run::metrics::Row;
 
 /// Environments per parallel task (fixed, so sums do not depend on the thread count).
 const ENV_GROUP: usize = 1;
@@ -229,7 +229,7 @@ impl AntHgrConfig {
 }
 
 /// Which stage an iteration ran.
-pub use crate::hgr::Stage;
+pub use crate::algo::hgr::Stage;
 
 /// Statistics of one iteration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -275,7 +275,7 @@ impl AntHgrStats {
                 },
             ),
         ];
-        row.extend(crate::metrics::loss_columns(&self.student));
+        row.extend(crate::run::metrics::loss_columns(&self.student));
         let (m, t) = (&self.monitor, &self.teacher);
         row.extend([
             ("monitor/losses/policy", m.policy),
@@ -419,7 +419,7 @@ impl AntHgrTrainer {
     /// A new run from `cfg.seed` (compiles the ant model once for every environment).
     pub fn new(cfg: AntHgrConfig) -> Result<Self, String> {
         cfg.validate()?;
-        let model = super::load_model().map_err(|e| format!("{e:#}"))?;
+        let model = crate::env::ant::load_model().map_err(|e| format!("{e:#}"))?;
         let mut init = Pcg32::for_stream(cfg.seed, 0);
         let monitor = nets::new_monitor(&mut init);
         let student = AntStudentModel::new(&mut init);
@@ -455,7 +455,7 @@ impl AntHgrTrainer {
     }
 
     /// Sets the map every teacher code goes through in fine-tuning and evaluation
-    /// ([`CodeMap`]: `map(proposed, φ(s_t))`; HRAC on the ant, [`super::hrac`]). It is not
+    /// ([`CodeMap`]: `map(proposed, φ(s_t))`; HRAC on the ant, [`crate::algo::hrac::ant`]). It is not
     /// part of the checkpoint: the caller sets it again after a restore. With a map,
     /// evaluation runs the trainer's own greedy rule ([`AntHgrTrainer::greedy_action`]),
     /// since the runtime's agent has no map.
@@ -532,7 +532,7 @@ impl AntHgrTrainer {
 
     /// The weight blob of the deployed agent (φ, student, teacher), in the runtime's format.
     pub fn export_blob(&self) -> Result<Vec<u8>, hgr_runtime::Error> {
-        crate::export::blob(
+        crate::run::export::blob(
             &self.spec()?,
             &self.student.phi,
             &self.student.student,
@@ -635,7 +635,7 @@ impl AntHgrTrainer {
             .par_chunks_mut(ENV_GROUP)
             .flat_map_iter(|slots| {
                 slots.iter_mut().map(|slot| {
-                    crate::simd::widest(
+                    crate::engine::simd::widest(
                         #[inline(always)]
                         || {
                             let mut batch = GameBatch::default();
@@ -749,7 +749,7 @@ impl AntHgrTrainer {
             .par_chunks_mut(ENV_GROUP)
             .flat_map_iter(|slots| {
                 slots.iter_mut().map(|slot| {
-                    crate::simd::widest(
+                    crate::engine::simd::widest(
                         #[inline(always)]
                         || {
                             let mut batch = EpisodeBatch::default();
@@ -872,7 +872,7 @@ fn evaluate_episode_in_trainer(
         env.observe(&mut obs);
         let bins = greedy_bins(p, &obs, step, &mut z).map_err(|e| e.to_string())?;
         let tr = env
-            .step(&super::action_of(&bins))
+            .step(&crate::env::ant::action_of(&bins))
             .map_err(|e| e.to_string())?;
         total += f64::from(tr.reward);
         step += 1;
@@ -897,7 +897,7 @@ fn evaluate_episode(
             .act(Obs::Dense(&obs), &mut bins)
             .map_err(|e| e.to_string())?;
         let step = env
-            .step(&super::action_of(&bins))
+            .step(&crate::env::ant::action_of(&bins))
             .map_err(|e| e.to_string())?;
         total += f64::from(step.reward);
     }
@@ -953,7 +953,11 @@ fn play_game(
                 action: bins,
             });
             batch.steps += 1;
-            if ant.step(&super::action_of(&bins)).map_err(game_err)?.died {
+            if ant
+                .step(&crate::env::ant::action_of(&bins))
+                .map_err(game_err)?
+                .died
+            {
                 monitor_died = true;
                 break;
             }
@@ -985,7 +989,7 @@ fn play_game(
         // Student's turn from the round's start.
         ant.restore(&start);
         ant.observe(&mut obs);
-        let mut success = super::distance(&obs, &target) <= EPSILON;
+        let mut success = crate::env::ant::distance(&obs, &target) <= EPSILON;
         let mut died = false;
         let mut steps = 0;
         while !success && steps < cfg.t_student {
@@ -998,11 +1002,14 @@ fn play_game(
                 goal: AntGoal::Target(target),
                 action: bins,
             };
-            died = ant.step(&super::action_of(&bins)).map_err(game_err)?.died;
+            died = ant
+                .step(&crate::env::ant::action_of(&bins))
+                .map_err(game_err)?
+                .died;
             steps += 1;
             batch.steps += 1;
             ant.observe(&mut obs);
-            success = !died && super::distance(&obs, &target) <= EPSILON;
+            success = !died && crate::env::ant::distance(&obs, &target) <= EPSILON;
             let done = success || died || steps == cfg.t_student;
             let mut reward = if success { 1.0 } else { 0.0 };
             if died {
@@ -1089,7 +1096,10 @@ fn run_episode(
             let g: [f32; CODE] = core::array::from_fn(|k| z[k] - now[k]);
             student.student.forward(Obs::Dense(&obs), &g, &mut s_acts)?;
             let (bins, logp) = sample_bins(&s_acts.logits, &mut slot.rng)?;
-            let tr = slot.env.step(&super::action_of(&bins)).map_err(game_err)?;
+            let tr = slot
+                .env
+                .step(&crate::env::ant::action_of(&bins))
+                .map_err(game_err)?;
             slot.env.observe(&mut full);
             macro_reward += tr.reward;
             died |= tr.died;

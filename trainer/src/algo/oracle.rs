@@ -26,7 +26,7 @@ use hgr_core::maze::{self, Action, ActiveIndices, State};
 use hgr_core::policy::{EncoderForm, Obs, StudentActs};
 use rayon::prelude::*;
 
-use crate::maze_nets::{Goal, StudentModel};
+use crate::nets::maze::{Goal, StudentModel};
 
 /// The moves a plan may use (`stop` never helps).
 const MOVES: [Action; 5] = [
@@ -137,7 +137,7 @@ pub fn diagnose(
     let parts: Vec<Result<[u64; 4], hgr_core::Error>> = seeds
         .par_chunks(EVAL_BLOCK)
         .map(|block| {
-            crate::simd::widest(
+            crate::engine::simd::widest(
                 #[inline(always)]
                 || diagnose_block(student, maze, settings, block),
             )
@@ -213,12 +213,12 @@ struct Driver<'a> {
     form: EncoderForm,
     obs: ActiveIndices,
     target: ActiveIndices,
-    acts: StudentActs<{ crate::maze_nets::HIDDEN }, { maze::N_ACTIONS }>,
+    acts: StudentActs<{ crate::nets::maze::HIDDEN }, { maze::N_ACTIONS }>,
 }
 
 impl Driver<'_> {
     #[inline(always)]
-    fn code(&mut self, target: &State) -> Result<[f32; crate::maze_nets::CODE], hgr_core::Error> {
+    fn code(&mut self, target: &State) -> Result<[f32; crate::nets::maze::CODE], hgr_core::Error> {
         target.observe_active(&mut self.target);
         self.student.phi.embed(Obs::Sparse(self.target.as_slice()))
     }
@@ -230,7 +230,7 @@ impl Driver<'_> {
         &mut self,
         s: &State,
         steps: usize,
-    ) -> Result<Option<[f32; crate::maze_nets::CODE]>, hgr_core::Error> {
+    ) -> Result<Option<[f32; crate::nets::maze::CODE]>, hgr_core::Error> {
         let Some(plan) = solve(s) else {
             return Ok(None);
         };
@@ -245,7 +245,7 @@ impl Driver<'_> {
     fn act(
         &mut self,
         s: &State,
-        code: &[f32; crate::maze_nets::CODE],
+        code: &[f32; crate::nets::maze::CODE],
     ) -> Result<Action, hgr_core::Error> {
         let allowed = s.effective_actions();
         self.act_by(s, code, |logits| heads::greedy_among(logits, &allowed))
@@ -256,7 +256,7 @@ impl Driver<'_> {
     fn act_unmasked(
         &mut self,
         s: &State,
-        code: &[f32; crate::maze_nets::CODE],
+        code: &[f32; crate::nets::maze::CODE],
     ) -> Result<Action, hgr_core::Error> {
         self.act_by(s, code, heads::greedy)
     }
@@ -267,7 +267,7 @@ impl Driver<'_> {
     fn act_sampled(
         &mut self,
         s: &State,
-        code: &[f32; crate::maze_nets::CODE],
+        code: &[f32; crate::nets::maze::CODE],
         inv_temp: f32,
         rng: &mut hgr_core::rng::Pcg32,
     ) -> Result<Action, hgr_core::Error> {
@@ -285,7 +285,7 @@ impl Driver<'_> {
     fn act_by(
         &mut self,
         s: &State,
-        code: &[f32; crate::maze_nets::CODE],
+        code: &[f32; crate::nets::maze::CODE],
         choose: impl FnOnce(&[f32]) -> Result<usize, hgr_core::Error>,
     ) -> Result<Action, hgr_core::Error> {
         s.observe_active(&mut self.obs);
@@ -431,7 +431,7 @@ pub enum StudentPolicy {
 #[allow(clippy::too_many_arguments)]
 pub fn phases(
     student: &StudentModel,
-    teacher: &crate::maze_nets::MazeTeacher,
+    teacher: &crate::nets::maze::MazeTeacher,
     form: EncoderForm,
     maze: maze::Config,
     t_teacher: usize,

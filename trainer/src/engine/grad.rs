@@ -401,7 +401,7 @@ pub fn teacher_backward<const OBS: usize, const H: usize, const K: usize>(
 ///
 /// The backward products ([`batch::matmul_fused`] for `Wᵀd`, and the gradient products of
 /// [`batch::matmul_tn_acc`]) take each step `acc + a·b` as one fused multiply-add
-/// (`f32::mul_add`, rounded once): the same bits on every build (`crate::simd`), and half the
+/// (`f32::mul_add`, rounded once): the same bits on every build (`crate::engine::simd`), and half the
 /// arithmetic instructions of a multiply then an add. The forward product stays unfused, to
 /// keep the core's bits. So the batched gradients differ from the per-sample backward passes
 /// above (which are unfused) in rounding only; the finite-difference tests check both.
@@ -411,14 +411,14 @@ pub mod batch {
     /// of 16 ymm for AVX2).
     macro_rules! by_lanes {
         ($f:ident::<_, _>($($arg:expr),* $(,)?)) => {
-            match crate::simd::lanes() {
+            match crate::engine::simd::lanes() {
                 16 => $f::<64, 4>($($arg),*),
                 8 => $f::<16, 4>($($arg),*),
                 _ => $f::<8, 4>($($arg),*),
             }
         };
         ($f:ident::<_, _, $fused:literal>($($arg:expr),* $(,)?)) => {
-            match crate::simd::lanes() {
+            match crate::engine::simd::lanes() {
                 16 => $f::<64, 4, $fused>($($arg),*),
                 8 => $f::<16, 4, $fused>($($arg),*),
                 _ => $f::<8, 4, $fused>($($arg),*),

@@ -12,12 +12,12 @@ use hgr_core::policy::{
 };
 use hgr_core::rng::Pcg32;
 
-use super::gather::OBS_GATHER;
-use super::{N_BINS, N_HEADS, OBS_ANT};
-use crate::grad::{self, Tensors};
-use crate::init;
-use crate::loss::{self, LossCoefs, LossStats, Target};
-use crate::ppo::PpoModel;
+use crate::engine::grad::{self, Tensors};
+use crate::engine::init;
+use crate::engine::loss::{self, LossCoefs, LossStats, Target};
+use crate::engine::ppo::PpoModel;
+use crate::env::ant::gather::OBS_GATHER;
+use crate::env::ant::{N_BINS, N_HEADS, OBS_ANT};
 
 /// Hidden width of every network (paper: 64).
 pub const HIDDEN: usize = 64;
@@ -309,7 +309,7 @@ impl PpoModel for AntTeacher {
 }
 
 /// Skills of SNN4HRL on the ant (SNN4HRL's 6, as on MazeBase).
-pub const SKILLS: usize = crate::snn4hrl::SKILLS;
+pub const SKILLS: usize = crate::algo::snn4hrl::SKILLS;
 
 /// SNN4HRL's manager on the ant: the monitor's shape (two tanh layers) over all 145 values
 /// and the fraction of the episode used, one logit per skill.
@@ -397,7 +397,7 @@ pub fn new_skills(rng: &mut Pcg32) -> Box<AntStudent> {
 pub struct AntSkillInput {
     /// State (the ant's 125 values).
     pub obs: AntObs,
-    /// The skill (its code is [`crate::snn4hrl::skill_code`]).
+    /// The skill (its code is [`crate::algo::snn4hrl::skill_code`]).
     pub skill: u8,
     /// Bins taken.
     pub action: Bins,
@@ -421,7 +421,7 @@ impl PpoModel for AntStudent {
         stats: &mut LossStats,
     ) -> Result<(), hgr_core::Error> {
         let obs = Obs::Dense(&input.obs);
-        let code = crate::snn4hrl::skill_code(usize::from(input.skill));
+        let code = crate::algo::snn4hrl::skill_code(usize::from(input.skill));
         let mut acts = StudentActs::ZERO;
         self.forward(obs, &code, &mut acts)?;
         let mut d_logits = [0.0f32; LOGITS];

@@ -13,8 +13,11 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use crate::grad::Tensors;
-use crate::ppo::BLOCK;
+use crate::engine::grad::Tensors;
+
+/// Elements per parallel block of the element-wise passes over whole parameter sets
+/// (reduction, clipping, norm, optimiser). Fixed, so no result depends on the thread count.
+pub const BLOCK: usize = 8192;
 
 /// RMSProp state for one parameter set (one running mean of squares per parameter).
 #[derive(Debug, Clone)]
@@ -237,7 +240,7 @@ impl RmsProp {
                 .zip(g.par_chunks(BLOCK))
                 .enumerate()
                 .for_each(|(k, ((p, v), g))| {
-                    crate::simd::widest(
+                    crate::engine::simd::widest(
                         #[inline(always)]
                         || {
                             let block = k * BLOCK..k * BLOCK + p.len();

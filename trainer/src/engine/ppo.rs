@@ -16,9 +16,9 @@ use std::fmt;
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
-use crate::grad::{ChunkScratch, Tensors};
-use crate::loss::{LossCoefs, LossStats, Target};
-use crate::optim::RmsProp;
+use crate::engine::grad::{ChunkScratch, Tensors};
+use crate::engine::loss::{LossCoefs, LossStats, Target};
+use crate::engine::optim::RmsProp;
 
 /// The most samples a gradient chunk holds ([`chunk_len`]).
 pub const CHUNK: usize = 512;
@@ -69,7 +69,7 @@ pub struct PpoConfig {
     /// Softmax temperature τ of a categorical policy (1): the policy that acts and is
     /// trained is `softmax(logits / τ)`; its greedy action does not depend on τ. Not part
     /// of a config file: set by the stage that samples with it (the student's fine-tuning,
-    /// [`crate::hgr::StudentFinetune`]), which must sample with the same τ.
+    /// [`crate::algo::hgr::StudentFinetune`]), which must sample with the same τ.
     #[serde(skip)]
     pub temperature: f32,
 }
@@ -510,7 +510,7 @@ fn chunk_grad<M: PpoModel>(
     grad: &mut M,
     scratch: &mut ChunkScratch,
 ) -> Result<LossStats, hgr_core::Error> {
-    crate::simd::widest(
+    crate::engine::simd::widest(
         #[inline(always)]
         || {
             let mut stats = LossStats::default();
@@ -561,9 +561,7 @@ fn normalise_advantages(targets: &mut [Target]) {
     }
 }
 
-/// Elements per parallel block of the element-wise passes over whole parameter sets
-/// (reduction, clipping, norm, optimiser). Fixed, so no result depends on the thread count.
-pub const BLOCK: usize = 8192;
+pub use crate::engine::optim::BLOCK;
 
 /// `total = parts[0] + parts[1] + …`, element by element in buffer order, in parallel over
 /// fixed blocks of elements; returns the global L2 norm of `total`, summed as
@@ -587,12 +585,12 @@ fn reduce_into<M: Tensors + Sync + Send>(
             .par_chunks_mut(BLOCK)
             .enumerate()
             .map(|(k, block)| {
-                crate::simd::widest(
+                crate::engine::simd::widest(
                     #[inline(always)]
                     || {
                         let start = k * BLOCK;
                         let mut lanes = SqLanes::ZERO;
-                        crate::optim::for_live_parts(
+                        crate::engine::optim::for_live_parts(
                             start..start + block.len(),
                             runs,
                             #[inline(always)]

@@ -2,7 +2,7 @@
 //! current state (Zhang et al., "Generating adjacency-constrained subgoals in hierarchical
 //! reinforcement learning"), on the same student, teacher and self-play pretraining as HSP.
 //! The projection here ([`project`], [`project_code`], the code map) is also the ant's:
-//! HRAC on AntGather is [`crate::ant::hrac`].
+//! HRAC on AntGather is [`crate::algo::hrac::ant`].
 //!
 //! # What is built
 //! - **Pretraining**: HSP's asymmetric self-play (HGR's game with relay and penalty off, the
@@ -47,6 +47,7 @@
 //!   so that the comparison isolates the adjacency constraint.
 //! - ε_k (the radius) is a quantile of k-step code distances under the pretrained monitor,
 //!   not a threshold on a learned distance.
+pub mod ant;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -61,10 +62,10 @@ use hgr_core::policy::{MonitorActs, Obs};
 use hgr_core::rng::Pcg32;
 use serde::{Deserialize, Serialize};
 
-use crate::hgr::{CodeMap, HgrConfig, HgrTrainer, Stage, TRAINING_SEED_BIT};
-use crate::maze_nets::{self, CODE, MazeMonitor, MazePhi};
-use crate::metrics::Row;
-use crate::ppo::TrainError;
+use crate::algo::hgr::{CodeMap, HgrConfig, HgrTrainer, Stage, TRAINING_SEED_BIT};
+use crate::engine::ppo::TrainError;
+use crate::nets::maze::{self as maze_nets, CODE, MazeMonitor, MazePhi};
+use crate::run::metrics::Row;
 
 /// The box of valid codes: the teacher's mapping `clip(0.3·a, −1, 1)·5` lands in
 /// `[−5, 5]^K`.
@@ -394,7 +395,7 @@ impl HracTrainer {
                 )?;
                 let mut acts = hgr_core::policy::StudentActs::ZERO;
                 student.student.forward(o, &g, &mut acts)?;
-                let a = crate::oracle::deployed_action(&acts.logits, &state)?;
+                let a = crate::algo::oracle::deployed_action(&acts.logits, &state)?;
                 let tr = state.step(a)?;
                 done |= tr.completed;
                 t += 1;

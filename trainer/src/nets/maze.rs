@@ -12,10 +12,10 @@ use hgr_core::policy::{
 };
 use hgr_core::rng::Pcg32;
 
-use crate::grad::{self, Tensors};
-use crate::init;
-use crate::loss::{self, LossCoefs, LossStats, Target};
-use crate::ppo::PpoModel;
+use crate::engine::grad::{self, Tensors};
+use crate::engine::init;
+use crate::engine::loss::{self, LossCoefs, LossStats, Target};
+use crate::engine::ppo::PpoModel;
 
 /// Input capacity of MazeBase networks: the largest map's observation length.
 pub const OBS_CAP: usize = maze::MAX_OBS_LEN;

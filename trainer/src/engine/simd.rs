@@ -3,7 +3,7 @@
 //!
 //! The arithmetic does not change with the vector width: the kernels fix every sum's order,
 //! and Rust never fuses a multiply and an add on its own. Where a kernel asks for a fused
-//! multiply-add (`f32::mul_add`, the backward products of [`crate::grad::batch`]), the
+//! multiply-add (`f32::mul_add`, the backward products of [`crate::engine::grad::batch`]), the
 //! result is the exactly rounded `a·b + c` on every build: one instruction with FMA, a
 //! correctly rounded library call in the baseline build. So the AVX-512, AVX2 and baseline
 //! builds of a loop give the same bits (the determinism tests run whichever this machine

@@ -1,6 +1,6 @@
 //! SNN4HRL on AntGather (Florensa et al., "Stochastic neural networks for hierarchical
 //! reinforcement learning", whose own benchmark this is), on the ant's networks and the
-//! PPO engine. The MazeBase version is [`crate::snn4hrl`]; the mutual-information bonus is
+//! PPO engine. The MazeBase version is [`crate::algo::snn4hrl`]; the mutual-information bonus is
 //! its [`mi_bonus`].
 //!
 //! # What is built
@@ -48,16 +48,18 @@ use mujoco_rs::prelude::MjModel;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
-use super::hgr::sample_bins;
-use super::nets::{self, AntManager, AntManagerInput, AntObs, AntSkillInput, AntStudent, SKILLS};
-use super::{DEATH_REWARD, N_HEADS, OBS_ANT};
-use crate::grad::{load_tensors, tensors_of};
-use crate::loss::{self, Target};
-use crate::metrics::Row;
-use crate::optim::RmsProp;
-use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
-pub use crate::snn4hrl::{mi_bonus, skill_code};
+use crate::algo::hgr::ant::sample_bins;
+pub use crate::algo::snn4hrl::{mi_bonus, skill_code};
+use crate::engine::grad::{load_tensors, tensors_of};
+use crate::engine::loss::{self, Target};
+use crate::engine::optim::RmsProp;
+use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
+use crate::env::ant::{DEATH_REWARD, N_HEADS, OBS_ANT};
+use crate::nets::ant::{
+    self as nets, AntManager, AntManagerInput, AntObs, AntSkillInput, AntStudent, SKILLS,
+};
+use crate::run::metrics::Row;
 
 /// Environments per parallel task (fixed, so sums do not depend on the thread count).
 const ENV_GROUP: usize = 1;
@@ -365,7 +367,7 @@ impl AntSnnTrainer {
     /// A new run from `cfg.seed` (compiles the ant model once for every environment).
     pub fn new(cfg: AntSnnConfig) -> Result<Self, String> {
         cfg.validate()?;
-        let model = super::load_model().map_err(|e| format!("{e:#}"))?;
+        let model = crate::env::ant::load_model().map_err(|e| format!("{e:#}"))?;
         let dt = model.opt().timestep as f32;
         let mut init = Pcg32::for_stream(cfg.seed, 0);
         let skills = nets::new_skills(&mut init);
@@ -441,7 +443,10 @@ impl AntSnnTrainer {
             let [xa, ya, _] = ant.torso_pos();
             skills.forward(Obs::Dense(&obs), &code, &mut acts)?;
             let (bins, logp) = sample_bins(&acts.logits, &mut slot.rng)?;
-            let died = ant.step(&super::action_of(&bins)).map_err(game_err)?.died;
+            let died = ant
+                .step(&crate::env::ant::action_of(&bins))
+                .map_err(game_err)?
+                .died;
             let [xb, yb, _] = ant.torso_pos();
             let (dx, dy) = ((xb - xa) as f32, (yb - ya) as f32);
             let speed = (dx * dx + dy * dy).sqrt() / dt;
@@ -487,7 +492,7 @@ impl AntSnnTrainer {
             .par_chunks_mut(ENV_GROUP)
             .flat_map_iter(|slots| {
                 slots.iter_mut().map(|slot| {
-                    crate::simd::widest(
+                    crate::engine::simd::widest(
                         #[inline(always)]
                         || {
                             let mut batch = SkillBatch::default();
@@ -586,7 +591,10 @@ impl AntSnnTrainer {
                 let obs = ant_part(&full);
                 skills.forward(Obs::Dense(&obs), &code, &mut s_acts)?;
                 let (bins, _) = sample_bins(&s_acts.logits, &mut slot.rng)?;
-                let tr = slot.env.step(&super::action_of(&bins)).map_err(game_err)?;
+                let tr = slot
+                    .env
+                    .step(&crate::env::ant::action_of(&bins))
+                    .map_err(game_err)?;
                 slot.env.observe(&mut full);
                 macro_reward += tr.reward;
                 died |= tr.died;
@@ -621,7 +629,7 @@ impl AntSnnTrainer {
             .par_chunks_mut(ENV_GROUP)
             .flat_map_iter(|slots| {
                 slots.iter_mut().map(|slot| {
-                    crate::simd::widest(
+                    crate::engine::simd::widest(
                         #[inline(always)]
                         || {
                             let mut batch = ManagerBatch::default();
@@ -678,7 +686,7 @@ impl AntSnnTrainer {
 
     fn row(&self, p: RowParts) -> Row {
         let mut row = vec![("global_step", self.global_step as f64), ("stage", p.stage)];
-        row.extend(crate::metrics::loss_columns(&p.skill));
+        row.extend(crate::run::metrics::loss_columns(&p.skill));
         row.extend([
             ("manager/losses/policy", p.manager.policy),
             ("manager/losses/value", p.manager.value),
@@ -721,8 +729,11 @@ impl AntSnnTrainer {
                     skills.forward(Obs::Dense(&obs), &code, &mut s_acts)?;
                     let mut bins = [0u8; N_HEADS];
                     nets::action_layout().greedy(&s_acts.logits, &mut bins)?;
-                    total +=
-                        f64::from(env.step(&super::action_of(&bins)).map_err(game_err)?.reward);
+                    total += f64::from(
+                        env.step(&crate::env::ant::action_of(&bins))
+                            .map_err(game_err)?
+                            .reward,
+                    );
                     t += 1;
                 }
                 Ok(total)
@@ -886,7 +897,7 @@ impl crate::run::Algorithm for AntSnnTrainer {
     }
 
     fn learned(&self) -> Vec<&[f32]> {
-        use crate::grad::Tensors;
+        use crate::engine::grad::Tensors;
         crate::run::learned_of(
             [self.skills.tensors(), self.manager.tensors()],
             [&self.skills_opt, &self.manager_opt],

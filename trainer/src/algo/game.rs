@@ -34,7 +34,7 @@
 use hgr_core::maze::{self, Action, ActiveIndices, State};
 use hgr_core::rng::Pcg32;
 
-use crate::maze_nets::SparseObs;
+use crate::nets::maze::SparseObs;
 
 /// The game's settings (MazeBase defaults from the paper).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -411,7 +411,7 @@ fn sparse(obs: &ActiveIndices) -> Result<SparseObs, String> {
 }
 
 /// The game's bookkeeping between rounds, for MazeBase ([`GameRunner::play_from`]) and the
-/// ant (`crate::ant::hgr`): the auxiliary penalty's count of consecutive failures (eq. 4,
+/// ant (`crate::algo::hgr::ant`): the auxiliary penalty's count of consecutive failures (eq. 4,
 /// kept across games) and the relay's count of successes in a row (eq. 5, per game).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RoundBook {

@@ -1,7 +1,7 @@
 //! HRAC on AntGather: the ant's HGR trainer with HSP's pretraining, and every teacher code
 //! projected onto the k-step adjacent region of the current state in fine-tuning (the
 //! MazeBase version, its projection and its differences from the original HRAC are in
-//! [`crate::hrac`]; this module says only what is particular to the ant).
+//! [`crate::algo::hrac`]; this module says only what is particular to the ant).
 //!
 //! # What is built
 //! - **Pretraining**: [`AntHgrTrainer`]'s monitor–student game on the plain ant with the
@@ -28,8 +28,8 @@
 //!   there and counts with the distance it reached. `radius` fixes r instead. These
 //!   sampling steps are not counted in the run's environment steps (as on MazeBase): they
 //!   are a measurement of the pretrained policy, not training.
-//! - **Projection**: [`crate::hrac::project_code`] (clarabel's second-order-cone program,
-//!   with its closed forms), through the same [`crate::hgr::CodeMap`] hook as on MazeBase.
+//! - **Projection**: [`crate::algo::hrac::project_code`] (clarabel's second-order-cone program,
+//!   with its closed forms), through the same [`crate::algo::hgr::CodeMap`] hook as on MazeBase.
 //!   The ant's teacher learns by PPO on its raw Gaussian action; the map is part of its
 //!   environment.
 //! - **Evaluation**: `eval/episode_reward` is the greedy teacher + student with the
@@ -51,16 +51,16 @@ use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::MjModel;
 use serde::{Deserialize, Serialize};
 
-use super::gather::EPISODE_STEPS;
-use super::hgr::{AntHgrConfig, AntHgrTrainer, Stage};
-use super::nets::{AntMonitor, AntPhi, CODE};
-use super::{Ant, OBS_ANT};
-use crate::hrac::quantile;
-use crate::metrics::Row;
-use crate::ppo::TrainError;
+use crate::algo::hgr::ant::{AntHgrConfig, AntHgrTrainer, Stage};
+use crate::algo::hrac::quantile;
+use crate::engine::ppo::TrainError;
+use crate::env::ant::gather::EPISODE_STEPS;
+use crate::env::ant::{Ant, OBS_ANT};
+use crate::nets::ant::{AntMonitor, AntPhi, CODE};
+use crate::run::metrics::Row;
 
 // The ant's codes go through MazeBase's code map: the two code sizes must agree.
-const _: () = assert!(CODE == crate::maze_nets::CODE);
+const _: () = assert!(CODE == crate::nets::maze::CODE);
 
 /// HRAC's region on the ant (`[ant_hrac]` in a config file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -152,9 +152,9 @@ pub fn k_step_distances(
         for t in 0..k {
             let time = (t % t_monitor) as f32 / t_monitor as f32;
             monitor.forward(Obs::Dense(&obs), time, &mut acts)?;
-            let (bins, _) = super::hgr::sample_bins(&acts.logits, rng)?;
+            let (bins, _) = crate::algo::hgr::ant::sample_bins(&acts.logits, rng)?;
             let died = ant
-                .step(&super::action_of(&bins))
+                .step(&crate::env::ant::action_of(&bins))
                 .map_err(|e| err(e.to_string()))?
                 .died;
             ant.observe(&mut obs);
@@ -228,7 +228,7 @@ impl AntHracTrainer {
 
     fn set_radius(&mut self, r: f32) {
         self.radius = Some(r);
-        self.inner.set_code_map(Some(crate::hrac::code_map(
+        self.inner.set_code_map(Some(crate::algo::hrac::code_map(
             r,
             Arc::clone(&self.moved),
             Arc::clone(&self.total),

@@ -1,7 +1,7 @@
 //! `trainer experiment NAME`: the paper's tables, one command each.
 //!
 //! An experiment is a list of tables; a table is a MazeBase task and a list of rows (an
-//! algorithm or setting, [`crate::variants`]); every row runs once per seed. Runs live in
+//! algorithm or setting, [`crate::algo::variants`]); every row runs once per seed. Runs live in
 //! `DIR/runs/{row}-task{T}-{N}x{N}-seed{S}/` (ordinary run folders, see [`crate::run`]),
 //! so two experiments given the same `DIR` share the runs they have in common (HGR and HSP
 //! appear in both the comparison and the ablation).
@@ -11,7 +11,7 @@
 //! - **Resumable**: a run folder with a `done` marker is skipped; one with a config (a run
 //!   that was stopped) continues from its checkpoint; anything else starts. A folder whose
 //!   config is not the run's is an error, never overwritten.
-//! - **Outputs**, per table: `{table}.md` (the paper's columns, [`crate::table`]),
+//! - **Outputs**, per table: `{table}.md` (the paper's columns, [`crate::experiment::table`]),
 //!   `{table}.svg` (mean ± std curves), and `{table}.csv` (every run's task epochs); the
 //!   tables together in `DIR/{experiment}.md`.
 //!
@@ -19,6 +19,7 @@
 //! (`--env ant` settings from the base config's `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]`
 //! sections) and read the epoch's episode reward instead of a success rate; Table XI
 //! compares HGR, HSP, HRAC and SNN4HRL.
+pub mod table;
 use std::collections::VecDeque;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -27,10 +28,10 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 
+use crate::algo::variants::Variant;
 use crate::config::{EnvName, RunConfig};
 use crate::run::{self, RunDir};
-use crate::table::{self, RunCurve};
-use crate::variants::Variant;
+use table::RunCurve;
 
 /// The file that marks a finished run.
 pub const DONE: &str = "done";
@@ -172,7 +173,7 @@ fn maze_tables(kind: &str, tasks: &[u8]) -> Vec<TableSpec> {
 
 /// The AntGather table of `kind` (X sweep, XI compare, XII ablation). HSP and the ablations
 /// are HGR's switches on the ant; HRAC and SNN4HRL are their ant trainers
-/// ([`crate::ant::hrac`], [`crate::ant::snn4hrl`]).
+/// ([`crate::algo::hrac::ant`], [`crate::algo::snn4hrl::ant`]).
 fn ant_table(kind: &str) -> TableSpec {
     let (n, caption, rows) = match kind {
         "compare" => (
@@ -338,7 +339,7 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
         cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;
         cfg.ant.pretrain = cfg.hgr.pretrain;
         cfg.ant.finetune = cfg.hgr.finetune;
-        cfg.ant.pretrain_steps = Some(crate::hgr::HgrConfig::default_pretrain_steps(s.steps));
+        cfg.ant.pretrain_steps = Some(crate::algo::hgr::HgrConfig::default_pretrain_steps(s.steps));
         if let Some((tm, ts)) = row.t_monitor_student {
             cfg.ant.game.t_monitor = tm;
             cfg.ant.game.t_student = ts;
@@ -353,7 +354,7 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
     cfg.env.task = t.task;
     cfg.env.width = s.size;
     cfg.env.height = s.size;
-    cfg.hgr.pretrain_steps = Some(crate::hgr::HgrConfig::default_pretrain_steps(s.steps));
+    cfg.hgr.pretrain_steps = Some(crate::algo::hgr::HgrConfig::default_pretrain_steps(s.steps));
     if let Some((tm, ts)) = row.t_monitor_student {
         cfg.hgr.game.t_monitor = tm;
         cfg.hgr.game.t_student = ts;

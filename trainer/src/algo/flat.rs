@@ -13,12 +13,12 @@ use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
-use crate::grad::MonitorBlock;
-use crate::loss::{self, Target};
-use crate::maze_nets::{self, MazeMonitor, MonitorInput, SparseObs};
-use crate::metrics;
-use crate::optim::RmsProp;
-use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::engine::grad::MonitorBlock;
+use crate::engine::loss::{self, Target};
+use crate::engine::optim::RmsProp;
+use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::nets::maze::{self as maze_nets, MazeMonitor, MonitorInput, SparseObs};
+use crate::run::metrics;
 
 /// Environments stepped one after the other by one parallel task. Fixed, so the summation
 /// order of the episode statistics does not depend on the thread count.
@@ -248,7 +248,7 @@ impl FlatTrainer {
             .par_chunks_mut(ENV_GROUP)
             .zip(self.steps.par_chunks_mut(ENV_GROUP * n_steps))
             .map(|(envs, steps)| {
-                crate::simd::widest(
+                crate::engine::simd::widest(
                     #[inline(always)]
                     || rollout_group(net, envs, steps, n_steps),
                 )
@@ -390,7 +390,7 @@ struct FlatCheckpoint {
     seed: u64,
     env: crate::config::EnvFile,
     flat: crate::config::FlatFile,
-    /// The network's tensors in [`crate::grad::Tensors`] order.
+    /// The network's tensors in [`crate::engine::grad::Tensors`] order.
     net: Vec<Vec<f32>>,
     /// RMSProp's running means, in the same order.
     square_avg: Vec<Vec<f32>>,
@@ -417,7 +417,7 @@ impl FlatTrainer {
     /// Everything needed to continue bit for bit ([`crate::run`]'s envelope around a
     /// postcard payload).
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
-        use crate::grad::Tensors;
+        use crate::engine::grad::Tensors;
         let ck = FlatCheckpoint {
             seed: self.cfg.seed,
             env: crate::config::EnvFile::from_maze(self.cfg.maze),
@@ -444,7 +444,7 @@ impl FlatTrainer {
     /// A corrupt checkpoint, one of another algorithm or run, or one whose shapes or
     /// states are impossible, is an error saying which.
     pub fn restore(cfg: FlatConfig, bytes: &[u8]) -> Result<Self, String> {
-        use crate::grad::Tensors;
+        use crate::engine::grad::Tensors;
         let ck: FlatCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
         let saved = ck.flat.to_config(
             ck.env.maze().map_err(|e| format!("checkpoint: {e}"))?,
@@ -529,7 +529,7 @@ impl crate::run::Algorithm for FlatTrainer {
     }
 
     fn learned(&self) -> Vec<&[f32]> {
-        use crate::grad::Tensors;
+        use crate::engine::grad::Tensors;
         crate::run::learned_of([self.net.tensors()], [&self.opt])
     }
 }

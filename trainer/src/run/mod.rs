@@ -10,7 +10,7 @@
 //!
 //! The run directory:
 //! - `config.json`: the full resolved [`crate::config::RunConfig`].
-//! - `metrics.csv`: one row per epoch under the fixed names of [`crate::metrics`], flushed
+//! - `metrics.csv`: one row per epoch under the fixed names of [`crate::run::metrics`], flushed
 //!   per row. On resume, rows past the checkpoint (written by the killed run after it) are
 //!   dropped, so the file always reads as one uninterrupted run.
 //! - `curve.svg`: success rates against environment steps, redrawn periodically.
@@ -29,6 +29,8 @@
 //! | 11 + n | 8 | payload length `p`, little-endian |
 //! | 19 + n | p | payload: the algorithm's postcard-encoded checkpoint struct |
 //! | 19 + n + p | 4 | CRC-32 (IEEE) of every byte before it, little-endian |
+pub mod export;
+pub mod metrics;
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -39,8 +41,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::metrics::Row;
-use crate::ppo::TrainError;
+use crate::engine::ppo::TrainError;
+use crate::run::metrics::Row;
 
 /// A training algorithm the run loop can drive, checkpoint and export.
 pub trait Algorithm {
@@ -74,7 +76,7 @@ pub trait Algorithm {
 /// The tensors of `nets` followed by the running means of `opts` (an [`Algorithm::learned`]).
 pub fn learned_of<'a>(
     nets: impl IntoIterator<Item = Vec<&'a [f32]>>,
-    opts: impl IntoIterator<Item = &'a crate::optim::RmsProp>,
+    opts: impl IntoIterator<Item = &'a crate::engine::optim::RmsProp>,
 ) -> Vec<&'a [f32]> {
     let mut out: Vec<&[f32]> = nets.into_iter().flatten().collect();
     for opt in opts {

@@ -1,6 +1,6 @@
 //! SNN4HRL on MazeBase (Florensa et al., "Stochastic neural networks for hierarchical
 //! reinforcement learning"), kept small on the existing PPO engine and networks. SNN4HRL on
-//! AntGather is [`crate::ant::snn4hrl`], which shares [`mi_bonus`] and [`skill_code`].
+//! AntGather is [`crate::algo::snn4hrl::ant`], which shares [`mi_bonus`] and [`skill_code`].
 //!
 //! # What is built
 //! - **Skills**: S = 6 skills share one network, the student π_S(a | s, g) conditioned on a
@@ -30,6 +30,7 @@
 //!   integration layer of the SNN paper (the integration is one of several the paper tries).
 //! - Skills and manager use PPO (the original uses TRPO), like every algorithm here.
 //! - The manager sees the full observation, as HGR's teacher does.
+pub mod ant;
 use std::time::Instant;
 
 use hgr_core::heads;
@@ -39,14 +40,14 @@ use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::grad::{load_tensors, tensors_of};
-use crate::loss::{self, Target};
-use crate::maze_nets::{
-    self, CODE, Goal, MazeMonitor, MonitorInput, SparseObs, StudentInput, StudentModel,
+use crate::engine::grad::{load_tensors, tensors_of};
+use crate::engine::loss::{self, Target};
+use crate::engine::optim::RmsProp;
+use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::nets::maze::{
+    self as maze_nets, CODE, Goal, MazeMonitor, MonitorInput, SparseObs, StudentInput, StudentModel,
 };
-use crate::metrics::Row;
-use crate::optim::RmsProp;
-use crate::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::run::metrics::Row;
 
 pub use hgr_core::maze::TRAINING_SEED_BIT;
 
@@ -592,7 +593,7 @@ impl SnnTrainer {
         bonus: f64,
     ) -> Row {
         let mut row = vec![("global_step", self.global_step as f64), ("stage", stage)];
-        row.extend(crate::metrics::loss_columns(&skill));
+        row.extend(crate::run::metrics::loss_columns(&skill));
         row.extend([
             ("manager/losses/policy", manager.policy),
             ("manager/losses/value", manager.value),
@@ -632,7 +633,7 @@ impl SnnTrainer {
                 }
                 let mut acts = StudentActs::ZERO;
                 self.skills.student.forward(o, &code, &mut acts)?;
-                let a = crate::oracle::deployed_action(&acts.logits, &state)?;
+                let a = crate::algo::oracle::deployed_action(&acts.logits, &state)?;
                 done |= state.step(a)?.completed;
                 t += 1;
             }
@@ -777,7 +778,7 @@ impl crate::run::Algorithm for SnnTrainer {
     }
 
     fn learned(&self) -> Vec<&[f32]> {
-        use crate::grad::Tensors;
+        use crate::engine::grad::Tensors;
         crate::run::learned_of(
             [self.skills.tensors(), self.manager.tensors()],
             [&self.skills_opt, &self.manager_opt],

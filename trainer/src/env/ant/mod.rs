@@ -15,13 +15,9 @@ use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::*;
 
 pub mod gather;
-pub mod hgr;
-pub mod hrac;
-pub mod nets;
-pub mod snn4hrl;
 
 /// The ant and arena, as MJCF.
-pub const ANT_XML: &str = include_str!("../../assets/ant_gather.xml");
+pub const ANT_XML: &str = include_str!("../../../assets/ant_gather.xml");
 
 /// Values of `qpos`: the free root joint (position 3, quaternion 4) and 8 hinges.
 pub const N_QPOS: usize = 15;

@@ -2,8 +2,8 @@
 //! its mechanism ablations (only penalty, only relay) and stage ablations (without
 //! fine-tuning, without pretraining), plus flat PPO.
 //!
-//! HSP and the four ablations are HGR's own code with switches ([`crate::game::GameConfig`]'s
-//! `relay` and `auxiliary_penalty`, [`crate::hgr::HgrConfig`]'s `pretrain` and `finetune`);
+//! HSP and the four ablations are HGR's own code with switches ([`crate::algo::game::GameConfig`]'s
+//! `relay` and `auxiliary_penalty`, [`crate::algo::hgr::HgrConfig`]'s `pretrain` and `finetune`);
 //! [`Variant::apply`] sets exactly the switches a name stands for and nothing else, so
 //! `trainer train --algo hsp` and the experiments' HSP rows are one configuration.
 use crate::config::{Algo, RunConfig};
