@@ -1,7 +1,15 @@
-//! The monitor–student game of HGR's pretraining (Algorithm 1) on MazeBase, as bookkeeping
-//! separate from the policies: a [`Players`] value chooses the actions (the networks while
-//! training, a script in tests), [`GameRunner`] plays the rounds and records every decision
-//! with its reward.
+//! The monitor–student game of HGR's pretraining (Algorithm 1), one loop for every
+//! environment ([`play_game`] over a [`GameEnv`]), as bookkeeping separate from the
+//! policies: a [`GamePlayers`] value chooses the actions (the networks while training, a
+//! script in tests), [`play_game`] plays the rounds and records every decision with its
+//! reward. [`GameRunner`] is MazeBase's runner with a plain [`Players`] interface.
+//!
+//! The environment decides three things: whether an action is STOP (MazeBase's `stop`;
+//! the ant has none, so every monitor turn is T_M moves), the success test (exact match on
+//! MazeBase; the torso within ε in x-y on the ant) and death (never on MazeBase). A monitor
+//! move that kills the agent gets the environment's death reward, ends the round with no
+//! student turn, drops the round's imitation samples, and the next round starts fresh; a
+//! student that dies gets the death reward on that step and fails.
 //!
 //! One game has K rounds. In a round the monitor acts from the round's start state for up to
 //! T_M moves, or until it chooses STOP (MazeBase's `stop` action); its final state is the
@@ -31,10 +39,11 @@
 //!   is an episode of its own.
 //! - Imitation (α1): every monitor move (not STOP) of a round is also a student sample, on
 //!   the monitor's state with the round's target, trained toward the monitor's action.
-use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::maze::{self, State};
 use hgr_core::rng::Pcg32;
 
-use crate::nets::maze::SparseObs;
+use crate::env::GameEnv;
+use crate::env::maze::{MazeGame, SparseObs};
 
 /// The game's settings (MazeBase defaults from the paper).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -118,16 +127,24 @@ impl GameConfig {
 
 /// What a player's policy returned for one decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Decision {
-    /// Action index (MazeBase order; `stop` = 5).
-    pub action: u8,
+pub struct Decision<A = u8> {
+    /// The action (MazeBase: index in MazeBase order, `stop` = 5; the ant: its bins).
+    pub action: A,
     /// `log π(action)` under the behaviour policy.
     pub logp: f32,
     /// Value estimate of the state.
     pub value: f32,
 }
 
-/// The two players' policies.
+/// The two players' policies on any environment.
+pub trait GamePlayers<E: GameEnv> {
+    /// The monitor's decision on `obs` after using the fraction `time` of its moves.
+    fn monitor(&mut self, obs: &E::Obs, time: f32) -> Result<Decision<E::Action>, String>;
+    /// The student's decision on `obs` toward the target observation `target`.
+    fn student(&mut self, obs: &E::Obs, target: &E::Obs) -> Result<Decision<E::Action>, String>;
+}
+
+/// The two players' policies on MazeBase, on the observations' active indices.
 pub trait Players {
     /// The monitor's decision on `obs` after using the fraction `time` of its moves.
     fn monitor(&mut self, obs: &[u16], time: f32) -> Result<Decision, String>;
@@ -137,13 +154,13 @@ pub trait Players {
 
 /// One monitor decision with its reward and the discount to the next one.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MonitorStep {
+pub struct MonitorStep<O = SparseObs, A = u8> {
     /// State.
-    pub obs: SparseObs,
+    pub obs: O,
     /// Fraction of T_M used before deciding.
     pub time: f32,
     /// The decision.
-    pub decision: Decision,
+    pub decision: Decision<A>,
     /// Reward after the decision (R'_M on the round's last decision, else 0).
     pub reward: f32,
     /// Discount to the next monitor decision: γ within a round (`None`), the round discount
@@ -153,14 +170,15 @@ pub struct MonitorStep {
 
 /// One student decision with its reward.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StudentStep {
+pub struct StudentStep<O = SparseObs, A = u8> {
     /// State.
-    pub obs: SparseObs,
+    pub obs: O,
     /// The round's target.
-    pub target: SparseObs,
+    pub target: O,
     /// The decision.
-    pub decision: Decision,
-    /// R_S on the deciding step (1 on success), else 0.
+    pub decision: Decision<A>,
+    /// R_S on the deciding step (1 on success, else 0), plus the death reward on a step
+    /// that killed the agent.
     pub reward: f32,
     /// The student's turn ended with this decision.
     pub done: bool,
@@ -168,13 +186,13 @@ pub struct StudentStep {
 
 /// An imitation sample: a monitor move on the student's inputs.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ImitationStep {
+pub struct ImitationStep<O = SparseObs, A = u8> {
     /// The monitor's state.
-    pub obs: SparseObs,
+    pub obs: O,
     /// The round's target.
-    pub target: SparseObs,
+    pub target: O,
     /// The monitor's move.
-    pub action: u8,
+    pub action: A,
 }
 
 /// What happened in one round (for tests and statistics).
@@ -192,22 +210,35 @@ pub struct RoundSummary {
     pub monitor_reward: f32,
     /// The auxiliary penalty fired this round.
     pub penalised: bool,
+    /// The agent died in this round (the monitor's move or the student's).
+    pub died: bool,
 }
 
 /// Everything one or more games recorded.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct GameRecord {
+#[derive(Debug, Clone, PartialEq)]
+pub struct GameRecord<O = SparseObs, A = u8> {
     /// Monitor decisions, in order.
-    pub monitor: Vec<MonitorStep>,
+    pub monitor: Vec<MonitorStep<O, A>>,
     /// Student decisions, in order.
-    pub student: Vec<StudentStep>,
+    pub student: Vec<StudentStep<O, A>>,
     /// Imitation samples.
-    pub imitation: Vec<ImitationStep>,
+    pub imitation: Vec<ImitationStep<O, A>>,
     /// Rounds, in order.
     pub rounds: Vec<RoundSummary>,
 }
 
-impl GameRecord {
+impl<O, A> Default for GameRecord<O, A> {
+    fn default() -> Self {
+        GameRecord {
+            monitor: Vec::new(),
+            student: Vec::new(),
+            imitation: Vec::new(),
+            rounds: Vec::new(),
+        }
+    }
+}
+
+impl<O, A> GameRecord<O, A> {
     /// Empties the record, keeping its allocations.
     pub fn clear(&mut self) {
         self.monitor.clear();
@@ -222,18 +253,13 @@ impl GameRecord {
     }
 }
 
-/// Plays games in one environment, carrying the failure count and the relay across them.
+/// Plays games on one maze, carrying the failure count and the relay across them.
 #[derive(Debug, Clone)]
 pub struct GameRunner {
     cfg: GameConfig,
-    maze: maze::Config,
-    rng: Pcg32,
+    env: MazeGame,
     /// The penalty's failure count and the relay's success run ([`RoundBook`]).
     book: RoundBook,
-    obs: ActiveIndices,
-    target_obs: ActiveIndices,
-    /// Every "fresh" state is this one instead of a random layout (scripted tests).
-    fixed_start: Option<State>,
 }
 
 impl GameRunner {
@@ -241,19 +267,15 @@ impl GameRunner {
     pub fn new(cfg: GameConfig, maze: maze::Config, rng: Pcg32) -> Self {
         GameRunner {
             cfg,
-            maze,
-            rng,
+            env: MazeGame::new(maze, rng),
             book: RoundBook::default(),
-            obs: ActiveIndices::new(),
-            target_obs: ActiveIndices::new(),
-            fixed_start: None,
         }
     }
 
     /// Makes every fresh state a copy of `state` instead of a random layout, so that a
     /// scripted game is the same whatever the relay does.
     pub fn with_fixed_start(mut self, state: State) -> Self {
-        self.fixed_start = Some(state);
+        self.env.set_fixed_start(state);
         self
     }
 
@@ -265,21 +287,18 @@ impl GameRunner {
     /// What the runner carries from one game to the next: its layout stream and the failure
     /// count (for checkpoints; between games nothing else is live).
     pub fn state(&self) -> (Pcg32, u32) {
-        (self.rng, self.book.failures)
+        (self.env.rng(), self.book.failures)
     }
 
     /// Restores what [`GameRunner::state`] returned.
     pub fn set_state(&mut self, rng: Pcg32, failures: u32) {
-        self.rng = rng;
+        self.env.set_rng(rng);
         self.book = RoundBook::new(failures);
     }
 
     /// A fresh random start state.
     pub fn fresh_state(&mut self) -> State {
-        if let Some(state) = self.fixed_start {
-            return state;
-        }
-        State::generate_training(self.maze, &mut self.rng)
+        self.env.fresh_state()
     }
 
     /// Plays one game from a fresh state, appending to `out`.
@@ -293,121 +312,163 @@ impl GameRunner {
     #[inline(always)]
     pub fn play_from(
         &mut self,
-        mut start: State,
+        start: State,
         players: &mut impl Players,
         out: &mut GameRecord,
     ) -> Result<(), String> {
-        let cfg = self.cfg;
-        let mut relayed = false;
-        self.book.start_game();
-        for round in 0..cfg.rounds {
-            start.restart();
-            // Monitor's turn.
-            let mut state = start;
-            let first_monitor = out.monitor.len();
-            let mut moves = 0;
-            for t in 0..cfg.t_monitor {
-                state.observe_active(&mut self.obs);
-                let obs = sparse(&self.obs)?;
-                let time = t as f32 / cfg.t_monitor as f32;
-                let d = players.monitor(self.obs.as_slice(), time)?;
-                out.monitor.push(MonitorStep {
-                    obs,
-                    time,
-                    decision: d,
-                    reward: 0.0,
-                    discount: None,
-                });
-                let action = action(d.action)?;
-                if action == Action::Stop {
-                    break;
-                }
-                out.imitation.push(ImitationStep {
-                    obs,
-                    target: obs,
-                    action: d.action,
-                });
-                play_move(&mut state, action)?;
-                moves += 1;
-            }
-            let target = state;
-            target.observe_active(&mut self.target_obs);
-            let target_sparse = sparse(&self.target_obs)?;
-            // The imitation samples of this round learn toward the round's target.
-            let n_imitation = out.imitation.len();
-            for im in &mut out.imitation[n_imitation - moves..] {
-                im.target = target_sparse;
-            }
+        play_game(
+            &self.cfg,
+            &mut self.book,
+            &mut self.env,
+            start,
+            &mut SliceObs(players),
+            out,
+        )
+    }
+}
 
-            // Student's turn from the round's start.
-            let mut state = start;
-            // A target equal to the start is reached before the student acts.
-            let mut success = state.matches(&target);
-            let mut steps = 0;
-            while !success && steps < cfg.t_student {
-                state.observe_active(&mut self.obs);
-                let obs = sparse(&self.obs)?;
-                let d = players.student(self.obs.as_slice(), self.target_obs.as_slice())?;
-                let action = action(d.action)?;
-                if action != Action::Stop {
-                    play_move(&mut state, action)?;
-                }
-                steps += 1;
-                success = state.matches(&target);
-                let done = success || action == Action::Stop || steps == cfg.t_student;
-                out.student.push(StudentStep {
-                    obs,
-                    target: target_sparse,
-                    decision: d,
-                    reward: if success { 1.0 } else { 0.0 },
-                    done,
-                });
-                if done {
-                    break;
-                }
-            }
+/// A MazeBase [`Players`] as [`GamePlayers`] of [`MazeGame`].
+struct SliceObs<'a, P>(&'a mut P);
 
-            // Rewards (eq. 4) and the next round's start (eq. 5).
-            let (monitor_reward, penalised, relay) = self.book.close_round(&cfg, success);
-            let last_round = round + 1 == cfg.rounds;
+impl<P: Players> GamePlayers<MazeGame> for SliceObs<'_, P> {
+    #[inline(always)]
+    fn monitor(&mut self, obs: &SparseObs, time: f32) -> Result<Decision, String> {
+        self.0.monitor(obs.as_slice(), time)
+    }
+
+    #[inline(always)]
+    fn student(&mut self, obs: &SparseObs, target: &SparseObs) -> Result<Decision, String> {
+        self.0.student(obs.as_slice(), target.as_slice())
+    }
+}
+
+/// Plays one game of `cfg.rounds` rounds on `env`, whose first round starts at `start`,
+/// appending every decision to `out`; `book` carries the failure count across games.
+#[inline(always)]
+pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
+    cfg: &GameConfig,
+    book: &mut RoundBook,
+    env: &mut E,
+    mut start: E::Snapshot,
+    players: &mut P,
+    out: &mut GameRecord<E::Obs, E::Action>,
+) -> Result<(), String> {
+    let mut relayed = false;
+    book.start_game();
+    for round in 0..cfg.rounds {
+        let last_round = round + 1 == cfg.rounds;
+        let round_discount = if last_round { 0.0 } else { cfg.round_discount };
+        // Monitor's turn from the round's start.
+        env.restore(&start);
+        let first_monitor = out.monitor.len();
+        let first_imitation = out.imitation.len();
+        let mut moves = 0;
+        let mut monitor_died = false;
+        for t in 0..cfg.t_monitor {
+            let obs = env.observe()?;
+            let time = t as f32 / cfg.t_monitor as f32;
+            let d = players.monitor(&obs, time)?;
+            out.monitor.push(MonitorStep {
+                obs,
+                time,
+                decision: d,
+                reward: 0.0,
+                discount: None,
+            });
+            if E::is_stop(&d.action) {
+                break;
+            }
+            out.imitation.push(ImitationStep {
+                obs,
+                target: obs,
+                action: d.action,
+            });
+            moves += 1;
+            if env.step(&d.action)? {
+                monitor_died = true;
+                break;
+            }
+        }
+        if monitor_died {
+            // The round ends at the death: the death reward to the monitor, no student
+            // turn, no imitation toward a dead state, a fresh start next.
+            out.imitation.truncate(first_imitation);
             if let Some(last) = out.monitor[first_monitor..].last_mut() {
-                last.reward = monitor_reward;
-                last.discount = Some(if last_round { 0.0 } else { cfg.round_discount });
+                last.reward = E::DEATH_REWARD;
+                last.discount = Some(round_discount);
             }
             out.rounds.push(RoundSummary {
                 relayed,
                 monitor_moves: moves,
-                success,
-                student_steps: steps,
-                monitor_reward,
-                penalised,
+                success: false,
+                student_steps: 0,
+                monitor_reward: E::DEATH_REWARD,
+                penalised: false,
+                died: true,
             });
-
-            if relay {
-                start = state;
-            } else {
-                start = self.fresh_state();
-            }
-            relayed = relay;
+            book.start_game();
+            start = env.fresh()?;
+            relayed = false;
+            continue;
         }
-        Ok(())
+        let target = env.snapshot();
+        let target_obs = env.observe()?;
+        // The imitation samples of this round learn toward the round's target.
+        for im in &mut out.imitation[first_imitation..] {
+            im.target = target_obs;
+        }
+
+        // Student's turn from the round's start.
+        env.restore(&start);
+        // A target equal to the start is reached before the student acts.
+        let mut success = env.reached(&target, &target_obs);
+        let mut died = false;
+        let mut steps = 0;
+        while !success && steps < cfg.t_student {
+            let obs = env.observe()?;
+            let d = players.student(&obs, &target_obs)?;
+            let stop = E::is_stop(&d.action);
+            if !stop {
+                died = env.step(&d.action)?;
+            }
+            steps += 1;
+            success = !died && env.reached(&target, &target_obs);
+            let done = success || died || stop || steps == cfg.t_student;
+            let mut reward = if success { 1.0 } else { 0.0 };
+            if died {
+                reward += E::DEATH_REWARD;
+            }
+            out.student.push(StudentStep {
+                obs,
+                target: target_obs,
+                decision: d,
+                reward,
+                done,
+            });
+            if done {
+                break;
+            }
+        }
+
+        // Rewards (eq. 4) and the next round's start (eq. 5).
+        let (monitor_reward, penalised, relay) = book.close_round(cfg, success);
+        if let Some(last) = out.monitor[first_monitor..].last_mut() {
+            last.reward = monitor_reward;
+            last.discount = Some(round_discount);
+        }
+        out.rounds.push(RoundSummary {
+            relayed,
+            monitor_moves: moves,
+            success,
+            student_steps: steps,
+            monitor_reward,
+            penalised,
+            died,
+        });
+        start = if relay { env.snapshot() } else { env.fresh()? };
+        relayed = relay;
     }
-}
-
-/// Moves the agent, ignoring the task's completion and the step limit (pretraining plays on
-/// past both).
-fn play_move(state: &mut State, action: Action) -> Result<(), String> {
-    state.step(action).map_err(|e| e.to_string())?;
-    state.restart();
     Ok(())
-}
-
-fn action(index: u8) -> Result<Action, String> {
-    Action::try_from(index).map_err(|e| e.to_string())
-}
-
-fn sparse(obs: &ActiveIndices) -> Result<SparseObs, String> {
-    SparseObs::from_buffer(obs)
 }
 
 /// The game's bookkeeping between rounds, for MazeBase ([`GameRunner::play_from`]) and the

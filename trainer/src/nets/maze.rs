@@ -5,7 +5,7 @@
 //! (12×12×7 = 1008); a smaller map uses the first `W·H·7` columns and leaves the rest at
 //! zero, so one compiled network type serves every size.
 use hgr_core::heads::HeadLayout;
-use hgr_core::maze::{self, ActiveIndices};
+use hgr_core::maze;
 use hgr_core::policy::{
     EncoderForm, Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher,
     TeacherActs,
@@ -21,9 +21,7 @@ use crate::engine::ppo::PpoModel;
 pub const OBS_CAP: usize = maze::MAX_OBS_LEN;
 /// Hidden width of every network (paper: 64).
 pub const HIDDEN: usize = 64;
-/// Most active indices a generated MazeBase observation has (12×12 Task 3: 11 wall blocks,
-/// 4 corners, agent, door, goal, key, picked key), with room to spare.
-pub const ACTIVE_CAP: usize = 32;
+pub use crate::env::maze::ACTIVE_CAP;
 /// Expected number of active inputs, the effective fan-in of a sparse first layer.
 pub const TYPICAL_ACTIVE: usize = 16;
 
@@ -39,42 +37,7 @@ pub fn action_layout() -> HeadLayout {
     }
 }
 
-/// A sparse observation stored inline in a sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SparseObs {
-    active: [u16; ACTIVE_CAP],
-    len: u8,
-}
-
-impl SparseObs {
-    /// Copies an observation; `None` if it has more than [`ACTIVE_CAP`] active indices.
-    pub fn new(active: &[u16]) -> Option<SparseObs> {
-        if active.len() > ACTIVE_CAP {
-            return None;
-        }
-        let mut out = SparseObs {
-            active: [0; ACTIVE_CAP],
-            len: active.len() as u8,
-        };
-        out.active[..active.len()].copy_from_slice(active);
-        Some(out)
-    }
-
-    /// From an observation buffer; an error naming the count if it does not fit.
-    pub fn from_buffer(obs: &ActiveIndices) -> Result<SparseObs, String> {
-        SparseObs::new(obs.as_slice()).ok_or_else(|| {
-            format!(
-                "observation has {} active indices, more than the {ACTIVE_CAP} a sample holds",
-                obs.len()
-            )
-        })
-    }
-
-    /// The active indices, ascending.
-    pub fn as_slice(&self) -> &[u16] {
-        &self.active[..usize::from(self.len)]
-    }
-}
+pub use crate::env::maze::SparseObs;
 
 /// One monitor/flat-agent sample: observation, time fraction, action taken.
 #[derive(Debug, Clone, Copy, PartialEq)]

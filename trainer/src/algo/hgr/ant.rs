@@ -38,14 +38,16 @@ use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::MjModel;
 use rayon::prelude::*;
 
-use crate::algo::game::{GameConfig, RoundBook};
+use crate::algo::game::{Decision, GameConfig, GamePlayers, GameRecord, RoundBook, play_game};
 use crate::algo::hgr::CodeMap;
 use crate::engine::grad::{load_tensors, tensors_of};
 use crate::engine::loss::{self, Target};
 use crate::engine::optim::RmsProp;
 use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
+use crate::env::GameEnv;
+use crate::env::ant::AntGame;
 use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
-use crate::env::ant::{AntState, BIN_TORQUES, DEATH_REWARD, EPSILON, N_BINS, N_HEADS, OBS_ANT};
+use crate::env::ant::{BIN_TORQUES, N_BINS, N_HEADS, OBS_ANT};
 use crate::nets::ant::{
     self as nets, AntGoal, AntMonitor, AntMonitorInput, AntObs, AntStudentInput, AntStudentModel,
     AntTeacher, AntTeacherInput, Bins, CODE, GatherObs, HIDDEN, LOGITS,
@@ -309,8 +311,7 @@ struct Slot {
 impl Slot {
     /// A training seed (top bit set: evaluation never uses it).
     fn next_seed(&mut self) -> u64 {
-        let hi = u64::from(self.seeds.next_u32());
-        ((hi << 32) | u64::from(self.seeds.next_u32())) | TRAINING_SEED_BIT
+        crate::env::ant::training_seed(&mut self.seeds)
     }
 }
 
@@ -387,6 +388,60 @@ struct EpisodeBatch {
     episodes: u64,
     deaths: u64,
     reward: f64,
+}
+
+impl GameBatch {
+    /// The training samples and counts of a game record.
+    fn of(rec: &GameRecord<AntObs, Bins>) -> GameBatch {
+        let input = |obs: AntObs, target: AntObs, action: Bins| AntStudentInput {
+            obs,
+            goal: AntGoal::Target(target),
+            action,
+        };
+        let mut batch = GameBatch {
+            monitor: rec
+                .monitor
+                .iter()
+                .map(|m| MonitorStep {
+                    input: AntMonitorInput {
+                        obs: m.obs,
+                        time: m.time,
+                        action: m.decision.action,
+                    },
+                    logp: m.decision.logp,
+                    value: m.decision.value,
+                    reward: m.reward,
+                    discount: m.discount,
+                })
+                .collect(),
+            student: rec
+                .student
+                .iter()
+                .map(|st| StudentStep {
+                    input: input(st.obs, st.target, st.decision.action),
+                    logp: st.decision.logp,
+                    value: st.decision.value,
+                    reward: st.reward,
+                    done: st.done,
+                })
+                .collect(),
+            imitation: rec
+                .imitation
+                .iter()
+                .map(|im| input(im.obs, im.target, im.action))
+                .collect(),
+            steps: rec.decisions() as u64,
+            ..GameBatch::default()
+        };
+        for r in &rec.rounds {
+            batch.rounds += 1;
+            batch.wins += u64::from(r.success);
+            batch.penalties += u64::from(r.penalised);
+            batch.relays += u64::from(r.relayed);
+            batch.deaths += u64::from(r.died);
+        }
+        batch
+    }
 }
 
 fn game_err(e: impl std::fmt::Display) -> TrainError {
@@ -638,11 +693,32 @@ impl AntHgrTrainer {
                     crate::engine::simd::widest(
                         #[inline(always)]
                         || {
-                            let mut batch = GameBatch::default();
+                            let mut record = GameRecord::default();
+                            let mut players = AntPlayers {
+                                monitor,
+                                student,
+                                rng: &mut slot.rng,
+                                target_code: None,
+                                m_acts: MonitorActs::ZERO,
+                                s_acts: StudentActs::ZERO,
+                            };
+                            let mut env = AntGame {
+                                ant: slot.env.ant_mut(),
+                                seeds: &mut slot.seeds,
+                            };
                             for _ in 0..games {
-                                play_game(&game, monitor, student, slot, &mut batch)?;
+                                let start = env.fresh().map_err(TrainError::Game)?;
+                                play_game(
+                                    &game,
+                                    &mut slot.book,
+                                    &mut env,
+                                    start,
+                                    &mut players,
+                                    &mut record,
+                                )
+                                .map_err(TrainError::Game)?;
                             }
-                            Ok(batch)
+                            Ok(GameBatch::of(&record))
                         },
                     )
                 })
@@ -904,150 +980,67 @@ fn evaluate_episode(
     Ok(total)
 }
 
-/// One game of K rounds on the slot's plain ant, appended to `batch`.
-#[inline(always)]
-fn play_game(
-    cfg: &GameConfig,
-    monitor: &AntMonitor,
-    student: &AntStudentModel,
-    slot: &mut Slot,
-    batch: &mut GameBatch,
-) -> Result<(), TrainError> {
-    let seed = slot.next_seed();
-    slot.env.ant_mut().reset(seed);
-    let mut start: AntState = slot.env.ant().state();
-    let mut relayed = false;
-    slot.book.start_game();
-    let mut obs = [0.0f32; OBS_ANT];
-    let mut m_acts = MonitorActs::ZERO;
-    let mut s_acts = StudentActs::ZERO;
-    for round in 0..cfg.rounds {
-        let last_round = round + 1 == cfg.rounds;
-        batch.rounds += 1;
-        batch.relays += u64::from(relayed);
-        // Monitor's turn from the round's start.
-        let ant = slot.env.ant_mut();
-        ant.restore(&start);
-        let first_monitor = batch.monitor.len();
-        let first_imitation = batch.imitation.len();
-        let mut monitor_died = false;
-        for t in 0..cfg.t_monitor {
-            ant.observe(&mut obs);
-            let time = t as f32 / cfg.t_monitor as f32;
-            monitor.forward(Obs::Dense(&obs), time, &mut m_acts)?;
-            let (bins, logp) = sample_bins(&m_acts.logits, &mut slot.rng)?;
-            batch.monitor.push(MonitorStep {
-                input: AntMonitorInput {
-                    obs,
-                    time,
-                    action: bins,
-                },
-                logp,
-                value: m_acts.value,
-                reward: 0.0,
-                discount: None,
-            });
-            batch.imitation.push(AntStudentInput {
-                obs,
-                goal: AntGoal::Code([0.0; CODE]),
-                action: bins,
-            });
-            batch.steps += 1;
-            if ant
-                .step(&crate::env::ant::action_of(&bins))
-                .map_err(game_err)?
-                .died
-            {
-                monitor_died = true;
-                break;
-            }
-        }
-        if monitor_died {
-            // The round ends at the death: −10 to the monitor, no student turn, no
-            // imitation toward a dead state, a fresh start next.
-            batch.deaths += 1;
-            batch.imitation.truncate(first_imitation);
-            if let Some(last) = batch.monitor[first_monitor..].last_mut() {
-                last.reward = DEATH_REWARD;
-                last.discount = Some(if last_round { 0.0 } else { cfg.round_discount });
-            }
-            slot.book.start_game();
-            let seed = slot.next_seed();
-            let ant = slot.env.ant_mut();
-            ant.reset(seed);
-            start = ant.state();
-            relayed = false;
-            continue;
-        }
-        let mut target = [0.0f32; OBS_ANT];
-        ant.observe(&mut target);
-        for im in &mut batch.imitation[first_imitation..] {
-            im.goal = AntGoal::Target(target);
-        }
-        let target_code = student.phi.embed(Obs::Dense(&target))?;
+/// The networks as the game's players on the ant, sampling with one environment's stream.
+struct AntPlayers<'a> {
+    monitor: &'a AntMonitor,
+    student: &'a AntStudentModel,
+    rng: &'a mut Pcg32,
+    /// The last target with its code φ(s*): a round's student steps share one target.
+    target_code: Option<(AntObs, [f32; CODE])>,
+    m_acts: MonitorActs<HIDDEN, LOGITS>,
+    s_acts: StudentActs<HIDDEN, LOGITS>,
+}
 
-        // Student's turn from the round's start.
-        ant.restore(&start);
-        ant.observe(&mut obs);
-        let mut success = crate::env::ant::distance(&obs, &target) <= EPSILON;
-        let mut died = false;
-        let mut steps = 0;
-        while !success && steps < cfg.t_student {
-            let now = student.phi.embed(Obs::Dense(&obs))?;
-            let g: [f32; CODE] = core::array::from_fn(|k| target_code[k] - now[k]);
-            student.student.forward(Obs::Dense(&obs), &g, &mut s_acts)?;
-            let (bins, logp) = sample_bins(&s_acts.logits, &mut slot.rng)?;
-            let input = AntStudentInput {
-                obs,
-                goal: AntGoal::Target(target),
-                action: bins,
-            };
-            died = ant
-                .step(&crate::env::ant::action_of(&bins))
-                .map_err(game_err)?
-                .died;
-            steps += 1;
-            batch.steps += 1;
-            ant.observe(&mut obs);
-            success = !died && crate::env::ant::distance(&obs, &target) <= EPSILON;
-            let done = success || died || steps == cfg.t_student;
-            let mut reward = if success { 1.0 } else { 0.0 };
-            if died {
-                reward += DEATH_REWARD;
-            }
-            batch.student.push(StudentStep {
-                input,
-                logp,
-                value: s_acts.value,
-                reward,
-                done,
-            });
-            if done {
-                break;
-            }
-        }
-        batch.deaths += u64::from(died);
-        batch.wins += u64::from(success);
-
-        // Rewards (eq. 4) and the next round's start (eq. 5).
-        let (monitor_reward, penalised, relay) = slot.book.close_round(cfg, success);
-        batch.penalties += u64::from(penalised);
-        if let Some(last) = batch.monitor[first_monitor..].last_mut() {
-            last.reward = monitor_reward;
-            last.discount = Some(if last_round { 0.0 } else { cfg.round_discount });
-        }
-        if relay {
-            start = ant.state();
-            relayed = true;
-        } else {
-            let seed = slot.next_seed();
-            let ant = slot.env.ant_mut();
-            ant.reset(seed);
-            start = ant.state();
-            relayed = false;
-        }
+impl GamePlayers<AntGame<'_>> for AntPlayers<'_> {
+    #[inline(always)]
+    fn monitor(&mut self, obs: &AntObs, time: f32) -> Result<Decision<Bins>, String> {
+        self.monitor
+            .forward(Obs::Dense(obs), time, &mut self.m_acts)
+            .map_err(|e| e.to_string())?;
+        let (bins, logp) = sample_bins(&self.m_acts.logits, self.rng).map_err(|e| e.to_string())?;
+        Ok(Decision {
+            action: bins,
+            logp,
+            value: self.m_acts.value,
+        })
     }
-    Ok(())
+
+    #[inline(always)]
+    fn student(&mut self, obs: &AntObs, target: &AntObs) -> Result<Decision<Bins>, String> {
+        let same = |a: &AntObs| {
+            a.iter()
+                .zip(target)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        let target_code = match &self.target_code {
+            Some((cached, code)) if same(cached) => *code,
+            _ => {
+                let code = self
+                    .student
+                    .phi
+                    .embed(Obs::Dense(target))
+                    .map_err(|e| e.to_string())?;
+                self.target_code = Some((*target, code));
+                code
+            }
+        };
+        let now = self
+            .student
+            .phi
+            .embed(Obs::Dense(obs))
+            .map_err(|e| e.to_string())?;
+        let g: [f32; CODE] = core::array::from_fn(|k| target_code[k] - now[k]);
+        self.student
+            .student
+            .forward(Obs::Dense(obs), &g, &mut self.s_acts)
+            .map_err(|e| e.to_string())?;
+        let (bins, logp) = sample_bins(&self.s_acts.logits, self.rng).map_err(|e| e.to_string())?;
+        Ok(Decision {
+            action: bins,
+            logp,
+            value: self.s_acts.value,
+        })
+    }
 }
 
 /// One AntGather episode: the teacher proposes a code every `t_teacher` steps (or, when

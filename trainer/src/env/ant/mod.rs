@@ -296,3 +296,79 @@ impl Ant {
         &self.data
     }
 }
+
+/// A training episode seed from `seeds` (top bit set: evaluation seeds never have it).
+pub fn training_seed(seeds: &mut Pcg32) -> u64 {
+    let hi = u64::from(seeds.next_u32());
+    ((hi << 32) | u64::from(seeds.next_u32())) | hgr_core::maze::TRAINING_SEED_BIT
+}
+
+/// The plain ant in the pretraining game: fresh starts are resets with seeds drawn from
+/// `seeds`; success is the torso within [`EPSILON`] of the target's in x-y.
+#[derive(Debug)]
+pub struct AntGame<'a> {
+    /// The ant.
+    pub ant: &'a mut Ant,
+    /// The stream of episode seeds.
+    pub seeds: &'a mut Pcg32,
+}
+
+impl crate::env::GameEnv for AntGame<'_> {
+    type Obs = [f32; OBS_ANT];
+    type Action = [u8; N_HEADS];
+    type Snapshot = AntState;
+    const DEATH_REWARD: f32 = DEATH_REWARD;
+
+    /// The ant's monitor has no STOP: every turn is T_M moves.
+    #[inline(always)]
+    fn is_stop(_: &[u8; N_HEADS]) -> bool {
+        false
+    }
+
+    #[inline(always)]
+    fn fresh(&mut self) -> Result<AntState, String> {
+        let seed = training_seed(self.seeds);
+        self.ant.reset(seed);
+        Ok(self.ant.state())
+    }
+
+    #[inline(always)]
+    fn restore(&mut self, s: &AntState) {
+        self.ant.restore(s);
+    }
+
+    #[inline(always)]
+    fn snapshot(&self) -> AntState {
+        self.ant.state()
+    }
+
+    #[inline(always)]
+    fn observe(&mut self) -> Result<[f32; OBS_ANT], String> {
+        let mut obs = [0.0f32; OBS_ANT];
+        self.ant.observe(&mut obs);
+        Ok(obs)
+    }
+
+    #[inline(always)]
+    fn step(&mut self, bins: &[u8; N_HEADS]) -> Result<bool, String> {
+        Ok(self
+            .ant
+            .step(&action_of(bins))
+            .map_err(|e| e.to_string())?
+            .died)
+    }
+
+    #[inline(always)]
+    fn reached(&self, _target: &AntState, target_obs: &[f32; OBS_ANT]) -> bool {
+        // The observation's torso values are these positions cast to f32.
+        let p = self.ant.torso_pos();
+        let mut now = [0.0f32; OBS_ANT];
+        now[OBS_TORSO_POS] = p[0] as f32;
+        now[OBS_TORSO_POS + 1] = p[1] as f32;
+        distance(&now, target_obs) <= EPSILON
+    }
+}
+
+/// The compiled ant model every environment of a run shares (the algorithms hold it under
+/// this name, so that only this module names MuJoCo's types).
+pub type AntModel = Arc<MjModel>;
