@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use hgr_core::rng::Pcg32;
 use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
 use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer};
-use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::algo::hgr::{HgrConfig, MazeHgr};
 use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
 use hgr_trainer::env::ant::{Action, BIN_TORQUES, N_BINS, load_model};
 use mujoco_rs::prelude::MjData;
@@ -46,7 +46,7 @@ fn hgr_pretrain(c: &mut Criterion) {
         u64::MAX / 2,
     );
     cfg.pretrain_steps = u64::MAX / 2;
-    let mut trainer = HgrTrainer::new(cfg).expect("valid config");
+    let mut trainer = MazeHgr::new(cfg).expect("valid config");
     let mut group = c.benchmark_group("trainer");
     group.sample_size(10);
     group.throughput(Throughput::Elements(NOMINAL));
@@ -156,11 +156,15 @@ fn ant_train(c: &mut Criterion) {
         ..AntHgrSettings::default()
     };
     settings.pretrain_steps = Some(u64::MAX / 2);
-    let mut pretrain = AntHgrTrainer::new(AntHgrConfig::new(settings.clone(), 1, u64::MAX / 2))
-        .expect("valid config");
+    let mut pretrain = AntHgrTrainer::new(AntHgrConfig::from_section(
+        settings.clone(),
+        1,
+        u64::MAX / 2,
+    ))
+    .expect("valid config");
     settings.pretrain = false;
-    let mut finetune =
-        AntHgrTrainer::new(AntHgrConfig::new(settings, 1, u64::MAX / 2)).expect("valid config");
+    let mut finetune = AntHgrTrainer::new(AntHgrConfig::from_section(settings, 1, u64::MAX / 2))
+        .expect("valid config");
     let mut group = c.benchmark_group("trainer");
     group.sample_size(10);
     group.throughput(Throughput::Elements(NOMINAL));

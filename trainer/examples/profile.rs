@@ -7,7 +7,7 @@
 //! same weights)
 use hgr_core::maze;
 use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::algo::hgr::{HgrConfig, MazeHgr};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -48,7 +48,7 @@ fn main() {
         "hgr" => {
             let mut cfg = HgrConfig::new(maze, 1, u64::MAX / 2);
             cfg.pretrain_steps = u64::MAX / 2;
-            let mut t = HgrTrainer::new(cfg).expect("valid config");
+            let mut t = MazeHgr::new(cfg).expect("valid config");
             t.iterate().expect("finite training");
             let before = t.global_step();
             let start = std::time::Instant::now();

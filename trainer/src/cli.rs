@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser, Subcommand};
-use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer};
+use hgr_trainer::algo::hgr::{HgrConfig, MazeHgr};
 use hgr_trainer::algo::variants::Variant;
 use hgr_trainer::config::{Algo, EnvName, RunConfig};
 use hgr_trainer::run::{Algorithm, RunDir};
@@ -206,7 +206,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
     let bytes = dir
         .read_checkpoint()?
         .ok_or_else(|| anyhow!("{}: no checkpoint yet", args.dir.display()))?;
-    let t = HgrTrainer::restore(hgr.clone(), &bytes)
+    let t = MazeHgr::restore(hgr.clone(), &bytes)
         .map_err(|e| anyhow!("{}: {e}", dir.path(RunDir::CHECKPOINT).display()))?;
     let task = args.task.unwrap_or(cfg.env.task);
     let maze = hgr_core::maze::Config::new(cfg.env.width, cfg.env.height, task)
@@ -422,9 +422,9 @@ fn source_student(src: &str) -> Option<String> {
     let cfg = RunConfig::parse(&dir.read_config().ok()?, true).ok()?;
     let curve = RunCurve::read(&dir.path(RunDir::METRICS), &Measure::MAZE).ok()?;
     let pretrain = if cfg.hgr.pretrain {
-        cfg.hgr
-            .pretrain_steps
-            .unwrap_or_else(|| HgrConfig::default_pretrain_steps(cfg.total_steps))
+        cfg.hgr.pretrain_steps.unwrap_or_else(|| {
+            HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(cfg.total_steps)
+        })
     } else {
         0
     };
@@ -593,10 +593,14 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
     }
     // config.json records the pretraining budget as a number, not as "40% of the steps".
     if cfg.hgr.pretrain_steps.is_none() {
-        cfg.hgr.pretrain_steps = Some(HgrConfig::default_pretrain_steps(cfg.total_steps));
+        cfg.hgr.pretrain_steps = Some(HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(
+            cfg.total_steps,
+        ));
     }
     if cfg.ant.pretrain_steps.is_none() {
-        cfg.ant.pretrain_steps = Some(HgrConfig::default_pretrain_steps(cfg.total_steps));
+        cfg.ant.pretrain_steps = Some(HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(
+            cfg.total_steps,
+        ));
     }
     cfg.validate().map_err(|e| match &args.config {
         Some(p) => anyhow!("--config {}: invalid config value: {e}", p.display()),
@@ -608,7 +612,7 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         let bytes =
             std::fs::read(&ck).with_context(|| format!("--student-from {}", ck.display()))?;
         let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
-        hgr_trainer::algo::hgr::HgrTrainer::pretrained_student(&hgr, &bytes)
+        hgr_trainer::algo::hgr::MazeHgr::pretrained_student(&hgr, &bytes)
             .map_err(|e| anyhow!("--student-from {}: {e}", ck.display()))?;
     }
     Ok(cfg)

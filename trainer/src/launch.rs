@@ -3,7 +3,7 @@
 use anyhow::{Result, anyhow};
 
 use crate::algo::flat::FlatTrainer;
-use crate::algo::hgr::HgrTrainer;
+use crate::algo::hgr::MazeHgr;
 use crate::algo::hgr::ant::AntHgrTrainer;
 use crate::algo::hrac::HracTrainer;
 use crate::algo::hrac::ant::AntHracTrainer;
@@ -91,9 +91,9 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
         Algo::Hgr => {
             let c = cfg.hgr_config().map_err(other)?;
             boxed(match checkpoint {
-                Some(b) => HgrTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
+                Some(b) => MazeHgr::restore(c, b).map_err(BuildError::Checkpoint)?,
                 None => {
-                    let mut t = HgrTrainer::new(c).map_err(other)?;
+                    let mut t = MazeHgr::new(c).map_err(other)?;
                     if let Some(src) = &cfg.student_from {
                         let path = std::path::Path::new(src).join(RunDir::CHECKPOINT);
                         let bytes = std::fs::read(&path).map_err(|e| {

@@ -41,7 +41,7 @@ fn small_hrac(seed: u64) -> AntHracConfig {
     settings.game.relay = false;
     settings.game.auxiliary_penalty = false;
     AntHracConfig {
-        hgr: AntHgrConfig::new(settings, seed, 1_000_000),
+        hgr: AntHgrConfig::from_section(settings, seed, 1_000_000),
         hrac: AntHracSettings {
             samples: 8,
             ..AntHracSettings::default()

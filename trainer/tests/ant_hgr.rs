@@ -22,7 +22,7 @@ fn small(seed: u64) -> AntHgrConfig {
         eval_episodes: 1,
         ..AntHgrSettings::default()
     };
-    AntHgrConfig::new(settings, seed, 1_000_000)
+    AntHgrConfig::from_section(settings, seed, 1_000_000)
 }
 
 /// One pretraining and one fine-tuning iteration on `threads` threads.
@@ -181,7 +181,9 @@ fn ant_config_refuses_bad_values_by_key() {
     let bad = |f: fn(&mut AntHgrSettings), needle: &str| {
         let mut s = AntHgrSettings::default();
         f(&mut s);
-        let err = AntHgrConfig::new(s, 1, 1000).validate().unwrap_err();
+        let err = AntHgrConfig::from_section(s, 1, 1000)
+            .validate()
+            .unwrap_err();
         assert!(err.contains(needle), "{needle:?} not in {err:?}");
     };
     bad(|s| s.teacher_decisions = 19, "teacher_decisions 19");
@@ -210,7 +212,7 @@ fn ant_switches_pick_the_stages_and_the_game_rules() {
     // Without pretraining the first iteration fine-tunes; without fine-tuning nothing is
     // trained after pretraining (the student is driven by random codes).
     let mut cfg = small(2);
-    cfg.settings.pretrain = false;
+    cfg.pretrain = false;
     let mut t = AntHgrTrainer::new(cfg).unwrap();
     assert_eq!(t.stage(), Stage::Finetune);
     let before = (bits(t.student()), bits(t.teacher()));
@@ -218,7 +220,7 @@ fn ant_switches_pick_the_stages_and_the_game_rules() {
     assert_ne!(before, (bits(t.student()), bits(t.teacher())));
 
     let mut cfg = small(2);
-    cfg.settings.finetune = false;
+    cfg.finetune = false;
     let mut t = AntHgrTrainer::new(cfg).unwrap();
     t.iterate().unwrap();
     assert_eq!(t.stage(), Stage::Finetune);
@@ -229,10 +231,10 @@ fn ant_switches_pick_the_stages_and_the_game_rules() {
 
     // HSP: relay and penalty off. Every round starts fresh and none is penalised.
     let mut cfg = small(2);
-    cfg.settings.num_envs = 4;
-    cfg.settings.games_per_iteration = 2;
-    cfg.settings.game.relay = false;
-    cfg.settings.game.auxiliary_penalty = false;
+    cfg.num_envs = 4;
+    cfg.games_per_iteration = 2;
+    cfg.game.relay = false;
+    cfg.game.auxiliary_penalty = false;
     let s = AntHgrTrainer::new(cfg).unwrap().iterate().unwrap();
     assert_eq!((s.relay_rate, s.penalty_rate), (0.0, 0.0));
 }

@@ -2,7 +2,7 @@
 //! and a corrupt, truncated, foreign or mismatched checkpoint is refused with a reason.
 use hgr_core::maze;
 use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::algo::hgr::{HgrConfig, HgrStats, HgrTrainer, Stage};
+use hgr_trainer::algo::hgr::{HgrConfig, HgrStats, MazeHgr, Stage};
 use hgr_trainer::nets::maze::same_bits;
 use hgr_trainer::run::{self, Algorithm};
 
@@ -81,8 +81,8 @@ fn without_sps(stats: &HgrStats) -> HgrStats {
 
 #[test]
 fn restored_hgr_run_spanning_both_stages_ends_with_the_same_weights() {
-    let mut whole = HgrTrainer::new(small_hgr(3)).unwrap();
-    let mut cut = HgrTrainer::new(small_hgr(3)).unwrap();
+    let mut whole = MazeHgr::new(small_hgr(3)).unwrap();
+    let mut cut = MazeHgr::new(small_hgr(3)).unwrap();
     // `cut` goes through a checkpoint mid-pretraining and again after its first fine-tuning
     // iteration, so both stages continue from a restored run.
     let mut restored_in = vec![];
@@ -98,7 +98,7 @@ fn restored_hgr_run_spanning_both_stages_ends_with_the_same_weights() {
         );
         if whole.iteration() == 2 || (stage == Stage::Finetune && !restored_in.contains(&stage)) {
             let bytes = cut.checkpoint().unwrap();
-            cut = HgrTrainer::restore(small_hgr(3), &bytes).unwrap();
+            cut = MazeHgr::restore(small_hgr(3), &bytes).unwrap();
             assert_eq!(
                 cut.checkpoint().unwrap(),
                 bytes,
@@ -118,10 +118,10 @@ fn restored_hgr_run_spanning_both_stages_ends_with_the_same_weights() {
 
 #[test]
 fn hgr_checkpoint_of_another_run_or_algorithm_is_refused() {
-    let mut t = HgrTrainer::new(small_hgr(3)).unwrap();
+    let mut t = MazeHgr::new(small_hgr(3)).unwrap();
     t.iterate().unwrap();
     let saved = t.checkpoint().unwrap();
-    let err = |bytes: &[u8], cfg: HgrConfig| HgrTrainer::restore(cfg, bytes).unwrap_err();
+    let err = |bytes: &[u8], cfg: HgrConfig| MazeHgr::restore(cfg, bytes).unwrap_err();
     assert!(err(&saved, small_hgr(4)).contains("another run"));
     let mut hsp = small_hgr(3).hsp();
     hsp.game.relay = true;

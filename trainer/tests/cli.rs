@@ -8,7 +8,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use hgr_trainer::algo::flat::FlatTrainer;
-use hgr_trainer::algo::hgr::HgrTrainer;
+use hgr_trainer::algo::hgr::MazeHgr;
 use hgr_trainer::config::RunConfig;
 use hgr_trainer::run::{Algorithm, RunDir};
 
@@ -447,8 +447,7 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     assert_eq!(cfg.algo.name(), "hgr");
     // config.json holds the resolved pretraining budget.
     assert_eq!(cfg.hgr.pretrain_steps, Some(10_000));
-    let at_kill =
-        HgrTrainer::restore(cfg.hgr_config().unwrap(), &fs::read(&ckpt).unwrap()).unwrap();
+    let at_kill = MazeHgr::restore(cfg.hgr_config().unwrap(), &fs::read(&ckpt).unwrap()).unwrap();
     assert!(Algorithm::global_step(&at_kill) < cfg.total_steps);
     assert!(
         !tmp.path().join("killed").join(RunDir::BLOB).exists(),
@@ -706,7 +705,7 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
         let ck = fs::read(dir.join(RunDir::CHECKPOINT)).unwrap();
         (
             cfg.clone(),
-            HgrTrainer::restore(cfg.hgr_config().unwrap(), &ck).unwrap(),
+            MazeHgr::restore(cfg.hgr_config().unwrap(), &ck).unwrap(),
         )
     };
     let (src_cfg, src) = load("src");

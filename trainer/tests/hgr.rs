@@ -1,7 +1,7 @@
 //! HGR on MazeBase: both stages run, the stage switches, and the same seed gives the same
 //! weights on one thread or two.
 use hgr_core::maze;
-use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer, Stage, StudentFinetune};
+use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer, MazeHgr, Stage, StudentFinetune};
 use hgr_trainer::nets::maze::same_bits;
 
 fn small(seed: u64) -> HgrConfig {
@@ -23,7 +23,7 @@ fn run(cfg: HgrConfig, threads: usize) -> (HgrTrainer, Vec<Stage>) {
 }
 
 fn run_on(cfg: HgrConfig, pool: rayon::ThreadPool) -> (HgrTrainer, Vec<Stage>) {
-    let mut t = HgrTrainer::new(cfg).unwrap();
+    let mut t = MazeHgr::new(cfg).unwrap();
     let mut stages = vec![];
     pool.install(|| {
         while !t.finished() {
@@ -57,7 +57,7 @@ fn without_pretraining_only_finetunes_and_without_finetuning_trains_no_teacher()
     cfg.pretrain = false;
     let (t, stages) = run(cfg, 2);
     assert!(stages.iter().all(|s| *s == Stage::Finetune));
-    let fresh = HgrTrainer::new(small(5)).unwrap();
+    let fresh = MazeHgr::new(small(5)).unwrap();
     assert!(
         same_bits(t.monitor(), fresh.monitor()),
         "the monitor never trains"
@@ -80,24 +80,24 @@ fn without_pretraining_only_finetunes_and_without_finetuning_trains_no_teacher()
 fn bad_configs_are_rejected_by_name() {
     let mut cfg = small(1);
     cfg.pretrain_steps = cfg.total_steps + 1;
-    assert!(HgrTrainer::new(cfg).unwrap_err().contains("pretrain_steps"));
+    assert!(MazeHgr::new(cfg).unwrap_err().contains("pretrain_steps"));
     let mut cfg = small(1);
     cfg.game.penalty = 0.5;
-    assert!(HgrTrainer::new(cfg).unwrap_err().contains("penalty"));
+    assert!(MazeHgr::new(cfg).unwrap_err().contains("penalty"));
     let mut cfg = small(1);
     cfg.student_ppo.lr = f32::NAN;
-    assert!(HgrTrainer::new(cfg).unwrap_err().contains("student_ppo.lr"));
+    assert!(MazeHgr::new(cfg).unwrap_err().contains("student_ppo.lr"));
     let mut cfg = small(1);
     cfg.student_finetune.ent_coef = -0.1;
     assert!(
-        HgrTrainer::new(cfg)
+        MazeHgr::new(cfg)
             .unwrap_err()
             .contains("student_finetune.ent_coef")
     );
     let mut cfg = small(1);
     cfg.student_finetune.gamma = 1.5;
     assert!(
-        HgrTrainer::new(cfg)
+        MazeHgr::new(cfg)
             .unwrap_err()
             .contains("student_finetune.gamma")
     );
@@ -120,12 +120,12 @@ fn every_row_reports_the_latest_evaluation_on_unseen_seeds() {
     let mut cfg = small(7);
     cfg.eval_every = 4;
     cfg.eval_episodes = 30;
-    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut t = MazeHgr::new(cfg.clone()).unwrap();
     let mut columns = None;
     let mut last = f64::NAN;
     while !t.finished() {
         let stats = t.iterate().unwrap();
-        let row = stats.row();
+        let row = <hgr_trainer::algo::hgr::Maze as hgr_trainer::algo::hgr::HgrEnv>::row(&stats);
         let names: Vec<&str> = row.iter().map(|(n, _)| *n).collect();
         assert!(names.contains(&"eval/success_rate"));
         // The columns are the same in both stages (the CSV header is fixed).
@@ -173,7 +173,7 @@ fn a_difference_encoder_run_deploys_g_as_z_minus_phi_of_the_state() {
     >::boxed();
     agent.load(&blob).unwrap();
     let mut ctl = hgr_runtime::Controller::new(&agent).unwrap();
-    let mut state = State::generate(t.config().maze, 3);
+    let mut state = State::generate(t.config().env, 3);
     let mut obs = ActiveIndices::new();
     let mut action = [0u8];
     for step in 0..6 {
@@ -202,7 +202,7 @@ fn a_difference_encoder_run_deploys_g_as_z_minus_phi_of_the_state() {
 fn a_frozen_student_keeps_its_pretrained_weights_while_the_teacher_learns() {
     let mut cfg = small(9);
     cfg.finetune_student = false;
-    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut t = MazeHgr::new(cfg.clone()).unwrap();
     while t.stage() == Stage::Pretrain {
         t.iterate().unwrap();
     }
@@ -254,13 +254,13 @@ fn student_finetune_settings_reach_fine_tuning_and_leave_pretraining_alone() {
         ("lr_scale", |f| f.lr_scale = 0.5),
         ("epochs", |f| f.epochs = 2),
     ];
-    let mut a = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut a = MazeHgr::new(cfg.clone()).unwrap();
     let mut others: Vec<HgrTrainer> = tweaks
         .iter()
         .map(|(_, tweak)| {
             let mut other = cfg.clone();
             tweak(&mut other.student_finetune);
-            HgrTrainer::new(other).unwrap()
+            MazeHgr::new(other).unwrap()
         })
         .collect();
     while a.stage() == Stage::Pretrain {
@@ -302,8 +302,8 @@ fn the_teachers_initial_log_std_is_the_configs_and_only_fine_tuning_sees_it() {
     assert_eq!(small(5).teacher_log_std, -3.0, "the default");
     let mut wide = small(5);
     wide.teacher_log_std = 0.0;
-    let mut a = HgrTrainer::new(small(5)).unwrap();
-    let mut b = HgrTrainer::new(wide).unwrap();
+    let mut a = MazeHgr::new(small(5)).unwrap();
+    let mut b = MazeHgr::new(wide).unwrap();
     assert!(a.teacher().log_std.iter().all(|&l| l == -3.0));
     assert!(b.teacher().log_std.iter().all(|&l| l == 0.0));
     let mut rest = b.teacher().clone();
@@ -357,8 +357,8 @@ fn fine_tuning_steps_at_the_scaled_rate_in_a_run_without_pretraining() {
 fn a_fresh_value_head_starts_fine_tuning_at_zero_and_leaves_the_rest() {
     let mut on = small(4);
     on.student_finetune.fresh_value = true;
-    let mut a = HgrTrainer::new(on.clone()).unwrap();
-    let mut b = HgrTrainer::new(small(4)).unwrap();
+    let mut a = MazeHgr::new(on.clone()).unwrap();
+    let mut b = MazeHgr::new(small(4)).unwrap();
     while a.stage() == Stage::Pretrain {
         a.iterate().unwrap();
         b.iterate().unwrap();
@@ -377,7 +377,7 @@ fn a_fresh_value_head_starts_fine_tuning_at_zero_and_leaves_the_rest() {
     assert!(same_bits(a.student(), &rest), "nothing else changes");
     // A frozen student keeps its value head: it is not trained, so it stays as pretrained.
     on.finetune_student = false;
-    let mut frozen = HgrTrainer::new(on).unwrap();
+    let mut frozen = MazeHgr::new(on).unwrap();
     while frozen.stage() == Stage::Pretrain {
         frozen.iterate().unwrap();
     }
@@ -398,7 +398,7 @@ fn a_tempered_student_samples_the_distribution_it_trains() {
         cfg.student_ppo.lr = 1e-20;
         cfg.student_finetune.temperature = tau;
         cfg.student_finetune.temperature_end = tau;
-        let stats = HgrTrainer::new(cfg).unwrap().iterate().unwrap();
+        let stats = MazeHgr::new(cfg).unwrap().iterate().unwrap();
         assert_eq!(stats.stage, Stage::Finetune);
         assert!(
             stats.student.approx_kl < 1e-6 && stats.student.clipfrac == 0.0,
@@ -423,13 +423,13 @@ fn a_tempered_student_samples_the_distribution_it_trains() {
 fn the_deployed_blob_is_the_best_evaluations_agent_and_survives_a_resume() {
     use hgr_trainer::run::Algorithm;
     let mut cfg = small(9);
-    cfg.maze = maze::Config::new(5, 5, 1).unwrap();
+    cfg.env = maze::Config::new(5, 5, 1).unwrap();
     cfg.total_steps = 40_000;
     cfg.pretrain_steps = 20_000;
     cfg.eval_every = 3;
     cfg.eval_episodes = 60;
     assert!(cfg.deploy_best, "on by default");
-    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut t = MazeHgr::new(cfg.clone()).unwrap();
     // Every evaluation's figure and the agent it evaluated, in order.
     let mut evals: Vec<(f64, Vec<u8>)> = vec![];
     while !t.finished() {
@@ -456,12 +456,12 @@ fn the_deployed_blob_is_the_best_evaluations_agent_and_survives_a_resume() {
         );
     }
     // A checkpoint keeps it.
-    let restored = HgrTrainer::restore(cfg.clone(), &t.checkpoint().unwrap()).unwrap();
+    let restored = MazeHgr::restore(cfg.clone(), &t.checkpoint().unwrap()).unwrap();
     assert_eq!(restored.best_agent(), t.best_agent());
     // Off: the last iteration's agent, and no best kept.
     let mut last = cfg;
     last.deploy_best = false;
-    let mut u = HgrTrainer::new(last).unwrap();
+    let mut u = MazeHgr::new(last).unwrap();
     while !u.finished() {
         u.iterate().unwrap();
     }

@@ -2,7 +2,7 @@
 use std::collections::{HashSet, VecDeque};
 
 use hgr_core::maze::{self, Action, State, Task};
-use hgr_trainer::algo::hgr::{HgrConfig, HgrTrainer, Stage};
+use hgr_trainer::algo::hgr::{HgrConfig, MazeHgr, Stage};
 use hgr_trainer::algo::oracle::solve;
 
 /// Runs `plan` from `s`; whether its last step (and only it) completes the task.
@@ -93,7 +93,7 @@ fn pretraining_raises_the_students_reach_rate() {
     let mut cfg = HgrConfig::new(maze::Config::new(7, 7, 1).unwrap(), 3, 600_000);
     cfg.pretrain_steps = 300_000;
     cfg.eval_every = 1_000;
-    let mut t = HgrTrainer::new(cfg).unwrap();
+    let mut t = MazeHgr::new(cfg).unwrap();
     let before = t.diagnose(200, 0).unwrap();
     while t.stage() == Stage::Pretrain {
         t.iterate().unwrap();
@@ -122,7 +122,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
     cfg.num_envs = 8;
     cfg.pretrain_steps = 50_000;
     cfg.eval_every = 1_000;
-    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut t = MazeHgr::new(cfg.clone()).unwrap();
     while !t.finished() {
         t.iterate().unwrap();
     }
@@ -133,7 +133,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
             t.student(),
             t.teacher(),
             cfg.encoder,
-            cfg.maze,
+            cfg.env,
             cfg.t_teacher,
             p,
             policy,
@@ -181,7 +181,7 @@ fn phase_rates_agree_with_the_evaluation_and_the_oracle_and_are_ordered() {
         t.student(),
         t.teacher(),
         cfg.encoder,
-        cfg.maze,
+        cfg.env,
         cfg.t_teacher,
         Proposer::Teacher,
         StudentPolicy::Sampled { temperature: 0.01 },

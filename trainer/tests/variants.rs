@@ -6,7 +6,7 @@ use hgr_core::rng::Pcg32;
 use hgr_trainer::algo::game::{
     Decision, GameConfig, GameRecord, GameRunner, Players, RoundSummary,
 };
-use hgr_trainer::algo::hgr::{HgrTrainer, Stage};
+use hgr_trainer::algo::hgr::{HgrTrainer, MazeHgr, Stage};
 use hgr_trainer::algo::variants::Variant;
 use hgr_trainer::config::RunConfig;
 use hgr_trainer::nets::maze::same_bits;
@@ -152,12 +152,12 @@ fn small(v: Variant) -> RunConfig {
 /// first fine-tuning iteration, and the trainer after it.
 fn across_the_stage_boundary(v: Variant) -> (HgrTrainer, HgrTrainer) {
     let cfg = small(v).hgr_config().unwrap();
-    let mut t = HgrTrainer::new(cfg.clone()).unwrap();
+    let mut t = MazeHgr::new(cfg.clone()).unwrap();
     let mut stages = vec![];
     while t.stage() == Stage::Pretrain {
         stages.push(t.iterate().unwrap().stage);
     }
-    let before = HgrTrainer::restore(cfg, &t.checkpoint().unwrap()).unwrap();
+    let before = MazeHgr::restore(cfg, &t.checkpoint().unwrap()).unwrap();
     t.iterate().unwrap();
     (before, t)
 }
@@ -179,8 +179,8 @@ fn stage_switches_change_only_which_stage_trains() {
     assert!(same_bits(nf_before.teacher(), nf_after.teacher()));
     // Without pretraining: fine-tuning from the first iteration, the monitor never trains.
     let cfg = small(Variant::NoPretrain).hgr_config().unwrap();
-    let mut t = HgrTrainer::new(cfg).unwrap();
-    let fresh = HgrTrainer::new(small(Variant::Hgr).hgr_config().unwrap()).unwrap();
+    let mut t = MazeHgr::new(cfg).unwrap();
+    let fresh = MazeHgr::new(small(Variant::Hgr).hgr_config().unwrap()).unwrap();
     assert_eq!(t.stage(), Stage::Finetune);
     assert_eq!(t.iterate().unwrap().stage, Stage::Finetune);
     assert!(same_bits(t.monitor(), fresh.monitor()));

@@ -339,7 +339,9 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
         cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;
         cfg.ant.pretrain = cfg.hgr.pretrain;
         cfg.ant.finetune = cfg.hgr.finetune;
-        cfg.ant.pretrain_steps = Some(crate::algo::hgr::HgrConfig::default_pretrain_steps(s.steps));
+        cfg.ant.pretrain_steps = Some(
+            crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(s.steps),
+        );
         if let Some((tm, ts)) = row.t_monitor_student {
             cfg.ant.game.t_monitor = tm;
             cfg.ant.game.t_student = ts;
@@ -354,7 +356,9 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
     cfg.env.task = t.task;
     cfg.env.width = s.size;
     cfg.env.height = s.size;
-    cfg.hgr.pretrain_steps = Some(crate::algo::hgr::HgrConfig::default_pretrain_steps(s.steps));
+    cfg.hgr.pretrain_steps = Some(
+        crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(s.steps),
+    );
     if let Some((tm, ts)) = row.t_monitor_student {
         cfg.hgr.game.t_monitor = tm;
         cfg.hgr.game.t_student = ts;

@@ -1,5 +1,7 @@
-//! HGR on MazeBase: pretraining by the monitor–student game (Algorithm 1, [`crate::algo::game`])
-//! and fine-tuning with the teacher (Algorithm 2), with the paper's switches.
+//! HGR: pretraining by the monitor–student game (Algorithm 1, [`crate::algo::game`]) and
+//! fine-tuning with the teacher (Algorithm 2), with the paper's switches — one
+//! implementation, [`HgrTrainer<E>`], generic over the environment ([`HgrEnv`]:
+//! [`maze::Maze`] for MazeBase, [`ant::Gather`] for AntGather).
 //!
 //! - **Pretraining**: every environment plays whole games each iteration; the monitor is
 //!   trained with PPO on its decisions (entropy β = 0.01, its return crossing rounds with the
@@ -8,44 +10,54 @@
 //! - **Fine-tuning**: every environment plays whole task episodes; the teacher proposes a
 //!   code every T_Tea steps (a Gaussian sample mapped by `clip(0.3·a, −1, 1)·5`), the student
 //!   acts on it; the teacher learns from the summed external reward of its macro-steps and
-//!   the student from the external reward of its steps.
+//!   the student from the external reward of its steps ([`StudentFinetune`] says how).
 //! - **Switches**: relay and penalty (in [`GameConfig`]; both off is HSP), `pretrain = false`
 //!   (teacher and student from scratch), `finetune = false` (the pretrained student driven by
 //!   random codes: nothing is trained after pretraining).
-//! - **Evaluation** ([`HgrTrainer::evaluate`]): the deployed agent (teacher + student + φ)
-//!   is exported as a weight blob, loaded into `hgr-runtime` and run as deployed (the
-//!   teacher's mean, the student's most likely action among those that can change the
-//!   state: `hgr_runtime::maze::Decoding::Effective`) on seeds never used in training; that
-//!   success rate is `eval/success_rate`, and with the plain argmax
-//!   `eval/greedy_success_rate`.
+//! - **Evaluation** ([`HgrEnv::evaluate`]): the deployed agent (teacher + student + φ) is
+//!   exported as a weight blob, loaded into `hgr-runtime` and run as deployed on seeds
+//!   never used in training (MazeBase: `eval/success_rate`, with the plain argmax
+//!   `eval/greedy_success_rate`, and the oracle's figures; AntGather:
+//!   `eval/episode_reward`). With `deploy_best`, `agent.blob` is the best evaluation's.
+//!
+//! What an environment supplies ([`HgrEnv`]): its networks and their initialisation, its
+//! slots (one environment each, with its streams), one iteration's games (through the one
+//! game loop, [`crate::algo::game::play_game`]) and task episodes as training samples, its
+//! evaluation, and its defaults. Everything else — GAE, the PPO updates, the stage switch,
+//! the best agent, checkpoints — is here, once.
 //!
 //! Whole games and whole episodes per iteration mean that between iterations no episode is
 //! in flight: the run's state is the networks, optimisers, PRNG streams and counters.
 pub mod ant;
+pub mod maze;
+pub mod settings;
+
 use std::time::Instant;
 
-use hgr_core::heads;
-use hgr_core::maze::{self, Action, ActiveIndices, State};
+use hgr_core::maze as core_maze;
 use hgr_core::nn::Linear;
-use hgr_core::policy::{EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, code_from_action};
+use hgr_core::policy::EncoderForm;
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 
-use crate::algo::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
-use crate::engine::grad::{load_tensors, tensors_of};
-use crate::engine::loss::{self, Target};
+use crate::algo::game::GameConfig;
+use crate::engine::grad::{Tensors, load_tensors, tensors_of};
+use crate::engine::loss::Target;
 use crate::engine::optim::RmsProp;
-use crate::engine::ppo::{self, PpoConfig, TrainError, UpdateStats};
-use crate::nets::maze::{
-    self as maze_nets, CODE, Goal, MazeMonitor, MazeTeacher, MonitorInput, SparseObs, StudentInput,
-    StudentModel, TeacherInput,
-};
+use crate::engine::ppo::{self, PpoConfig, PpoModel, TrainError, UpdateStats};
 use crate::run::metrics::Row;
 
+pub use self::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer, Gather, GatherConfig};
+pub use self::maze::Maze;
+
+/// An HGR run on MazeBase (the name to call constructors through: `MazeHgr::new(cfg)`).
+pub type MazeHgr = HgrTrainer<Maze>;
 pub use hgr_core::maze::TRAINING_SEED_BIT;
 
-/// Environments per parallel task (fixed, so sums do not depend on the thread count).
-const ENV_GROUP: usize = 4;
+/// Width of the codes (the paper's K = 8) on every environment.
+pub const CODE: usize = 8;
 
 /// The function inside a [`CodeMap`].
 pub type CodeFn = dyn Fn(&[f32; CODE], &[f32; CODE]) -> [f32; CODE] + Send + Sync;
@@ -191,11 +203,14 @@ impl StudentFinetune {
     }
 }
 
-/// Every setting of an HGR run on MazeBase. Defaults are the paper's where it gives them.
+/// Every setting of an HGR run, on the environment `C` describes (MazeBase: the map and
+/// task, [`maze::Config`]; AntGather: [`GatherConfig`]). Defaults are the paper's where it
+/// gives them, per environment ([`HgrConfig::new`]; [`ant`] for AntGather's).
 #[derive(Debug, Clone, PartialEq)]
-pub struct HgrConfig {
-    /// Map and task (the task is only used by fine-tuning and evaluation).
-    pub maze: maze::Config,
+pub struct HgrConfig<C = core_maze::Config> {
+    /// The environment (MazeBase: map and task; the task is only used by fine-tuning and
+    /// evaluation).
+    pub env: C,
     /// Run seed: every layout, draw and shuffle derives from it.
     pub seed: u64,
     /// Parallel environments.
@@ -275,50 +290,10 @@ pub struct HgrConfig {
     pub encoder: EncoderForm,
 }
 
-impl HgrConfig {
+impl<C> HgrConfig<C> {
     /// The pretraining budget when none is given: 40% of `total_steps`.
     pub fn default_pretrain_steps(total_steps: u64) -> u64 {
         total_steps / 5 * 2
-    }
-
-    /// The paper's settings for a map and task, with `total_steps` of which 40% pretrain.
-    pub fn new(maze: maze::Config, seed: u64, total_steps: u64) -> Self {
-        HgrConfig {
-            maze,
-            seed,
-            num_envs: 64,
-            total_steps,
-            pretrain_steps: Self::default_pretrain_steps(total_steps),
-            game: GameConfig::default(),
-            games_per_iteration: 2,
-            imitation: 0.03,
-            pretrain: true,
-            finetune: true,
-            finetune_student: true,
-            student_finetune: StudentFinetune::default(),
-            t_teacher: 5,
-            teacher_decisions: 8,
-            teacher_log_std: -3.0,
-            episodes_per_iteration: 4,
-            monitor_ppo: PpoConfig {
-                ent_coef: 0.01,
-                ..PpoConfig::default()
-            },
-            student_ppo: PpoConfig::default(),
-            // No entropy bonus (the paper gives one only to the monitor): the teacher's is
-            // a Gaussian's, unbounded, and its codes are clipped to [−5, 5], so a bonus
-            // widens the Gaussian without limit (11 → 37 nats in 10 M steps of Task 3 9×9)
-            // and the codes become random corners of the box.
-            teacher_ppo: PpoConfig {
-                ent_coef: 0.0,
-                ..PpoConfig::default()
-            },
-            eval_every: 10,
-            eval_episodes: 200,
-            eval_seed_offset: 0,
-            deploy_best: true,
-            encoder: EncoderForm::TargetOnly,
-        }
     }
 
     /// HSP: the same code with relay and penalty off.
@@ -333,9 +308,10 @@ impl HgrConfig {
         self.t_teacher * self.teacher_decisions
     }
 
-    /// Checks every value, naming the first bad one by its field path (`num_envs`,
-    /// `game.penalty`, `student_ppo.lr`), so a config file can prefix its section.
-    pub fn validate(&self) -> Result<(), String> {
+    /// The checks every environment shares, naming the first bad value by its field path
+    /// (`num_envs`, `game.penalty`, `student_ppo.lr`), so a config file can prefix its
+    /// section. [`HgrEnv::validate`] adds the environment's own.
+    fn validate_common(&self) -> Result<(), String> {
         let at_least_one = |name: &str, v: u64| {
             if v == 0 {
                 Err(format!("{name} must be at least 1"))
@@ -357,20 +333,11 @@ impl HgrConfig {
         {
             return Err(format!(
                 "eval_seed_offset {}: the evaluation seeds {} .. {} + {} must stay below 2^63, \
-                 where the training layouts are",
+                 where the training episodes are",
                 self.eval_seed_offset,
                 self.eval_seed_offset,
                 self.eval_seed_offset,
                 self.eval_episodes
-            ));
-        }
-        if self.episode_steps() > usize::from(u16::MAX) {
-            return Err(format!(
-                "teacher_decisions {}: t_teacher × teacher_decisions = {} steps is too long an \
-                 episode (at most {})",
-                self.teacher_decisions,
-                self.episode_steps(),
-                u16::MAX
             ));
         }
         if !(self.imitation.is_finite() && self.imitation >= 0.0) {
@@ -385,17 +352,6 @@ impl HgrConfig {
                 self.pretrain_steps, self.total_steps
             ));
         }
-        self.game.validate().map_err(|e| format!("game.{e}"))?;
-        maze::Config::with_task(self.maze.width(), self.maze.height(), self.maze.task())
-            .and_then(|c| c.with_step_limit(self.episode_steps() as u16))
-            .map_err(|e| {
-                format!(
-                    "teacher_decisions {}: an episode of t_teacher × teacher_decisions = {} \
-                     steps is not a valid step limit: {e}",
-                    self.teacher_decisions,
-                    self.episode_steps()
-                )
-            })?;
         for (name, p) in [
             ("monitor_ppo", &self.monitor_ppo),
             ("student_ppo", &self.student_ppo),
@@ -427,6 +383,14 @@ impl HgrConfig {
     }
 }
 
+impl<C: Copy> HgrConfig<C> {
+    /// Checks every value ([`HgrEnv::validate`] of the environment `E` this config is for).
+    pub fn validate_for<E: HgrEnv<Config = C>>(&self) -> Result<(), String> {
+        self.validate_common()?;
+        E::validate(self)
+    }
+}
+
 /// Which stage an iteration ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
@@ -436,7 +400,8 @@ pub enum Stage {
     Finetune,
 }
 
-/// Statistics of one iteration.
+/// Statistics of one iteration (each environment's row shows the fields it has,
+/// [`HgrEnv::row`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HgrStats {
     /// Environment steps so far.
@@ -450,32 +415,58 @@ pub struct HgrStats {
     /// Teacher losses (fine-tuning).
     pub teacher: UpdateStats,
     /// Pretraining: fraction of rounds the student won. Fine-tuning: fraction of episodes
-    /// that completed the task.
+    /// that completed the task (NaN on AntGather, which has no success criterion).
     pub success_rate: f64,
     /// Pretraining: fraction of rounds that fired the auxiliary penalty.
     pub penalty_rate: f64,
     /// Pretraining: fraction of rounds that started from a relayed state.
     pub relay_rate: f64,
-    /// Mean episode reward (fine-tuning).
+    /// Pretraining: fraction of rounds in which the agent died; fine-tuning: of episodes
+    /// (always 0 on MazeBase).
+    pub death_rate: f64,
+    /// Mean episode reward (fine-tuning; 0 on MazeBase and NaN on AntGather in pretraining).
     pub episode_reward: f64,
     /// Steps per second of this iteration, updates included (evaluation excluded).
     pub sps: f64,
-    /// `eval/success_rate`: the latest evaluation of the deployed agent on unseen seeds
-    /// ([`HgrTrainer::evaluate`]), carried forward between evaluations.
+    /// `eval/success_rate` (MazeBase): the latest evaluation of the deployed agent on
+    /// unseen seeds, carried forward between evaluations.
     pub eval_success_rate: f64,
-    /// `eval/greedy_success_rate`: the same evaluation with the student's plain argmax over
-    /// all actions (`hgr-run eval --decoding greedy`), which can repeat a move that changes
-    /// nothing; the paper's greedy agent, for comparison.
+    /// `eval/greedy_success_rate` (MazeBase): the same evaluation with the student's plain
+    /// argmax over all actions (`hgr-run eval --decoding greedy`).
     pub eval_greedy_success_rate: f64,
-    /// `eval/reach_rate` and `eval/oracle_success_rate`: the student measured with a
-    /// planner in the teacher's place ([`crate::algo::oracle`]), on the same seeds and at the same
-    /// times as `eval/success_rate`.
+    /// `eval/reach_rate` and `eval/oracle_success_rate` (MazeBase): the student measured
+    /// with a planner in the teacher's place ([`crate::algo::oracle`]).
     pub oracle: crate::algo::oracle::OracleReport,
+    /// `eval/episode_reward` (AntGather): the latest greedy evaluation's mean episode
+    /// reward on unseen seeds, carried forward between evaluations.
+    pub eval_episode_reward: f64,
 }
 
 impl HgrStats {
-    /// The metrics row (same columns in both stages).
-    pub fn row(&self) -> Row {
+    /// Stats with every figure unset (NaN) and no update.
+    fn new(global_step: u64, stage: Stage) -> Self {
+        HgrStats {
+            global_step,
+            stage,
+            student: UpdateStats::default(),
+            monitor: UpdateStats::default(),
+            teacher: UpdateStats::default(),
+            success_rate: f64::NAN,
+            penalty_rate: f64::NAN,
+            relay_rate: f64::NAN,
+            death_rate: f64::NAN,
+            episode_reward: f64::NAN,
+            sps: 0.0,
+            eval_success_rate: f64::NAN,
+            eval_greedy_success_rate: f64::NAN,
+            oracle: crate::algo::oracle::OracleReport::NONE,
+            eval_episode_reward: f64::NAN,
+        }
+    }
+
+    /// The columns every environment's row starts with: step, stage and the three
+    /// networks' losses.
+    pub fn common_columns(&self) -> Row {
         let mut row = vec![
             ("global_step", self.global_step as f64),
             (
@@ -487,168 +478,293 @@ impl HgrStats {
             ),
         ];
         row.extend(crate::run::metrics::loss_columns(&self.student));
-        let m = &self.monitor;
+        let (m, t) = (&self.monitor, &self.teacher);
         row.extend([
             ("monitor/losses/policy", m.policy),
             ("monitor/losses/value", m.value),
             ("monitor/losses/entropy", m.entropy),
-        ]);
-        let t = &self.teacher;
-        row.extend([
             ("teacher/losses/policy", t.policy),
             ("teacher/losses/value", t.value),
             ("teacher/losses/entropy", t.entropy),
-            ("charts/SPS", self.sps),
-            ("charts/success_rate", self.success_rate),
-            ("charts/episode_reward", self.episode_reward),
-            ("game/penalty_rate", self.penalty_rate),
-            ("game/relay_rate", self.relay_rate),
-            ("eval/success_rate", self.eval_success_rate),
-            ("eval/reach_rate", self.oracle.reach_rate),
-            ("eval/oracle_success_rate", self.oracle.oracle_success_rate),
-            ("eval/greedy_success_rate", self.eval_greedy_success_rate),
         ]);
         row
     }
 }
 
-/// One environment slot: the game runner (pretraining), the task state (fine-tuning) and
-/// the policy-sampling stream.
-#[derive(Debug, Clone)]
-struct Slot {
-    runner: GameRunner,
-    rng: Pcg32,
-    obs: ActiveIndices,
+/// One recorded decision of a player in a sequence of episodes: the network's input, the
+/// behaviour log-probability, the value estimate, the reward and whether the episode ended.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample<I> {
+    /// The network's input (observation, goal or time, action).
+    pub input: I,
+    /// `log π(action)` under the behaviour policy.
+    pub logp: f32,
+    /// The value estimate.
+    pub value: f32,
+    /// The reward after the decision.
+    pub reward: f32,
+    /// The episode ended with this decision.
+    pub done: bool,
 }
 
-/// An HGR run in progress.
+/// One monitor decision of the game with its discount to the next ([`crate::algo::game`]).
+#[derive(Debug, Clone, Copy)]
+pub struct MonitorSample<I> {
+    /// The monitor's input.
+    pub input: I,
+    /// `log π(action)`.
+    pub logp: f32,
+    /// The value estimate.
+    pub value: f32,
+    /// The reward after the decision.
+    pub reward: f32,
+    /// `None`: γ to the next decision; `Some(d)`: the round discount, 0 at a game's end.
+    pub discount: Option<f32>,
+}
+
+/// What one environment's games of one pretraining iteration gave.
 #[derive(Debug)]
-pub struct HgrTrainer {
-    cfg: HgrConfig,
-    monitor: Box<MazeMonitor>,
+pub struct GameSamples<M, S> {
+    /// Monitor decisions, in order (one sequence: games end their episodes).
+    pub monitor: Vec<MonitorSample<M>>,
+    /// Student decisions, in order (each turn an episode).
+    pub student: Vec<Sample<S>>,
+    /// Imitation samples: the monitor's moves toward the round's target.
+    pub imitation: Vec<S>,
+    /// Rounds played.
+    pub rounds: u64,
+    /// Rounds the student won.
+    pub wins: u64,
+    /// Rounds that fired the auxiliary penalty.
+    pub penalties: u64,
+    /// Rounds that started from a relayed state.
+    pub relays: u64,
+    /// Rounds in which the agent died.
+    pub deaths: u64,
+    /// Environment steps (monitor and student decisions).
+    pub steps: u64,
+}
+
+impl<M, S> Default for GameSamples<M, S> {
+    fn default() -> Self {
+        GameSamples {
+            monitor: Vec::new(),
+            student: Vec::new(),
+            imitation: Vec::new(),
+            rounds: 0,
+            wins: 0,
+            penalties: 0,
+            relays: 0,
+            deaths: 0,
+            steps: 0,
+        }
+    }
+}
+
+/// What one environment's task episodes of one fine-tuning iteration gave.
+#[derive(Debug)]
+pub struct EpisodeSamples<S, T> {
+    /// Student steps, in order.
+    pub student: Vec<Sample<S>>,
+    /// Teacher macro-steps, in order (none when the teacher is not trained).
+    pub teacher: Vec<Sample<T>>,
+    /// Episodes played.
+    pub episodes: u64,
+    /// Episodes that completed the task.
+    pub successes: u64,
+    /// Episodes in which the agent died.
+    pub deaths: u64,
+    /// Their summed external reward.
+    pub reward: f64,
+}
+
+impl<S, T> Default for EpisodeSamples<S, T> {
+    fn default() -> Self {
+        EpisodeSamples {
+            student: Vec::new(),
+            teacher: Vec::new(),
+            episodes: 0,
+            successes: 0,
+            deaths: 0,
+            reward: 0.0,
+        }
+    }
+}
+
+/// The networks of a run, as an environment's hooks see them.
+#[derive(Debug)]
+pub struct Nets<'a, E: HgrEnv> {
+    /// The monitor.
+    pub monitor: &'a E::Monitor,
+    /// The student with φ.
+    pub student: &'a E::Student,
+    /// The teacher.
+    pub teacher: &'a E::Teacher,
+}
+
+impl<E: HgrEnv> Clone for Nets<'_, E> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<E: HgrEnv> Copy for Nets<'_, E> {}
+
+/// The inputs of an environment's networks.
+pub type MonitorInputOf<E> = <<E as HgrEnv>::Monitor as PpoModel>::Input;
+/// The student's input.
+pub type StudentInputOf<E> = <<E as HgrEnv>::Student as PpoModel>::Input;
+/// The teacher's input.
+pub type TeacherInputOf<E> = <<E as HgrEnv>::Teacher as PpoModel>::Input;
+
+/// An environment HGR trains on: what is not the algorithm. Implemented by
+/// [`maze::Maze`] and [`ant::Gather`].
+pub trait HgrEnv: Sized + 'static {
+    /// The algorithm name in checkpoints and logs (`hgr`, `hgr-ant`).
+    const ALGO: &'static str;
+    /// Environments per parallel task (fixed; sums are in slot order whatever it is).
+    const ENV_GROUP: usize;
+    /// What a run's environment is.
+    type Config: Copy + PartialEq + std::fmt::Debug + Send + Sync;
+    /// The checkpoint's record of [`HgrEnv::Config`] (to refuse another run's checkpoint).
+    type ConfigFile: Serialize + DeserializeOwned + std::fmt::Debug;
+    /// The monitor network.
+    type Monitor: PpoModel<Input: Copy + Send> + std::fmt::Debug + Send + Sync;
+    /// The student with φ.
+    type Student: PpoModel<Input: Copy + Send> + Clone + std::fmt::Debug + Send + Sync;
+    /// The teacher.
+    type Teacher: PpoModel<Input: Copy + Send> + std::fmt::Debug + Send + Sync;
+    /// One environment with its streams (game and task state, sampling, seeds).
+    type Slot: Send + std::fmt::Debug;
+    /// What a checkpoint keeps of a slot between iterations.
+    type SlotFile: Serialize + DeserializeOwned + std::fmt::Debug;
+    /// What every slot shares (the ant's compiled model).
+    type Shared: Send + Sync + std::fmt::Debug;
+    /// The figures of one evaluation.
+    type Eval: Copy + PartialEq + std::fmt::Debug + Serialize + DeserializeOwned + Send + Sync;
+
+    /// The environment's own checks of a config (field paths as in
+    /// [`HgrConfig::validate_for`]).
+    fn validate(cfg: &HgrConfig<Self::Config>) -> Result<(), String>;
+    /// The shared state of a run.
+    fn shared(cfg: &HgrConfig<Self::Config>) -> Result<Self::Shared, String>;
+    /// Fresh networks from the run's initialisation stream (stream 0).
+    fn init(
+        cfg: &HgrConfig<Self::Config>,
+        rng: &mut Pcg32,
+    ) -> (Box<Self::Monitor>, Self::Student, Box<Self::Teacher>);
+    /// Slot `i` of a new run.
+    fn slot(
+        cfg: &HgrConfig<Self::Config>,
+        shared: &Self::Shared,
+        i: usize,
+    ) -> Result<Self::Slot, String>;
+    /// One pretraining iteration's games in one slot, as samples.
+    #[allow(clippy::type_complexity)]
+    fn play_games(
+        cfg: &HgrConfig<Self::Config>,
+        nets: Nets<'_, Self>,
+        slot: &mut Self::Slot,
+    ) -> Result<GameSamples<MonitorInputOf<Self>, StudentInputOf<Self>>, TrainError>;
+    /// One fine-tuning iteration's task episodes in one slot, as samples: the teacher's
+    /// codes (through `code_map`), or uniformly random codes in [−5, 5]^K when `train` is
+    /// off; the student samples from `softmax(logits · inv_temp)`.
+    #[allow(clippy::type_complexity)]
+    fn run_episodes(
+        cfg: &HgrConfig<Self::Config>,
+        nets: Nets<'_, Self>,
+        code_map: Option<&CodeMap>,
+        train: bool,
+        inv_temp: f32,
+        slot: &mut Self::Slot,
+    ) -> Result<EpisodeSamples<StudentInputOf<Self>, TeacherInputOf<Self>>, TrainError>;
+    /// The deployed agent's spec for the runtime.
+    fn spec(cfg: &HgrConfig<Self::Config>) -> Result<hgr_runtime::Spec, hgr_runtime::Error>;
+    /// The deployed agent's weight blob.
+    fn export_blob(t: &HgrTrainer<Self>) -> Result<Vec<u8>, hgr_runtime::Error>;
+    /// One evaluation of the current agent (`blob` is its export).
+    fn evaluate(t: &HgrTrainer<Self>, blob: &[u8]) -> Result<Self::Eval, TrainError>;
+    /// The figure `deploy_best` ranks evaluations by (higher is better).
+    fn score(eval: &Self::Eval) -> f64;
+    /// The metric name of [`HgrEnv::score`].
+    const SCORE: &'static str;
+    /// A checkpoint's best-agent blob loads into the runtime's agent of this environment.
+    fn check_blob(blob: &[u8]) -> Result<(), String>;
+    /// A checkpoint's evaluation is one a run can have produced.
+    fn check_eval(eval: &Self::Eval) -> Result<(), String>;
+    /// The latest evaluation's figures into the iteration's stats.
+    fn report(eval: Option<&Self::Eval>, stats: &mut HgrStats);
+    /// The metrics row of an iteration.
+    fn row(stats: &HgrStats) -> Row;
+    /// The checkpoint's record of the environment.
+    fn config_file(c: &Self::Config) -> Self::ConfigFile;
+    /// The environment a checkpoint's record describes.
+    fn config_of(f: &Self::ConfigFile) -> Result<Self::Config, String>;
+    /// What a checkpoint keeps of `slot`.
+    fn slot_file(slot: &Self::Slot) -> Self::SlotFile;
+    /// Puts a checkpoint's record back into a new run's `slot` (`i` for messages).
+    fn set_slot(
+        cfg: &HgrConfig<Self::Config>,
+        slot: &mut Self::Slot,
+        saved: Self::SlotFile,
+        i: usize,
+    ) -> Result<(), String>;
+    /// The student's value head (zeroed by `student_finetune.fresh_value`).
+    fn value_head(student: &mut Self::Student) -> &mut [f32];
+    /// The teacher's log-std (set from `teacher_log_std`).
+    fn teacher_log_std(teacher: &mut Self::Teacher) -> &mut [f32];
+}
+
+/// An HGR run in progress on environment `E`.
+#[derive(Debug)]
+pub struct HgrTrainer<E: HgrEnv = Maze> {
+    cfg: HgrConfig<E::Config>,
+    shared: E::Shared,
+    monitor: Box<E::Monitor>,
     monitor_opt: RmsProp,
-    student: StudentModel,
+    student: E::Student,
     student_opt: RmsProp,
-    teacher: Box<MazeTeacher>,
+    teacher: Box<E::Teacher>,
     teacher_opt: RmsProp,
     /// The PPO updates' gradient buffers, kept between updates.
-    monitor_buffers: ppo::UpdateBuffers<MazeMonitor>,
-    student_buffers: ppo::UpdateBuffers<StudentModel>,
-    teacher_buffers: ppo::UpdateBuffers<MazeTeacher>,
-    slots: Vec<Slot>,
+    monitor_buffers: ppo::UpdateBuffers<E::Monitor>,
+    student_buffers: ppo::UpdateBuffers<E::Student>,
+    teacher_buffers: ppo::UpdateBuffers<E::Teacher>,
+    slots: Vec<E::Slot>,
     rng: Pcg32,
     iteration: u64,
     global_step: u64,
     /// The latest evaluation (none before the first iteration).
-    last_eval: Option<EvalFigures>,
+    last_eval: Option<E::Eval>,
     /// The agent of the best evaluation so far (`deploy_best`).
     best: Option<BestAgent>,
     /// The teacher's code map in fine-tuning (none: the code is used as proposed).
     code_map: Option<CodeMap>,
 }
 
-/// The figures of one evaluation, reported again until the next.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-struct EvalFigures {
-    success_rate: f64,
-    reach_rate: f64,
-    oracle_success_rate: f64,
-    greedy_success_rate: f64,
-}
-
-/// [`HgrTrainer::evaluate`] of an exported agent's `blob`.
-fn evaluate_blob(
-    blob: &[u8],
-    episodes: u64,
-    seed_offset: u64,
-    decoding: hgr_runtime::maze::Decoding,
-) -> Result<f64, hgr_runtime::Error> {
-    let mut agent = RuntimeAgent::boxed();
-    agent.load(blob)?;
-    // The same function `hgr-run eval` calls, so the two figures are one figure.
-    let seeds: Vec<u64> = (0..episodes)
-        .map(|i| seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT)
-        .collect();
-    // Blocks of seeds in parallel, their episode and success counts added (integers: the
-    // same figure as one call over every seed).
-    let agent = &*agent;
-    let parts: Vec<Result<hgr_runtime::maze::MazeEval, hgr_runtime::Error>> = seeds
-        .par_chunks(crate::algo::oracle::EVAL_BLOCK)
-        .map(|block| {
-            crate::engine::simd::widest(
-                #[inline(always)]
-                || hgr_runtime::maze::evaluate(agent, None, decoding, block.iter().copied()),
-            )
-        })
-        .collect();
-    let mut eval = hgr_runtime::maze::MazeEval::default();
-    for part in parts {
-        let part = part?;
-        eval.episodes += part.episodes;
-        eval.successes += part.successes;
-        eval.total_reward += part.total_reward;
-    }
-    Ok(eval.success_rate())
-}
-
-/// The runtime's agent for the trainer's MazeBase networks.
-type RuntimeAgent =
-    hgr_runtime::Agent<{ maze_nets::OBS_CAP }, { maze_nets::HIDDEN }, CODE, { maze::N_ACTIONS }>;
-
 /// The deployed agent of `deploy_best`: the blob of the best evaluation so far.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct BestAgent {
-    /// Its `eval/success_rate`.
-    success_rate: f64,
+    /// Its score ([`HgrEnv::score`]: MazeBase's `eval/success_rate`, AntGather's
+    /// `eval/episode_reward`).
+    score: f64,
     /// The step it was evaluated at.
     global_step: u64,
     /// Its weight blob.
     blob: Vec<u8>,
 }
 
-/// Zeroes the input columns a map of `obs_len` values never uses, so the capacity-sized
-/// first layers hold exactly the exported weights.
-fn clear_unused_columns<const IN: usize, const OUT: usize>(
-    layer: &mut Linear<IN, OUT>,
-    used: usize,
-) {
-    let start = used.min(IN) * OUT;
-    layer.as_mut_slice()[start..].fill(0.0);
-}
-
-impl HgrTrainer {
+impl<E: HgrEnv> HgrTrainer<E> {
     /// A new run from `cfg.seed`.
-    pub fn new(cfg: HgrConfig) -> Result<Self, String> {
-        cfg.validate()?;
-        let obs_len = cfg.maze.obs_len();
+    pub fn new(cfg: HgrConfig<E::Config>) -> Result<Self, String> {
+        cfg.validate_for::<E>()?;
+        let shared = E::shared(&cfg)?;
         let mut init = Pcg32::for_stream(cfg.seed, 0);
-        let mut monitor = maze_nets::new_monitor(&mut init);
-        // The monitor's time input is the capacity's last column: keep it, clear the rest.
-        let time_column = monitor.l1.as_slice()[maze_nets::OBS_CAP * maze_nets::HIDDEN..].to_vec();
-        clear_unused_columns(&mut monitor.l1, obs_len);
-        monitor.l1.as_mut_slice()[maze_nets::OBS_CAP * maze_nets::HIDDEN..]
-            .copy_from_slice(&time_column);
-        let mut student = StudentModel::new(&mut init);
-        clear_unused_columns(&mut student.phi.l1, obs_len);
-        clear_unused_columns(&mut student.student.w1, obs_len);
-        let mut teacher = maze_nets::new_teacher(&mut init);
-        teacher.log_std = [cfg.teacher_log_std; maze_nets::CODE];
-        clear_unused_columns(&mut teacher.l1, obs_len);
-        let maze = cfg
-            .maze
-            .with_step_limit(cfg.episode_steps() as u16)
-            .map_err(|e| e.to_string())?;
+        let (monitor, student, mut teacher) = E::init(&cfg, &mut init);
+        E::teacher_log_std(&mut teacher).fill(cfg.teacher_log_std);
         let slots = (0..cfg.num_envs)
-            .map(|i| Slot {
-                runner: GameRunner::new(
-                    cfg.game,
-                    maze,
-                    Pcg32::for_stream(cfg.seed, 1000 + i as u64),
-                ),
-                rng: Pcg32::for_stream(cfg.seed, 2 + i as u64),
-                obs: ActiveIndices::new(),
-            })
-            .collect();
+            .map(|i| E::slot(&cfg, &shared, i))
+            .collect::<Result<Vec<_>, String>>()?;
         Ok(HgrTrainer {
             monitor_opt: cfg.monitor_ppo.optimizer(&*monitor),
             student_opt: cfg.student_ppo.optimizer(&student),
@@ -656,6 +772,7 @@ impl HgrTrainer {
             monitor_buffers: ppo::UpdateBuffers::default(),
             student_buffers: ppo::UpdateBuffers::default(),
             teacher_buffers: ppo::UpdateBuffers::default(),
+            shared,
             monitor,
             student,
             teacher,
@@ -670,46 +787,13 @@ impl HgrTrainer {
         })
     }
 
-    /// The student and φ of another HGR run's checkpoint (`bytes`), for a run with `cfg`
-    /// that fine-tunes a pretrained student (`student_from` in the run config). The source
-    /// must be on a map of the same size (the observation layout) with the same target
-    /// encoder; its task may differ. Errors name the mismatch.
-    pub fn pretrained_student(cfg: &HgrConfig, bytes: &[u8]) -> Result<StudentModel, String> {
-        let ck: HgrCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
-        let (w, h) = (cfg.maze.width(), cfg.maze.height());
-        if (ck.env.width, ck.env.height) != (w, h) {
-            return Err(format!(
-                "its map is {}x{}, this run's is {w}x{h} (the observation layouts differ)",
-                ck.env.width, ck.env.height
-            ));
-        }
-        let form = EncoderForm::from(ck.hgr.encoder);
-        if form != cfg.encoder {
-            return Err(format!(
-                "its student uses the {form:?} encoder, this run's hgr.encoder is {:?}",
-                cfg.encoder
-            ));
-        }
-        let mut student = StudentModel::new(&mut Pcg32::new(0, 0));
-        load_tensors(&mut student, &ck.student, "student")?;
-        Ok(student)
-    }
-
-    /// Replaces the student and φ with [`HgrTrainer::pretrained_student`]'s and restarts
-    /// their optimiser.
-    pub fn load_student(&mut self, bytes: &[u8]) -> Result<(), String> {
-        self.student = Self::pretrained_student(&self.cfg, bytes)?;
-        self.begin_finetuning();
-        Ok(())
-    }
-
     /// The student's optimiser restarts between the stages, after this run's own
-    /// pretraining as after [`HgrTrainer::load_student`] (RMSProp's running means belong
-    /// to the game's gradients), so both ways of fine-tuning a pretrained student are one;
+    /// pretraining as after `load_student` (RMSProp's running means belong to the game's
+    /// gradients), so both ways of fine-tuning a pretrained student are one;
     /// `student_finetune.restart_optimizer` and `fresh_value` can change that.
     fn begin_finetuning(&mut self) {
         if self.cfg.finetune_student && self.cfg.student_finetune.fresh_value {
-            self.student.student.v = Linear::ZERO;
+            E::value_head(&mut self.student).fill(0.0);
         }
         if self.cfg.student_finetune.restart_optimizer {
             self.student_opt = self.cfg.student_ppo.optimizer(&self.student);
@@ -717,13 +801,23 @@ impl HgrTrainer {
     }
 
     /// The run's settings.
-    pub fn config(&self) -> &HgrConfig {
+    pub fn config(&self) -> &HgrConfig<E::Config> {
         &self.cfg
+    }
+
+    /// What every slot shares.
+    pub fn shared(&self) -> &E::Shared {
+        &self.shared
     }
 
     /// Environment steps so far.
     pub fn global_step(&self) -> u64 {
         self.global_step
+    }
+
+    /// Iterations run so far.
+    pub fn iteration(&self) -> u64 {
+        self.iteration
     }
 
     /// Whether the step budget is spent.
@@ -740,118 +834,68 @@ impl HgrTrainer {
         }
     }
 
-    /// Sets the map every teacher code goes through in fine-tuning ([`CodeMap`]). It is
-    /// not part of the checkpoint: whoever sets it sets it again after a restore.
+    /// Sets the map every teacher code goes through in fine-tuning and evaluation
+    /// ([`CodeMap`]). It is not part of the checkpoint: whoever sets it sets it again after
+    /// a restore.
     pub fn set_code_map(&mut self, map: Option<CodeMap>) {
         self.code_map = map;
     }
 
+    /// The code map, if one is set.
+    pub fn code_map(&self) -> Option<&CodeMap> {
+        self.code_map.as_ref()
+    }
+
     /// The student with φ.
-    pub fn student(&self) -> &StudentModel {
+    pub fn student(&self) -> &E::Student {
         &self.student
     }
 
     /// The teacher.
-    pub fn teacher(&self) -> &MazeTeacher {
+    pub fn teacher(&self) -> &E::Teacher {
         &self.teacher
     }
 
     /// The monitor.
-    pub fn monitor(&self) -> &MazeMonitor {
+    pub fn monitor(&self) -> &E::Monitor {
         &self.monitor
     }
 
-    /// The MazeBase spec of the deployed agent.
-    pub fn spec(&self) -> Result<hgr_runtime::Spec, hgr_runtime::Error> {
-        let m = &self.cfg.maze;
-        hgr_runtime::Spec::new(
-            hgr_runtime::Env::MazeBase {
-                width: m.width() as u8,
-                height: m.height() as u8,
-                task: Some(m.task().number()),
-            },
-            self.cfg.encoder,
-            maze_nets::HIDDEN,
-            CODE,
-            self.cfg.t_teacher as u32,
-            1,
-            maze::N_ACTIONS,
-            &[],
-        )
+    /// The networks, as the environment's hooks see them.
+    pub fn nets(&self) -> Nets<'_, E> {
+        Nets {
+            monitor: &self.monitor,
+            student: &self.student,
+            teacher: &self.teacher,
+        }
     }
 
-    /// The agent `agent.blob` deploys: with `deploy_best`, the blob of the best evaluation
-    /// so far with its `eval/success_rate` and step (none before the first evaluation);
-    /// without, none (the last iteration's agent, [`HgrTrainer::export_blob`]).
-    pub fn best_agent(&self) -> Option<(f64, u64, &[u8])> {
-        self.best
-            .as_ref()
-            .map(|b| (b.success_rate, b.global_step, b.blob.as_slice()))
+    /// The spec of the deployed agent.
+    pub fn spec(&self) -> Result<hgr_runtime::Spec, hgr_runtime::Error> {
+        E::spec(&self.cfg)
     }
 
     /// The weight blob of the current agent (φ, student, teacher), in the runtime's format.
     pub fn export_blob(&self) -> Result<Vec<u8>, hgr_runtime::Error> {
-        crate::run::export::blob(
-            &self.spec()?,
-            &self.student.phi,
-            &self.student.student,
-            &self.teacher,
-        )
+        E::export_blob(self)
     }
 
-    /// `eval/success_rate`: the exported agent loaded into `hgr-runtime` and run as deployed
-    /// (`Decoding::Effective`) for `episodes` layouts with seeds `seed_offset ..`, which training never uses (its
-    /// layout seeds all have the top bit set).
-    pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, hgr_runtime::Error> {
-        self.evaluate_with(
-            episodes,
-            seed_offset,
-            hgr_runtime::maze::Decoding::Effective,
-        )
+    /// The agent `agent.blob` deploys: with `deploy_best`, the blob of the best evaluation
+    /// so far with its score and step (none before the first evaluation); without, none
+    /// (the last iteration's agent, [`HgrTrainer::export_blob`]).
+    pub fn best_agent(&self) -> Option<(f64, u64, &[u8])> {
+        self.best
+            .as_ref()
+            .map(|b| (b.score, b.global_step, b.blob.as_slice()))
     }
 
-    /// [`HgrTrainer::evaluate`] with the student's actions picked by `decoding`
-    /// (`Greedy`: `eval/greedy_success_rate`).
-    pub fn evaluate_with(
-        &self,
-        episodes: u64,
-        seed_offset: u64,
-        decoding: hgr_runtime::maze::Decoding,
-    ) -> Result<f64, hgr_runtime::Error> {
-        evaluate_blob(&self.export_blob()?, episodes, seed_offset, decoding)
-    }
-
-    /// The student measured with a planner in the teacher's place ([`crate::algo::oracle`]): reach
-    /// targets T_M optimal steps ahead within T_S steps, and task episodes with the
-    /// planner's codes every T_Tea steps, on the layouts of seeds `seed_offset ..` (like
-    /// [`HgrTrainer::evaluate`]).
-    pub fn diagnose(
-        &self,
-        episodes: u64,
-        seed_offset: u64,
-    ) -> Result<crate::algo::oracle::OracleReport, hgr_core::Error> {
-        let maze = self
-            .cfg
-            .maze
-            .with_step_limit(self.cfg.episode_steps() as u16)?;
-        let settings = crate::algo::oracle::OracleSettings {
-            form: self.cfg.encoder,
-            horizon: self.cfg.game.t_monitor,
-            t_student: self.cfg.game.t_student,
-            t_teacher: self.cfg.t_teacher,
-        };
-        let start = seed_offset & !TRAINING_SEED_BIT;
-        let end = start.saturating_add(episodes).min(TRAINING_SEED_BIT);
-        crate::algo::oracle::diagnose(&self.student, maze, settings, start..end)
-    }
-
-    /// Iterations run so far.
-    pub fn iteration(&self) -> u64 {
-        self.iteration
+    /// The latest evaluation.
+    pub fn last_eval(&self) -> Option<&E::Eval> {
+        self.last_eval.as_ref()
     }
 
     /// One iteration of the current stage; after the first, every `eval_every`-th and the
-    /// last, also an evaluation ([`HgrStats::eval_success_rate`]).
+    /// last, also an evaluation.
     pub fn iterate(&mut self) -> Result<HgrStats, TrainError> {
         let start = Instant::now();
         let stage = self.stage();
@@ -875,94 +919,61 @@ impl HgrTrainer {
             let blob = self
                 .export_blob()
                 .map_err(|e| TrainError::Game(format!("could not export the agent: {e}")))?;
-            let (episodes, offset) = (self.cfg.eval_episodes, self.cfg.eval_seed_offset);
-            let eval = |decoding| {
-                evaluate_blob(&blob, episodes, offset, decoding)
-                    .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))
-            };
-            let rate = eval(hgr_runtime::maze::Decoding::Effective)?;
-            let greedy_rate = eval(hgr_runtime::maze::Decoding::Greedy)?;
-            let oracle = self
-                .diagnose(self.cfg.eval_episodes, self.cfg.eval_seed_offset)
-                .map_err(|e| TrainError::Game(format!("oracle diagnostics failed: {e}")))?;
-            self.last_eval = Some(EvalFigures {
-                success_rate: rate,
-                greedy_success_rate: greedy_rate,
-                reach_rate: oracle.reach_rate,
-                oracle_success_rate: oracle.oracle_success_rate,
-            });
-            if self.cfg.deploy_best && self.best.as_ref().is_none_or(|b| rate >= b.success_rate) {
+            let eval = E::evaluate(self, &blob)?;
+            let score = E::score(&eval);
+            self.last_eval = Some(eval);
+            if self.cfg.deploy_best && self.best.as_ref().is_none_or(|b| score >= b.score) {
                 self.best = Some(BestAgent {
-                    success_rate: rate,
+                    score,
                     global_step: self.global_step,
                     blob,
                 });
             }
         }
-        let last = self.last_eval;
-        stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
-        stats.eval_greedy_success_rate = last.map_or(f64::NAN, |e| e.greedy_success_rate);
-        stats.oracle = crate::algo::oracle::OracleReport {
-            reach_rate: last.map_or(f64::NAN, |e| e.reach_rate),
-            oracle_success_rate: last.map_or(f64::NAN, |e| e.oracle_success_rate),
-        };
+        E::report(self.last_eval.as_ref(), &mut stats);
         Ok(stats)
     }
 
     fn pretrain_iteration(&mut self) -> Result<HgrStats, TrainError> {
-        let games = self.cfg.games_per_iteration;
-        let form = self.cfg.encoder;
-        let monitor = &*self.monitor;
-        let student = &self.student;
-        let records: Vec<Result<Vec<GameRecord>, TrainError>> = self
+        let cfg = &self.cfg;
+        let nets = Nets {
+            monitor: &*self.monitor,
+            student: &self.student,
+            teacher: &*self.teacher,
+        };
+        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> = self
             .slots
-            .par_chunks_mut(ENV_GROUP)
+            .par_chunks_mut(E::ENV_GROUP)
             .map(|slots| {
                 slots
                     .iter_mut()
                     .map(|slot| {
-                        let mut record = GameRecord::default();
-                        let mut players = NetPlayers {
-                            monitor,
-                            student,
-                            form,
-                            rng: &mut slot.rng,
-                            target_code: None,
-                        };
                         crate::engine::simd::widest(
                             #[inline(always)]
-                            || {
-                                for _ in 0..games {
-                                    slot.runner
-                                        .play(&mut players, &mut record)
-                                        .map_err(TrainError::Game)?;
-                                }
-                                Ok(record)
-                            },
+                            || E::play_games(cfg, nets, slot),
                         )
                     })
                     .collect()
             })
             .collect();
 
-        let gamma_m = self.cfg.monitor_ppo.gamma;
+        let gamma_m = cfg.monitor_ppo.gamma;
         let (mut m_inputs, mut m_targets) = (Vec::new(), Vec::new());
         let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
-        let (mut rounds, mut wins, mut penalties, mut relays, mut steps) =
-            (0u64, 0u64, 0u64, 0u64, 0u64);
-        for group in records {
-            for rec in group? {
-                steps += rec.decisions() as u64;
-                for r in &rec.rounds {
-                    rounds += 1;
-                    wins += u64::from(r.success);
-                    penalties += u64::from(r.penalised);
-                    relays += u64::from(r.relayed);
-                }
+        let (mut rounds, mut wins, mut penalties, mut relays, mut deaths, mut steps) =
+            (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
+        for group in batches {
+            for b in group? {
+                rounds += b.rounds;
+                wins += b.wins;
+                penalties += b.penalties;
+                relays += b.relays;
+                deaths += b.deaths;
+                steps += b.steps;
                 // Monitor: one sequence per environment, games end their episodes.
-                let rewards: Vec<f32> = rec.monitor.iter().map(|m| m.reward).collect();
-                let values: Vec<f32> = rec.monitor.iter().map(|m| m.decision.value).collect();
-                let discounts: Vec<f32> = rec
+                let rewards: Vec<f32> = b.monitor.iter().map(|m| m.reward).collect();
+                let values: Vec<f32> = b.monitor.iter().map(|m| m.value).collect();
+                let discounts: Vec<f32> = b
                     .monitor
                     .iter()
                     .map(|m| m.discount.unwrap_or(gamma_m))
@@ -974,40 +985,23 @@ impl HgrTrainer {
                     &values,
                     &discounts,
                     0.0,
-                    self.cfg.monitor_ppo.gae_lambda,
+                    cfg.monitor_ppo.gae_lambda,
                     &mut adv,
                     &mut ret,
                 );
-                for (k, m) in rec.monitor.iter().enumerate() {
-                    m_inputs.push(MonitorInput {
-                        obs: m.obs,
-                        time: m.time,
-                        action: m.decision.action,
-                    });
-                    m_targets.push(ppo_target(m.decision.logp, adv[k], ret[k]));
+                for (k, m) in b.monitor.iter().enumerate() {
+                    m_inputs.push(m.input);
+                    m_targets.push(ppo_target(m.logp, adv[k], ret[k]));
                 }
                 // Student: each turn an episode.
-                push_episode_targets(
-                    &rec.student,
-                    |s| (s.reward, s.decision.value, s.done, s.decision.logp),
-                    &self.cfg.student_ppo,
-                    &mut s_targets,
-                );
-                s_inputs.extend(rec.student.iter().map(|s| StudentInput {
-                    obs: s.obs,
-                    goal: Goal::target(form, s.target),
-                    action: s.decision.action,
-                }));
-                if self.cfg.imitation > 0.0 {
-                    for im in &rec.imitation {
-                        s_inputs.push(StudentInput {
-                            obs: im.obs,
-                            goal: Goal::target(form, im.target),
-                            action: im.action,
-                        });
+                push_episode_targets(&b.student, &cfg.student_ppo, &mut s_targets);
+                s_inputs.extend(b.student.iter().map(|s| s.input));
+                if cfg.imitation > 0.0 {
+                    for im in &b.imitation {
+                        s_inputs.push(*im);
                         s_targets.push(Target {
                             w_ppo: 0.0,
-                            w_bc: self.cfg.imitation,
+                            w_bc: cfg.imitation,
                             ..Target::default()
                         });
                     }
@@ -1043,28 +1037,25 @@ impl HgrTrainer {
             }
         };
         Ok(HgrStats {
-            global_step: self.global_step,
-            stage: Stage::Pretrain,
             student: student_stats,
             monitor: monitor_stats,
-            teacher: UpdateStats::default(),
             success_rate: frac(wins),
             penalty_rate: frac(penalties),
             relay_rate: frac(relays),
-            episode_reward: 0.0,
+            death_rate: frac(deaths),
             sps: steps as f64,
-            eval_success_rate: f64::NAN,
-            eval_greedy_success_rate: f64::NAN,
-            oracle: crate::algo::oracle::OracleReport::NONE,
+            ..HgrStats::new(self.global_step, Stage::Pretrain)
         })
     }
 
     fn finetune_iteration(&mut self) -> Result<HgrStats, TrainError> {
         let cfg = &self.cfg;
-        let episodes = cfg.episodes_per_iteration;
-        let (t_teacher, train, form) = (cfg.t_teacher, cfg.finetune, cfg.encoder);
-        let student = &self.student;
-        let teacher = &*self.teacher;
+        let train = cfg.finetune;
+        let nets = Nets {
+            monitor: &*self.monitor,
+            student: &self.student,
+            teacher: &*self.teacher,
+        };
         let code_map = self.code_map.as_ref();
         let mut student_ppo = cfg.student_finetune.ppo(&cfg.student_ppo);
         let pre = if cfg.pretrain { cfg.pretrain_steps } else { 0 };
@@ -1074,26 +1065,16 @@ impl HgrTrainer {
             .student_finetune
             .temperature_at(done as f64 / budget.max(1) as f64);
         let inv_temp = 1.0 / student_ppo.temperature;
-        let results: Vec<Result<Vec<EpisodeBatch>, TrainError>> = self
+        let results: Vec<Result<Vec<EpisodeSamples<_, _>>, TrainError>> = self
             .slots
-            .par_chunks_mut(ENV_GROUP)
+            .par_chunks_mut(E::ENV_GROUP)
             .map(|slots| {
                 slots
                     .iter_mut()
                     .map(|slot| {
-                        let mut batch = EpisodeBatch::default();
                         crate::engine::simd::widest(
                             #[inline(always)]
-                            || {
-                                for _ in 0..episodes {
-                                    let state = slot.runner.fresh_state();
-                                    run_episode(
-                                        student, teacher, form, state, t_teacher, train, code_map,
-                                        inv_temp, slot, &mut batch,
-                                    )?;
-                                }
-                                Ok(batch)
-                            },
+                            || E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
                         )
                     })
                     .collect()
@@ -1101,26 +1082,18 @@ impl HgrTrainer {
             .collect();
         let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
         let (mut t_inputs, mut t_targets) = (Vec::new(), Vec::new());
-        let (mut n_episodes, mut successes, mut reward, mut steps) = (0u64, 0u64, 0.0f64, 0u64);
+        let (mut n_episodes, mut successes, mut deaths, mut reward, mut steps) =
+            (0u64, 0u64, 0u64, 0.0f64, 0u64);
         for group in results {
             for b in group? {
                 n_episodes += b.episodes;
                 successes += b.successes;
+                deaths += b.deaths;
                 reward += b.reward;
                 steps += b.student.len() as u64;
-                push_episode_targets(
-                    &b.student,
-                    |s| (s.reward, s.value, s.done, s.logp),
-                    &student_ppo,
-                    &mut s_targets,
-                );
+                push_episode_targets(&b.student, &student_ppo, &mut s_targets);
                 s_inputs.extend(b.student.iter().map(|s| s.input));
-                push_episode_targets(
-                    &b.teacher,
-                    |s| (s.reward, s.value, s.done, s.logp),
-                    &cfg.teacher_ppo,
-                    &mut t_targets,
-                );
+                push_episode_targets(&b.teacher, &cfg.teacher_ppo, &mut t_targets);
                 t_inputs.extend(b.teacher.iter().map(|s| s.input));
             }
         }
@@ -1162,32 +1135,22 @@ impl HgrTrainer {
             }
         };
         Ok(HgrStats {
-            global_step: self.global_step,
-            stage: Stage::Finetune,
             student: student_stats,
-            monitor: UpdateStats::default(),
             teacher: teacher_stats,
             success_rate: per(successes as f64),
             penalty_rate: 0.0,
             relay_rate: 0.0,
+            death_rate: per(deaths as f64),
             episode_reward: per(reward),
             sps: steps as f64,
-            eval_success_rate: f64::NAN,
-            eval_greedy_success_rate: f64::NAN,
-            oracle: crate::algo::oracle::OracleReport::NONE,
+            ..HgrStats::new(self.global_step, Stage::Finetune)
         })
     }
 }
 
 /// Appends the PPO targets of a sequence of whole episodes (GAE with `ppo`'s γ and λ; the
-/// sequence ends an episode, so nothing is bootstrapped). `parts` gives a step's reward,
-/// value, end-of-episode flag and behaviour log-probability.
-fn push_episode_targets<T>(
-    steps: &[T],
-    parts: impl Fn(&T) -> (f32, f32, bool, f32),
-    ppo: &PpoConfig,
-    out: &mut Vec<Target>,
-) {
+/// sequence ends an episode, so nothing is bootstrapped).
+fn push_episode_targets<I>(steps: &[Sample<I>], ppo: &PpoConfig, out: &mut Vec<Target>) {
     let n = steps.len();
     let (mut rewards, mut values, mut dones) = (
         Vec::with_capacity(n),
@@ -1195,10 +1158,9 @@ fn push_episode_targets<T>(
         Vec::with_capacity(n),
     );
     for s in steps {
-        let (r, v, d, _) = parts(s);
-        rewards.push(r);
-        values.push(v);
-        dones.push(d);
+        rewards.push(s.reward);
+        values.push(s.value);
+        dones.push(s.done);
     }
     let (mut adv, mut ret) = (vec![0.0; n], vec![0.0; n]);
     ppo::gae(
@@ -1212,11 +1174,12 @@ fn push_episode_targets<T>(
         &mut ret,
     );
     for (k, s) in steps.iter().enumerate() {
-        out.push(ppo_target(parts(s).3, adv[k], ret[k]));
+        out.push(ppo_target(s.logp, adv[k], ret[k]));
     }
 }
 
-fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
+/// A PPO sample's target.
+pub(crate) fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
     Target {
         logp_old,
         advantage,
@@ -1226,190 +1189,27 @@ fn ppo_target(logp_old: f32, advantage: f32, ret: f32) -> Target {
     }
 }
 
-/// The networks as the game's players, sampling with one environment's stream.
-struct NetPlayers<'a> {
-    monitor: &'a MazeMonitor,
-    student: &'a StudentModel,
-    form: EncoderForm,
-    rng: &'a mut Pcg32,
-    /// The last target with its code φ(s*) (target-only form): a round's student steps
-    /// share one target.
-    target_code: Option<(SparseObs, [f32; CODE])>,
-}
-
-impl Players for NetPlayers<'_> {
-    #[inline(always)]
-    fn monitor(&mut self, obs: &[u16], time: f32) -> Result<Decision, String> {
-        let mut acts = MonitorActs::ZERO;
-        self.monitor
-            .forward(Obs::Sparse(obs), time, &mut acts)
-            .map_err(|e| e.to_string())?;
-        decide(&acts.logits, acts.value, self.rng)
-    }
-
-    #[inline(always)]
-    fn student(&mut self, obs: &[u16], target: &[u16]) -> Result<Decision, String> {
-        let g = match &self.target_code {
-            Some((cached, code))
-                if self.form == EncoderForm::TargetOnly && cached.as_slice() == target =>
-            {
-                *code
-            }
-            _ => {
-                let g = self
-                    .student
-                    .phi
-                    .encode(self.form, Obs::Sparse(target), Obs::Sparse(obs))
-                    .map_err(|e| e.to_string())?;
-                if self.form == EncoderForm::TargetOnly {
-                    self.target_code = SparseObs::new(target).map(|t| (t, g));
-                }
-                g
-            }
-        };
-        let mut acts = StudentActs::ZERO;
-        self.student
-            .student
-            .forward(Obs::Sparse(obs), &g, &mut acts)
-            .map_err(|e| e.to_string())?;
-        decide(&acts.logits, acts.value, self.rng)
-    }
-}
-
-fn decide(logits: &[f32], value: f32, rng: &mut Pcg32) -> Result<Decision, String> {
-    let a = heads::sample(logits, rng).map_err(|e| e.to_string())?;
-    let action = a as u8;
-    Ok(Decision {
-        action,
-        logp: loss::categorical_log_prob(logits, maze_nets::action_layout(), &[action]),
-        value,
-    })
-}
-
-/// A recorded step of the student in fine-tuning.
-#[derive(Debug, Clone, Copy)]
-struct FtStudentStep {
-    input: StudentInput,
-    logp: f32,
-    value: f32,
-    reward: f32,
-    done: bool,
-}
-
-/// A recorded teacher macro-step.
-#[derive(Debug, Clone, Copy)]
-struct FtTeacherStep {
-    input: TeacherInput,
-    logp: f32,
-    value: f32,
-    reward: f32,
-    done: bool,
-}
-
-/// One environment's fine-tuning episodes.
-#[derive(Debug, Clone, Default)]
-struct EpisodeBatch {
-    student: Vec<FtStudentStep>,
-    teacher: Vec<FtTeacherStep>,
-    episodes: u64,
-    successes: u64,
-    reward: f64,
-}
-
-/// One task episode: the teacher proposes a code every `t_teacher` steps (or, when the
-/// teacher is not trained, a uniformly random code), the student samples its actions on it.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn run_episode(
-    student: &StudentModel,
-    teacher: &MazeTeacher,
-    form: EncoderForm,
-    mut state: State,
-    t_teacher: usize,
-    train_teacher: bool,
-    code_map: Option<&CodeMap>,
-    inv_temp: f32,
-    slot: &mut Slot,
-    batch: &mut EpisodeBatch,
-) -> Result<(), TrainError> {
-    let mut t_acts = TeacherActs::ZERO;
-    let mut s_acts = StudentActs::ZERO;
-    let mut total = 0.0f32;
-    let mut completed = false;
-    while !state.is_done() {
-        state.observe_active(&mut slot.obs);
-        let obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
-        let (raw, code) = if train_teacher {
-            teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
-            let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            let mut code = code_from_action(&raw);
-            if let Some(map) = code_map {
-                let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
-                code = (map.0)(&code, &current);
-            }
-            (raw, code)
-        } else {
-            let code: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
-            (code, code)
-        };
-        let mut macro_reward = 0.0f32;
-        for _ in 0..t_teacher {
-            if state.is_done() {
-                break;
-            }
-            state.observe_active(&mut slot.obs);
-            let s_obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
-            let goal = Goal::teacher_code(form, code);
-            let g = student.code(&goal, s_obs.as_slice())?;
-            student
-                .student
-                .forward(Obs::Sparse(s_obs.as_slice()), &g, &mut s_acts)?;
-            let logits = s_acts.logits.map(|l| l * inv_temp);
-            let a = heads::sample(&logits, &mut slot.rng)?;
-            let action = a as u8;
-            let logp = loss::categorical_log_prob(&logits, maze_nets::action_layout(), &[action]);
-            let tr = state.step(Action::ALL[a.min(maze::N_ACTIONS - 1)])?;
-            macro_reward += tr.reward;
-            completed |= tr.completed;
-            batch.student.push(FtStudentStep {
-                input: StudentInput {
-                    obs: s_obs,
-                    goal,
-                    action,
-                },
-                logp,
-                value: s_acts.value,
-                reward: tr.reward,
-                done: tr.done,
-            });
-        }
-        total += macro_reward;
-        if train_teacher {
-            batch.teacher.push(FtTeacherStep {
-                input: TeacherInput { obs, action: raw },
-                logp: loss::gaussian_log_prob(&t_acts.mean, &teacher.log_std, &raw),
-                value: t_acts.value,
-                reward: macro_reward,
-                done: state.is_done(),
-            });
-        }
-    }
-    batch.episodes += 1;
-    batch.successes += u64::from(completed);
-    batch.reward += f64::from(total);
-    Ok(())
+/// Zeroes the input columns a map of `used` values never uses, so the capacity-sized
+/// first layers hold exactly the exported weights.
+pub(crate) fn clear_unused_columns<const IN: usize, const OUT: usize>(
+    layer: &mut Linear<IN, OUT>,
+    used: usize,
+) {
+    let start = used.min(IN) * OUT;
+    layer.as_mut_slice()[start..].fill(0.0);
 }
 
 /// The checkpoint payload of an HGR run: everything [`HgrTrainer::iterate`] reads. Whole
-/// games and whole episodes per iteration leave no maze state in flight between
-/// iterations, and the observation buffers are scratch, so neither is saved.
+/// games and whole episodes per iteration leave no environment state in flight between
+/// iterations, and observation buffers are scratch, so neither is saved.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
-struct HgrCheckpoint {
+#[serde(bound = "")]
+struct HgrCheckpoint<E: HgrEnv> {
     /// The run's config, to refuse a checkpoint of another run.
     seed: u64,
     total_steps: u64,
-    env: crate::config::EnvFile,
-    hgr: crate::config::HgrFile,
+    env: E::ConfigFile,
+    hgr: settings::HgrSettings,
     /// The networks' tensors in [`crate::engine::grad::Tensors`] order.
     monitor: Vec<Vec<f32>>,
     student: Vec<Vec<f32>>,
@@ -1420,38 +1220,27 @@ struct HgrCheckpoint {
     teacher_opt: Vec<Vec<f32>>,
     /// The updates' shuffle stream, `(state, inc)`.
     rng: (u64, u64),
-    slots: Vec<SlotCheckpoint>,
+    slots: Vec<E::SlotFile>,
     iteration: u64,
     global_step: u64,
     /// The latest evaluation, reported again until the next.
-    last_eval: Option<EvalFigures>,
+    last_eval: Option<E::Eval>,
     /// The agent of the best evaluation (`deploy_best`).
     best: Option<BestAgent>,
 }
 
-/// One environment slot between iterations.
-#[derive(Debug, serde::Serialize, serde::Deserialize)]
-struct SlotCheckpoint {
-    /// The game runner's layout stream.
-    runner_rng: (u64, u64),
-    /// The game runner's count of consecutive student failures.
-    failures: u32,
-    /// The slot's policy-sampling stream.
-    rng: (u64, u64),
-}
-
-impl HgrTrainer {
-    /// The name of HGR checkpoints.
-    pub const ALGO: &'static str = "hgr";
+impl<E: HgrEnv> HgrTrainer<E> {
+    /// The name of this environment's HGR checkpoints.
+    pub const ALGO: &'static str = E::ALGO;
 
     /// Everything needed to continue bit for bit ([`crate::run`]'s envelope around a
     /// postcard payload).
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
-        let ck = HgrCheckpoint {
+        let ck = HgrCheckpoint::<E> {
             seed: self.cfg.seed,
             total_steps: self.cfg.total_steps,
-            env: crate::config::EnvFile::from_maze(self.cfg.maze),
-            hgr: crate::config::HgrFile::from(&self.cfg),
+            env: E::config_file(&self.cfg.env),
+            hgr: settings::HgrSettings::from(&self.cfg),
             monitor: tensors_of(&*self.monitor),
             student: tensors_of(&self.student),
             teacher: tensors_of(&*self.teacher),
@@ -1459,38 +1248,34 @@ impl HgrTrainer {
             student_opt: self.student_opt.state().to_vec(),
             teacher_opt: self.teacher_opt.state().to_vec(),
             rng: self.rng.to_parts(),
-            slots: self
-                .slots
-                .iter()
-                .map(|s| {
-                    let (runner_rng, failures) = s.runner.state();
-                    SlotCheckpoint {
-                        runner_rng: runner_rng.to_parts(),
-                        failures,
-                        rng: s.rng.to_parts(),
-                    }
-                })
-                .collect(),
+            slots: self.slots.iter().map(E::slot_file).collect(),
             iteration: self.iteration,
             global_step: self.global_step,
             last_eval: self.last_eval,
             best: self.best.clone(),
         };
-        crate::run::encode(Self::ALGO, &ck)
+        crate::run::encode(E::ALGO, &ck)
+    }
+
+    /// The student of a checkpoint and the config it was saved with (for `student_from`).
+    fn checkpoint_student(bytes: &[u8]) -> Result<(HgrConfig<E::Config>, E::Student), String> {
+        let ck: HgrCheckpoint<E> = crate::run::decode(bytes, E::ALGO)?;
+        let env = E::config_of(&ck.env).map_err(|e| format!("checkpoint: {e}"))?;
+        let saved = ck.hgr.to_config(env, ck.seed, ck.total_steps);
+        let mut student = E::init(&saved, &mut Pcg32::new(0, 0)).1;
+        load_tensors(&mut student, &ck.student, "student")?;
+        Ok((saved, student))
     }
 
     /// The run `checkpoint` saved, for `cfg` (which must be the config it was saved with).
     /// A corrupt checkpoint, one of another algorithm or run, or one whose shapes, streams
     /// or counters are impossible, is an error saying which.
-    pub fn restore(cfg: HgrConfig, bytes: &[u8]) -> Result<Self, String> {
-        let ck: HgrCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
-        let saved = ck.hgr.to_config(
-            ck.env.maze().map_err(|e| format!("checkpoint: {e}"))?,
-            ck.seed,
-            ck.total_steps,
-        );
+    pub fn restore(cfg: HgrConfig<E::Config>, bytes: &[u8]) -> Result<Self, String> {
+        let ck: HgrCheckpoint<E> = crate::run::decode(bytes, E::ALGO)?;
+        let env = E::config_of(&ck.env).map_err(|e| format!("checkpoint: {e}"))?;
+        let saved = ck.hgr.to_config(env, ck.seed, ck.total_steps);
         crate::run::check_same_run(&saved, &cfg)?;
-        let mut t = HgrTrainer::new(cfg)?;
+        let mut t = HgrTrainer::<E>::new(cfg)?;
         load_tensors(&mut *t.monitor, &ck.monitor, "monitor")?;
         load_tensors(&mut t.student, &ck.student, "student")?;
         load_tensors(&mut *t.teacher, &ck.teacher, "teacher")?;
@@ -1502,10 +1287,8 @@ impl HgrTrainer {
             opt.set_state(state)
                 .map_err(|e| format!("checkpoint {what} optimiser: {e}"))?;
         }
-        let parts = |(s, i): (u64, u64)| {
-            Pcg32::from_parts(s, i).map_err(|e| format!("checkpoint PRNG: {e}"))
-        };
-        t.rng = parts(ck.rng)?;
+        t.rng =
+            Pcg32::from_parts(ck.rng.0, ck.rng.1).map_err(|e| format!("checkpoint PRNG: {e}"))?;
         if ck.slots.len() != t.slots.len() {
             return Err(format!(
                 "checkpoint has {} environments, the config {}",
@@ -1513,20 +1296,8 @@ impl HgrTrainer {
                 t.slots.len()
             ));
         }
-        let game = t.cfg.game;
         for (i, (slot, saved)) in t.slots.iter_mut().zip(ck.slots).enumerate() {
-            // The penalty restarts the count when it reaches n, so a higher count is no
-            // state a run can be in.
-            if game.auxiliary_penalty && saved.failures >= game.penalty_after {
-                return Err(format!(
-                    "checkpoint environment {i}: {} consecutive failures, but the penalty \
-                     restarts the count at {}",
-                    saved.failures, game.penalty_after
-                ));
-            }
-            slot.runner
-                .set_state(parts(saved.runner_rng)?, saved.failures);
-            slot.rng = parts(saved.rng)?;
+            E::set_slot(&t.cfg, slot, saved, i)?;
         }
         if (ck.iteration == 0) != (ck.global_step == 0) {
             return Err(format!(
@@ -1534,18 +1305,8 @@ impl HgrTrainer {
                 ck.iteration, ck.global_step
             ));
         }
-        if let Some(e) = ck.last_eval {
-            for (name, rate) in [
-                ("success rate", e.success_rate),
-                ("reach rate", e.reach_rate),
-                ("oracle success rate", e.oracle_success_rate),
-            ] {
-                if !(0.0..=1.0).contains(&rate) {
-                    return Err(format!(
-                        "checkpoint evaluation {name} {rate} is not in [0, 1]"
-                    ));
-                }
-            }
+        if let Some(e) = &ck.last_eval {
+            E::check_eval(e)?;
         }
         if ck.last_eval.is_none() != (ck.iteration == 0) {
             return Err("checkpoint has iterations without an evaluation, or the reverse".into());
@@ -1554,15 +1315,13 @@ impl HgrTrainer {
             if !t.cfg.deploy_best {
                 return Err("checkpoint keeps a best agent, but deploy_best is off".into());
             }
-            if !(0.0..=1.0).contains(&b.success_rate) || b.global_step > ck.global_step {
+            if !b.score.is_finite() || b.global_step > ck.global_step {
                 return Err(format!(
-                    "checkpoint's best agent (success rate {} at step {}) is impossible at step {}",
-                    b.success_rate, b.global_step, ck.global_step
+                    "checkpoint's best agent (score {} at step {}) is impossible at step {}",
+                    b.score, b.global_step, ck.global_step
                 ));
             }
-            RuntimeAgent::boxed()
-                .load(&b.blob)
-                .map_err(|e| format!("checkpoint's best agent blob: {e}"))?;
+            E::check_blob(&b.blob).map_err(|e| format!("checkpoint's best agent blob: {e}"))?;
         } else if t.cfg.deploy_best && ck.last_eval.is_some() {
             return Err("checkpoint has evaluations but no best agent".into());
         }
@@ -1574,15 +1333,15 @@ impl HgrTrainer {
     }
 }
 
-impl crate::run::Algorithm for HgrTrainer {
+impl<E: HgrEnv> crate::run::Algorithm for HgrTrainer<E> {
     fn name(&self) -> &'static str {
-        Self::ALGO
+        E::ALGO
     }
 
-    /// The iteration's row, `eval/success_rate` included (an evaluation runs after the
-    /// first iteration, so the column has a value in every row).
+    /// The iteration's row (an evaluation runs after the first iteration, so the
+    /// evaluation columns have a value in every row).
     fn iterate(&mut self) -> Result<Row, TrainError> {
-        HgrTrainer::iterate(self).map(|s| s.row())
+        HgrTrainer::iterate(self).map(|s| E::row(&s))
     }
 
     fn global_step(&self) -> u64 {
@@ -1605,15 +1364,15 @@ impl crate::run::Algorithm for HgrTrainer {
     }
 
     fn blob_note(&self) -> Option<String> {
-        self.best_agent().map(|(rate, step, _)| {
+        self.best_agent().map(|(score, step, _)| {
             format!(
-                "agent.blob is the agent of the best evaluation: eval/success_rate {rate:.3} at step {step} (hgr.deploy_best)"
+                "agent.blob is the agent of the best evaluation: {} {score:.3} at step {step} (hgr.deploy_best)",
+                E::SCORE
             )
         })
     }
 
     fn learned(&self) -> Vec<&[f32]> {
-        use crate::grad::Tensors;
         crate::run::learned_of(
             [
                 self.monitor.tensors(),

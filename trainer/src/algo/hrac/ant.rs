@@ -243,7 +243,7 @@ impl AntHracTrainer {
             self.inner.monitor(),
             &self.inner.student().phi,
             self.inner.model(),
-            self.cfg.hgr.settings.game.t_monitor,
+            self.cfg.hgr.game.t_monitor,
             self.cfg.hrac.k,
             self.cfg.hrac.samples,
             &mut rng,
@@ -263,7 +263,8 @@ impl AntHracTrainer {
         }
         self.moved.store(0, Ordering::Relaxed);
         self.total.store(0, Ordering::Relaxed);
-        let mut row = self.inner.iterate()?.row();
+        let mut row =
+            <crate::algo::hgr::Gather as crate::algo::hgr::HgrEnv>::row(&self.inner.iterate()?);
         let (moved, total) = (
             self.moved.load(Ordering::Relaxed),
             self.total.load(Ordering::Relaxed),

@@ -62,7 +62,7 @@ use hgr_core::policy::{MonitorActs, Obs};
 use hgr_core::rng::Pcg32;
 use serde::{Deserialize, Serialize};
 
-use crate::algo::hgr::{CodeMap, HgrConfig, HgrTrainer, Stage, TRAINING_SEED_BIT};
+use crate::algo::hgr::{CodeMap, HgrConfig, HgrTrainer, MazeHgr, Stage, TRAINING_SEED_BIT};
 use crate::engine::ppo::TrainError;
 use crate::nets::maze::{self as maze_nets, CODE, MazeMonitor, MazePhi};
 use crate::run::metrics::Row;
@@ -313,7 +313,7 @@ impl HracTrainer {
     /// A new run.
     pub fn new(cfg: HracConfig) -> Result<Self, String> {
         cfg.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
-        let inner = HgrTrainer::new(cfg.hgr.clone())?;
+        let inner = MazeHgr::new(cfg.hgr.clone())?;
         let mut t = HracTrainer {
             cfg,
             inner,
@@ -354,7 +354,7 @@ impl HracTrainer {
         let mut d = k_step_distances(
             self.inner.monitor(),
             &self.inner.student().phi,
-            self.cfg.hgr.maze,
+            self.cfg.hgr.env,
             self.cfg.hrac.k,
             self.cfg.hrac.samples,
             &mut rng,
@@ -367,7 +367,7 @@ impl HracTrainer {
     /// `seed_offset`: the fraction that completed the task.
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, TrainError> {
         let cfg = &self.cfg.hgr;
-        let maze = maze::Config::with_task(cfg.maze.width(), cfg.maze.height(), cfg.maze.task())?;
+        let maze = maze::Config::with_task(cfg.env.width(), cfg.env.height(), cfg.env.task())?;
         let (student, teacher) = (self.inner.student(), self.inner.teacher());
         let r = self.radius;
         let mut obs = ActiveIndices::new();
@@ -425,7 +425,7 @@ impl HracTrainer {
         if it == 1 || it.is_multiple_of(cfg.eval_every) || self.inner.finished() {
             self.last_eval = Some(self.evaluate(cfg.eval_episodes, cfg.eval_seed_offset)?);
         }
-        let mut row = stats.row();
+        let mut row = <crate::algo::hgr::Maze as crate::algo::hgr::HgrEnv>::row(&stats);
         for (name, v) in &mut row {
             if *name == "eval/success_rate" {
                 *v = self.last_eval.unwrap_or(f64::NAN);
@@ -462,7 +462,7 @@ impl HracTrainer {
     pub fn restore(cfg: HracConfig, bytes: &[u8]) -> Result<Self, String> {
         let ck: HracCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
         crate::run::check_same_run(&ck.hrac, &cfg.hrac)?;
-        let inner = HgrTrainer::restore(cfg.hgr.clone(), &ck.inner)?;
+        let inner = MazeHgr::restore(cfg.hgr.clone(), &ck.inner)?;
         let mut t = HracTrainer {
             cfg,
             inner,

@@ -372,3 +372,8 @@ impl crate::env::GameEnv for AntGame<'_> {
 /// The compiled ant model every environment of a run shares (the algorithms hold it under
 /// this name, so that only this module names MuJoCo's types).
 pub type AntModel = Arc<MjModel>;
+
+/// An AntGather run's environment settings: none beyond the paper's fixed task (the
+/// `[env]` section names it; kept as a type so that the algorithms are generic over it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct GatherConfig;

@@ -1,0 +1,259 @@
+//! HGR's settings as config files and checkpoints hold them (`[hgr]`): [`HgrSettings`],
+//! the serde form of [`HgrConfig`] without the environment, seed and budget. Every key has
+//! a default, a misspelt key is an error, and a partial `[hgr.*_ppo]` section fills its
+//! other keys from that network's own defaults.
+use hgr_core::maze;
+use hgr_core::policy::EncoderForm;
+use serde::{Deserialize, Serialize};
+
+use crate::algo::game::GameConfig;
+use crate::algo::hgr::{HgrConfig, StudentFinetune};
+use crate::engine::ppo::PpoConfig;
+
+/// HGR settings (`[hgr]`): [`HgrConfig`] without the environment, the seed and the step
+/// budget, which are the run's.
+///
+/// A partial `[hgr.monitor_ppo]` (or student, teacher) section fills its other keys from
+/// that network's own defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HgrSettings {
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Environment steps spent pretraining; absent: 40% of `total_steps`. The trainer
+    /// writes the resolved number into `config.json`.
+    pub pretrain_steps: Option<u64>,
+    /// The monitor–student game.
+    pub game: GameConfig,
+    /// Games per environment per pretraining iteration.
+    pub games_per_iteration: usize,
+    /// Imitation coefficient α1 of the student on the monitor's moves (paper: 0.03).
+    pub imitation: f32,
+    /// Pretraining stage on (off: the "without pretraining" ablation).
+    pub pretrain: bool,
+    /// Fine-tuning stage on (off: the "without fine-tuning" ablation).
+    pub finetune: bool,
+    /// Fine-tuning trains the student too (the paper: on); off trains only the teacher.
+    pub finetune_student: bool,
+    /// How fine-tuning trains the student (`StudentFinetune`: entropy, advantages,
+    /// discount, λ, temperature, rate, epochs, and the switch between the stages); its
+    /// other PPO settings are `student_ppo`'s.
+    pub student_finetune: StudentFinetune,
+    /// Steps between teacher decisions, T_Tea (paper: 5).
+    pub t_teacher: usize,
+    /// Teacher decisions per episode (8).
+    pub teacher_decisions: usize,
+    /// Initial log-std of the teacher's Gaussian over raw actions (see `HgrConfig`).
+    pub teacher_log_std: f32,
+    /// Episodes per environment per fine-tuning iteration (4; fewer leave too few task
+    /// successes per update while fine-tuning starts).
+    pub episodes_per_iteration: usize,
+    /// Evaluate after the first epoch, every this many epochs and after the last.
+    pub eval_every: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: u64,
+    /// First evaluation seed (evaluation seeds stay below 2^63; training's never do).
+    pub eval_seed_offset: u64,
+    /// agent.blob is the agent of the best evaluation (true), not the last iteration's.
+    pub deploy_best: bool,
+    /// PPO of the monitor (entropy β = 0.01). A partial section, like the other two,
+    /// fills its other keys from this network's defaults.
+    #[serde(deserialize_with = "monitor_ppo_section")]
+    pub monitor_ppo: PpoConfig,
+    /// PPO of the student and φ (entropy 0.01 in pretraining; fine-tuning's overrides are
+    /// `student_finetune`).
+    #[serde(deserialize_with = "student_ppo_section")]
+    pub student_ppo: PpoConfig,
+    /// PPO of the teacher (no entropy bonus).
+    #[serde(deserialize_with = "teacher_ppo_section")]
+    pub teacher_ppo: PpoConfig,
+    /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
+    /// g = φ(s*)) or `difference` (g = φ(s*) − φ(s), the paper's AntGather choice).
+    pub encoder: EncoderFile,
+}
+
+/// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
+/// a partial section from [`PpoConfig::default`], and the networks' defaults differ (the
+/// teacher has no entropy bonus). Binary formats (the checkpoint's copy of the config)
+/// hold every key and read as they are.
+fn ppo_section_over<'de, D: serde::Deserializer<'de>>(
+    d: D,
+    defaults: PpoConfig,
+) -> Result<PpoConfig, D::Error> {
+    use serde::de::Error;
+    if !d.is_human_readable() {
+        return PpoConfig::deserialize(d);
+    }
+    let given = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+    let mut merged = match serde_json::to_value(defaults) {
+        Ok(serde_json::Value::Object(m)) => m,
+        other => return Err(D::Error::custom(format!("PPO defaults: {other:?}"))),
+    };
+    merged.extend(given);
+    serde_json::from_value(serde_json::Value::Object(merged)).map_err(D::Error::custom)
+}
+
+fn monitor_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoConfig, D::Error> {
+    ppo_section_over(d, HgrSettings::default().monitor_ppo)
+}
+
+fn student_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoConfig, D::Error> {
+    ppo_section_over(d, HgrSettings::default().student_ppo)
+}
+
+fn teacher_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoConfig, D::Error> {
+    ppo_section_over(d, HgrSettings::default().teacher_ppo)
+}
+
+/// The target-encoder form as a config value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderFile {
+    /// g = φ(s*) (eq. 8).
+    TargetOnly,
+    /// g = φ(s*) − φ(s) (eq. 7).
+    Difference,
+}
+
+impl From<EncoderForm> for EncoderFile {
+    fn from(f: EncoderForm) -> Self {
+        match f {
+            EncoderForm::TargetOnly => EncoderFile::TargetOnly,
+            EncoderForm::Difference => EncoderFile::Difference,
+        }
+    }
+}
+
+impl From<EncoderFile> for EncoderForm {
+    fn from(f: EncoderFile) -> Self {
+        match f {
+            EncoderFile::TargetOnly => EncoderForm::TargetOnly,
+            EncoderFile::Difference => EncoderForm::Difference,
+        }
+    }
+}
+
+/// A valid maze for the defaults of settings that do not depend on it.
+fn placeholder_maze() -> maze::Config {
+    maze::Config::new(9, 9, 3).unwrap_or_else(|_| unreachable!("9x9 task 3 is valid"))
+}
+
+impl Default for HgrSettings {
+    fn default() -> Self {
+        // The maze, seed and budget are placeholders: only the HGR fields are taken, and
+        // the pretraining budget follows the run's total unless a file sets it.
+        let mut file = HgrSettings::from(&HgrConfig::<maze::Config>::new(placeholder_maze(), 0, 0));
+        file.pretrain_steps = None;
+        file
+    }
+}
+
+impl<C> From<&HgrConfig<C>> for HgrSettings {
+    fn from(c: &HgrConfig<C>) -> Self {
+        let HgrConfig {
+            env: _,
+            seed: _,
+            num_envs,
+            total_steps: _,
+            pretrain_steps,
+            ref game,
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            finetune_student,
+            student_finetune,
+            t_teacher,
+            teacher_decisions,
+            teacher_log_std,
+            episodes_per_iteration,
+            ref monitor_ppo,
+            ref student_ppo,
+            ref teacher_ppo,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            deploy_best,
+            encoder,
+        } = *c;
+        HgrSettings {
+            num_envs,
+            pretrain_steps: Some(pretrain_steps),
+            game: *game,
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            finetune_student,
+            student_finetune,
+            t_teacher,
+            teacher_decisions,
+            teacher_log_std,
+            episodes_per_iteration,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            deploy_best,
+            monitor_ppo: monitor_ppo.clone(),
+            student_ppo: student_ppo.clone(),
+            teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
+        }
+    }
+}
+
+impl HgrSettings {
+    /// The typed config for an environment, seed and step budget (not yet validated).
+    pub fn to_config<C>(&self, env: C, seed: u64, total_steps: u64) -> HgrConfig<C> {
+        let HgrSettings {
+            num_envs,
+            pretrain_steps,
+            ref game,
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            finetune_student,
+            student_finetune,
+            t_teacher,
+            teacher_decisions,
+            teacher_log_std,
+            episodes_per_iteration,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            deploy_best,
+            ref monitor_ppo,
+            ref student_ppo,
+            ref teacher_ppo,
+            encoder,
+        } = *self;
+        HgrConfig {
+            env,
+            seed,
+            total_steps,
+            num_envs,
+            pretrain_steps: pretrain_steps
+                .unwrap_or_else(|| HgrConfig::<C>::default_pretrain_steps(total_steps)),
+            game: *game,
+            games_per_iteration,
+            imitation,
+            pretrain,
+            finetune,
+            finetune_student,
+            student_finetune,
+            t_teacher,
+            teacher_decisions,
+            teacher_log_std,
+            episodes_per_iteration,
+            eval_every,
+            eval_episodes,
+            eval_seed_offset,
+            deploy_best,
+            monitor_ppo: monitor_ppo.clone(),
+            student_ppo: student_ppo.clone(),
+            teacher_ppo: teacher_ppo.clone(),
+            encoder: encoder.into(),
+        }
+    }
+}
