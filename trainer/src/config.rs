@@ -20,6 +20,7 @@ use crate::algo::flat::FlatConfig;
 use crate::algo::game::GameConfig;
 use crate::algo::hgr::HgrConfig;
 use crate::algo::hgr::ant::{AntHgrConfig, AntHgrSettings};
+use crate::algo::variants::Variant;
 use crate::engine::ppo::PpoConfig;
 
 /// Which trainer a run uses.
@@ -125,66 +126,13 @@ impl EnvFile {
 /// serde form is every field with its default (`#[serde(default, deny_unknown_fields)]`).
 pub type PpoFile = PpoConfig;
 
-/// Flat PPO settings (`[flat]`): [`FlatConfig`] without the maze and the seed, which are
-/// the run's ([`RunConfig::env`], [`RunConfig::seed`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct FlatFile {
-    /// Parallel environments.
-    pub num_envs: usize,
-    /// Steps per environment per rollout.
-    pub n_steps: usize,
-    /// PPO and optimiser settings.
-    pub ppo: PpoFile,
-}
-
-impl Default for FlatFile {
-    fn default() -> Self {
-        // The maze and seed are placeholders: only the flat fields are taken.
-        FlatFile::from(&FlatConfig::new(placeholder_maze(), 0))
-    }
-}
-
-impl From<&FlatConfig> for FlatFile {
-    fn from(c: &FlatConfig) -> Self {
-        let FlatConfig {
-            maze: _,
-            num_envs,
-            n_steps,
-            seed: _,
-            ref ppo,
-        } = *c;
-        FlatFile {
-            num_envs,
-            n_steps,
-            ppo: ppo.clone(),
-        }
-    }
-}
-
-impl FlatFile {
-    /// The typed config for a maze and seed (not yet validated).
-    pub fn to_config(&self, maze: maze::Config, seed: u64) -> FlatConfig {
-        FlatConfig {
-            maze,
-            num_envs: self.num_envs,
-            n_steps: self.n_steps,
-            seed,
-            ppo: self.ppo.clone(),
-        }
-    }
-}
+pub use crate::algo::flat::FlatSettings as FlatFile;
 
 /// The pretraining game (`[hgr.game]`): [`GameConfig`] itself (serde form with defaults,
 /// unknown keys refused).
 pub type GameFile = GameConfig;
 
 pub use crate::algo::hgr::settings::{EncoderFile, HgrSettings as HgrFile};
-
-/// A valid maze for the defaults of configs that do not depend on it.
-fn placeholder_maze() -> maze::Config {
-    maze::Config::new(9, 9, 3).unwrap_or_else(|_| unreachable!("9x9 task 3 is valid"))
-}
 
 /// Everything a run is made of: the file a run directory keeps as `config.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -479,6 +427,57 @@ impl RunConfig {
     }
 }
 
+impl Variant {
+    /// Sets the run's algorithm and the switches this variant names; every other value of
+    /// `cfg` is left as it is.
+    pub fn apply(self, cfg: &mut RunConfig) {
+        let (algo, relay, penalty, pretrain, finetune) = match self {
+            Variant::Hgr => (Algo::Hgr, true, true, true, true),
+            Variant::Hsp => (Algo::Hgr, false, false, true, true),
+            Variant::PenaltyOnly => (Algo::Hgr, false, true, true, true),
+            Variant::RelayOnly => (Algo::Hgr, true, false, true, true),
+            Variant::NoFinetune => (Algo::Hgr, true, true, true, false),
+            Variant::NoPretrain => (Algo::Hgr, true, true, false, true),
+            Variant::Hrac => (Algo::Hrac, false, false, true, true),
+            Variant::Snn4hrl => {
+                cfg.algo = Algo::Snn4hrl;
+                return;
+            }
+            Variant::Flat => {
+                cfg.algo = Algo::Flat;
+                return;
+            }
+        };
+        cfg.algo = algo;
+        cfg.hgr.game.relay = relay;
+        cfg.hgr.game.auxiliary_penalty = penalty;
+        cfg.hgr.pretrain = pretrain;
+        cfg.hgr.finetune = finetune;
+    }
+
+    /// The variant a config is, if it has a name: the algorithm, and for HGR the one
+    /// combination of switches [`Variant::apply`] sets.
+    pub fn of(cfg: &RunConfig) -> Option<Variant> {
+        match cfg.algo {
+            Algo::Flat => Some(Variant::Flat),
+            Algo::Snn4hrl => Some(Variant::Snn4hrl),
+            Algo::Hrac => Some(Variant::Hrac),
+            Algo::Hgr => {
+                let (g, h) = (&cfg.hgr.game, &cfg.hgr);
+                Variant::ALL.into_iter().find(|v| {
+                    let mut probe = cfg.clone();
+                    v.apply(&mut probe);
+                    probe.algo == Algo::Hgr
+                        && probe.hgr.game.relay == g.relay
+                        && probe.hgr.game.auxiliary_penalty == g.auxiliary_penalty
+                        && probe.hgr.pretrain == h.pretrain
+                        && probe.hgr.finetune == h.finetune
+                })
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -543,5 +542,62 @@ mod tests {
             HgrFile::from(&hgr).to_config(hgr.env, hgr.seed, hgr.total_steps),
             hgr
         );
+    }
+}
+
+#[cfg(test)]
+mod variant_tests {
+    use super::*;
+
+    /// The switches of a config: (relay, penalty, pretrain, finetune).
+    fn switches(c: &RunConfig) -> (bool, bool, bool, bool) {
+        (
+            c.hgr.game.relay,
+            c.hgr.game.auxiliary_penalty,
+            c.hgr.pretrain,
+            c.hgr.finetune,
+        )
+    }
+
+    #[test]
+    fn each_variant_changes_exactly_the_switches_it_names() {
+        let base = RunConfig::default();
+        let hgr = switches(&base);
+        assert_eq!(hgr, (true, true, true, true));
+        let expect = [
+            (Variant::Hgr, (true, true, true, true)),
+            (Variant::Hsp, (false, false, true, true)),
+            (Variant::PenaltyOnly, (false, true, true, true)),
+            (Variant::RelayOnly, (true, false, true, true)),
+            (Variant::NoFinetune, (true, true, true, false)),
+            (Variant::NoPretrain, (true, true, false, true)),
+        ];
+        for (v, want) in expect {
+            let mut c = base.clone();
+            v.apply(&mut c);
+            assert_eq!(switches(&c), want, "{}", v.name());
+            // Nothing else moved: putting the switches back gives the default config.
+            let mut back = c.clone();
+            Variant::Hgr.apply(&mut back);
+            assert_eq!(back, base, "{}", v.name());
+            assert_eq!(Variant::of(&c), Some(v));
+            assert_eq!(Variant::from_name(v.name()), Some(v));
+            c.validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn run_names_follow_the_variant() {
+        let mut c = RunConfig::default();
+        Variant::Hsp.apply(&mut c);
+        assert_eq!(c.run_name(), "hsp-maze-task3-9x9-seed1");
+        Variant::Hrac.apply(&mut c);
+        assert_eq!(c.run_name(), "hrac-maze-task3-9x9-seed1");
+        // A combination without a name keeps the algorithm's.
+        let mut odd = RunConfig::default();
+        odd.hgr.game.relay = false;
+        odd.hgr.finetune = false;
+        assert_eq!(Variant::of(&odd), None);
+        assert_eq!(odd.run_name(), "hgr-maze-task3-9x9-seed1");
     }
 }

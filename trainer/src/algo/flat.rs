@@ -382,14 +382,67 @@ fn rollout_group(
     Ok((stats, (0..envs.len()).map(|e| block.value(e)).collect()))
 }
 
+/// Flat PPO settings (`[flat]`): [`FlatConfig`] without the maze and the seed, which are
+/// the run's.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FlatSettings {
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Steps per environment per rollout.
+    pub n_steps: usize,
+    /// PPO and optimiser settings.
+    pub ppo: PpoConfig,
+}
+
+impl Default for FlatSettings {
+    fn default() -> Self {
+        // The maze and seed are placeholders: only the flat fields are taken.
+        FlatSettings::from(&FlatConfig::new(
+            maze::Config::new(9, 9, 3).unwrap_or_else(|_| unreachable!("9x9 task 3 is valid")),
+            0,
+        ))
+    }
+}
+
+impl From<&FlatConfig> for FlatSettings {
+    fn from(c: &FlatConfig) -> Self {
+        let FlatConfig {
+            maze: _,
+            num_envs,
+            n_steps,
+            seed: _,
+            ref ppo,
+        } = *c;
+        FlatSettings {
+            num_envs,
+            n_steps,
+            ppo: ppo.clone(),
+        }
+    }
+}
+
+impl FlatSettings {
+    /// The typed config for a maze and seed (not yet validated).
+    pub fn to_config(&self, maze: maze::Config, seed: u64) -> FlatConfig {
+        FlatConfig {
+            maze,
+            num_envs: self.num_envs,
+            n_steps: self.n_steps,
+            seed,
+            ppo: self.ppo.clone(),
+        }
+    }
+}
+
 /// The checkpoint payload of a flat PPO run: everything [`FlatTrainer::iterate`] reads.
 /// The rollout buffer is not saved: every iteration overwrites it before reading it.
 #[derive(Debug, serde::Serialize, serde::Deserialize)]
 struct FlatCheckpoint {
     /// The run's config, to refuse a checkpoint of another run.
     seed: u64,
-    env: crate::config::EnvFile,
-    flat: crate::config::FlatFile,
+    env: crate::env::maze::MazeFile,
+    flat: FlatSettings,
     /// The network's tensors in [`crate::engine::grad::Tensors`] order.
     net: Vec<Vec<f32>>,
     /// RMSProp's running means, in the same order.
@@ -420,8 +473,8 @@ impl FlatTrainer {
         use crate::engine::grad::Tensors;
         let ck = FlatCheckpoint {
             seed: self.cfg.seed,
-            env: crate::config::EnvFile::from_maze(self.cfg.maze),
-            flat: crate::config::FlatFile::from(&self.cfg),
+            env: crate::env::maze::MazeFile::of(&self.cfg.maze),
+            flat: FlatSettings::from(&self.cfg),
             net: self.net.tensors().iter().map(|t| t.to_vec()).collect(),
             square_avg: self.opt.state().to_vec(),
             rng: self.rng.to_parts(),
@@ -447,7 +500,7 @@ impl FlatTrainer {
         use crate::engine::grad::Tensors;
         let ck: FlatCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
         let saved = ck.flat.to_config(
-            ck.env.maze().map_err(|e| format!("checkpoint: {e}"))?,
+            ck.env.config().map_err(|e| format!("checkpoint: {e}"))?,
             ck.seed,
         );
         crate::run::check_same_run(&saved, &cfg)?;

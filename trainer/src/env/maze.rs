@@ -144,3 +144,36 @@ impl GameEnv for MazeGame {
         self.state.matches(target)
     }
 }
+
+/// A checkpoint's record of the maze (to refuse another run's checkpoint, and to check a
+/// `student_from` source's map).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct MazeFile {
+    /// Task 1–3.
+    pub task: u8,
+    /// Width.
+    pub width: usize,
+    /// Height.
+    pub height: usize,
+    /// Step limit.
+    pub step_limit: u16,
+}
+
+impl MazeFile {
+    /// The record of `c`.
+    pub fn of(c: &maze::Config) -> Self {
+        MazeFile {
+            task: c.task().number(),
+            width: c.width(),
+            height: c.height(),
+            step_limit: c.step_limit(),
+        }
+    }
+
+    /// The maze the record describes.
+    pub fn config(&self) -> Result<maze::Config, String> {
+        maze::Config::new(self.width, self.height, self.task)
+            .and_then(|c| c.with_step_limit(self.step_limit))
+            .map_err(|e| e.to_string())
+    }
+}

@@ -129,8 +129,10 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// checkpoint's best agent; 4, the HGR checkpoint's last evaluation carries
 /// `eval/greedy_success_rate`; 5, `[hgr.student_finetune]`'s `fresh_value` and
 /// `restart_optimizer`; 6, its `gae_lambda`, `lr_scale` and `epochs`, and
-/// `hgr.teacher_log_std`.
-pub const CHECKPOINT_VERSION: u16 = 6;
+/// `hgr.teacher_log_std`; 7, one HGR for both environments: an HGR checkpoint (MazeBase's or
+/// AntGather's) records `[hgr]`'s settings and the environment's record, its best agent a
+/// score, and a flat one the maze's record instead of the `[env]` section.
+pub const CHECKPOINT_VERSION: u16 = 7;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {

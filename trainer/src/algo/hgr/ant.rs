@@ -482,20 +482,21 @@ impl HgrEnv for Gather {
 
     fn report(last: Option<&f64>, stats: &mut HgrStats) {
         stats.eval_episode_reward = last.copied().unwrap_or(f64::NAN);
+        match stats.stage {
+            // No task episodes in pretraining.
+            Stage::Pretrain => stats.episode_reward = f64::NAN,
+            // No success criterion on AntGather.
+            Stage::Finetune => stats.success_rate = f64::NAN,
+        }
     }
 
     /// The metrics row (same columns in both stages).
     fn row(s: &HgrStats) -> Row {
         let mut row = s.common_columns();
-        let (success_rate, episode_reward) = match s.stage {
-            // No success criterion on AntGather; no episodes in pretraining.
-            Stage::Pretrain => (s.success_rate, f64::NAN),
-            Stage::Finetune => (f64::NAN, s.episode_reward),
-        };
         row.extend([
             ("charts/SPS", s.sps),
-            ("charts/success_rate", success_rate),
-            ("charts/episode_reward", episode_reward),
+            ("charts/success_rate", s.success_rate),
+            ("charts/episode_reward", s.episode_reward),
             ("charts/death_rate", s.death_rate),
             ("game/penalty_rate", s.penalty_rate),
             ("game/relay_rate", s.relay_rate),

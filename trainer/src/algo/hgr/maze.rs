@@ -14,6 +14,7 @@ use crate::algo::hgr::{
 };
 use crate::engine::loss;
 use crate::engine::ppo::{PpoConfig, TrainError};
+use crate::env::maze::MazeFile;
 use crate::nets::maze::{
     self as maze_nets, CODE, Goal, MazeMonitor, MazeTeacher, MonitorInput, SparseObs, StudentInput,
     StudentModel, TeacherInput,
@@ -42,20 +43,6 @@ pub struct SlotCheckpoint {
     failures: u32,
     /// The slot's policy-sampling stream.
     rng: (u64, u64),
-}
-
-/// The checkpoint's record of the maze (to refuse another run's checkpoint, and to check
-/// a `student_from` source's map).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct MazeFile {
-    /// Task 1–3.
-    pub task: u8,
-    /// Width.
-    pub width: usize,
-    /// Height.
-    pub height: usize,
-    /// Step limit.
-    pub step_limit: u16,
 }
 
 /// The figures of one evaluation, reported again until the next.
@@ -377,6 +364,13 @@ impl HgrEnv for Maze {
     }
 
     fn report(last: Option<&EvalFigures>, stats: &mut HgrStats) {
+        // MazeBase's stats have no NaN where the row has no column: the agent never dies,
+        // pretraining has no task episodes, and AntGather's reward evaluation does not run.
+        stats.death_rate = 0.0;
+        stats.eval_episode_reward = 0.0;
+        if stats.stage == crate::algo::hgr::Stage::Pretrain {
+            stats.episode_reward = 0.0;
+        }
         stats.eval_success_rate = last.map_or(f64::NAN, |e| e.success_rate);
         stats.eval_greedy_success_rate = last.map_or(f64::NAN, |e| e.greedy_success_rate);
         stats.oracle = crate::algo::oracle::OracleReport {
@@ -388,14 +382,10 @@ impl HgrEnv for Maze {
     /// The metrics row (same columns in both stages).
     fn row(s: &HgrStats) -> Row {
         let mut row = s.common_columns();
-        let episode_reward = match s.stage {
-            crate::algo::hgr::Stage::Pretrain => 0.0,
-            crate::algo::hgr::Stage::Finetune => s.episode_reward,
-        };
         row.extend([
             ("charts/SPS", s.sps),
             ("charts/success_rate", s.success_rate),
-            ("charts/episode_reward", episode_reward),
+            ("charts/episode_reward", s.episode_reward),
             ("game/penalty_rate", s.penalty_rate),
             ("game/relay_rate", s.relay_rate),
             ("eval/success_rate", s.eval_success_rate),
@@ -407,18 +397,11 @@ impl HgrEnv for Maze {
     }
 
     fn config_file(c: &maze::Config) -> MazeFile {
-        MazeFile {
-            task: c.task().number(),
-            width: c.width(),
-            height: c.height(),
-            step_limit: c.step_limit(),
-        }
+        MazeFile::of(c)
     }
 
     fn config_of(f: &MazeFile) -> Result<maze::Config, String> {
-        maze::Config::new(f.width, f.height, f.task)
-            .and_then(|c| c.with_step_limit(f.step_limit))
-            .map_err(|e| e.to_string())
+        f.config()
     }
 
     fn slot_file(s: &Slot) -> SlotCheckpoint {

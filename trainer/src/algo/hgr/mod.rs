@@ -422,9 +422,9 @@ pub struct HgrStats {
     /// Pretraining: fraction of rounds that started from a relayed state.
     pub relay_rate: f64,
     /// Pretraining: fraction of rounds in which the agent died; fine-tuning: of episodes
-    /// (always 0 on MazeBase).
+    /// (0 on MazeBase, where nothing dies).
     pub death_rate: f64,
-    /// Mean episode reward (fine-tuning; 0 on MazeBase and NaN on AntGather in pretraining).
+    /// Mean episode reward (fine-tuning; in pretraining 0 on MazeBase and NaN on AntGather).
     pub episode_reward: f64,
     /// Steps per second of this iteration, updates included (evaluation excluded).
     pub sps: f64,
@@ -438,7 +438,8 @@ pub struct HgrStats {
     /// with a planner in the teacher's place ([`crate::algo::oracle`]).
     pub oracle: crate::algo::oracle::OracleReport,
     /// `eval/episode_reward` (AntGather): the latest greedy evaluation's mean episode
-    /// reward on unseen seeds, carried forward between evaluations.
+    /// reward on unseen seeds, carried forward between evaluations (0 on MazeBase, which
+    /// evaluates success rates instead).
     pub eval_episode_reward: f64,
 }
 
