@@ -2,13 +2,11 @@
 //! `hgr_runtime::maze::evaluate` computes in-process, lists the failed seeds on request,
 //! accepts another task than the trained one, and refuses a wrong size, a non-MazeBase
 //! blob, a bad file or an out-of-range argument with one line on stderr and a non-zero
-//! exit. [`modules`] checks that the crate's module graph has no import circle.
+//! exit. (The crate's module graph is checked for import circles by `hgr-tests`.)
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use hgr_runtime::Maze9Agent;
-
-mod modules;
 
 fn fixture(case: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -4,6 +4,7 @@
 //! random-init cases, the recipe that regenerates its blob); the integration tests in
 //! `tests/` replay them. `cargo xtask golden` reruns the golden tests with
 //! `UPDATE_EXPECT=1`, which rewrites the blobs, the traces and the harnesses' case index.
+pub mod modgraph;
 use std::path::PathBuf;
 
 use hgr_runtime::maze::Decoding;

@@ -1,4 +1,5 @@
 //! The one integration-test binary of `hgr-tests`.
+mod architecture;
 mod capacity;
 mod decoding;
 mod format;

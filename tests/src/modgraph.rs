@@ -1,92 +1,31 @@
-//! The module graph of `runtime/src` has no import circle: every `crate::<module>` reference
-//! (in `use` statements and in paths) is an edge from the file's module to that module, and
-//! following the edges never comes back. A file's module is its path under `src`
-//! (`lib.rs` is the crate root, `a/mod.rs` and `a.rs` are `a`, `a/b.rs` is `a::b`); a path
-//! names the longest module it starts with, and a crate-root name resolves through the
-//! `pub use` re-exports of `lib.rs` (`crate::Error` is `error`). Comments (doc comments
-//! included) and string literals are not code and are skipped; so is `src/bin/`, whose files
-//! are crates of their own.
+//! The module graph of a crate's sources, for the architecture tests: every
+//! `crate::<module>` reference (in `use` statements and in paths) is an edge from the file's
+//! module to that module. A file's module is its path under `src` (`lib.rs` is the crate
+//! root, `a/mod.rs` and `a.rs` are `a`, `a/b.rs` is `a::b`); a path names the longest module
+//! it starts with, and a crate-root name resolves through the `pub use` re-exports of
+//! `lib.rs` (`crate::Error` is `error`). Comments (doc comments included) and string
+//! literals are not code and are skipped; so is `src/bin/`, whose files are crates of their
+//! own.
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The module name of the crate root.
-const ROOT: &str = "crate";
+pub const ROOT: &str = "crate";
 
-#[test]
-fn runtime_modules_import_no_circle() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let files: BTreeMap<String, String> = rust_files(&src)
+/// The modules of the crate whose sources are in `src`, each with its text.
+pub fn crate_files(src: &Path) -> BTreeMap<String, String> {
+    rust_files(src)
         .into_iter()
         .map(|path| {
             let text = std::fs::read_to_string(&path)
                 .unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
-            (module_of(&src, &path), text)
+            (module_of(src, &path), text)
         })
-        .collect();
-    let graph = module_graph(&files);
-    let edges: Vec<String> = graph
-        .iter()
-        .flat_map(|(from, tos)| tos.iter().map(move |to| format!("{from} -> {to}")))
-        .collect();
-    println!("runtime/src module graph:\n{}", edges.join("\n"));
-    // The walk sees the crate: these edges exist and cannot be circles' halves.
-    for edge in ["rollout -> agent", "load -> format", "spec -> error"] {
-        assert!(
-            edges.iter().any(|e| e == edge),
-            "{edge} missing from:\n{}",
-            edges.join("\n")
-        );
-    }
-    if let Some(cycle) = find_cycle(&graph) {
-        panic!(
-            "runtime/src has an import circle: {}\nall edges:\n{}",
-            cycle.join(" -> "),
-            edges.join("\n")
-        );
-    }
-}
-
-/// The parser on a crafted file: groups, nesting, `self`, aliases, expression paths,
-/// re-exported root names; nothing from comments, strings, char literals or visibility.
-#[test]
-fn module_references_are_read_from_code_only() {
-    let files = BTreeMap::from([
-        (
-            ROOT.to_string(),
-            "pub mod a;\npub use a::{Thing as Alias, b::Other};\n".to_string(),
-        ),
-        ("a".to_string(), String::new()),
-        ("a::b".to_string(), String::new()),
-        ("c".to_string(), String::new()),
-        ("d".to_string(), String::new()),
-        ("e".to_string(), String::new()),
-        (
-            "x".to_string(),
-            concat!(
-                "//! see crate::c\n",
-                "/// crate::c::f\n",
-                "/* crate::c /* nested crate::c */ still crate::c */\n",
-                "use crate::{a::b::{self, Y}, Alias};\n",
-                "pub(crate) fn f<'l>(s: &'l str) -> char { let _ = \"crate::c\"; ",
-                "let _ = r#\"crate::c\"#; let _q = '\"'; crate::d::g::<u8>(); ",
-                "crate :: e ::h(); crate::x::f(s); 'c' } // crate::c\n",
-            )
-            .to_string(),
-        ),
-    ]);
-    let graph = module_graph(&files);
-    let found: Vec<&str> = graph["x"].iter().map(String::as_str).collect();
-    assert_eq!(found, ["a", "a::b", "d", "e"]);
-    let circle = BTreeMap::from([
-        ("a".to_string(), BTreeSet::from(["b".to_string()])),
-        ("b".to_string(), BTreeSet::from(["c".to_string()])),
-        ("c".to_string(), BTreeSet::from(["a".to_string()])),
-    ]);
-    assert_eq!(find_cycle(&circle).unwrap(), ["a", "b", "c", "a"]);
+        .collect()
 }
 
 /// Every `.rs` file under `dir`, except those of `src/bin/`.
-fn rust_files(dir: &Path) -> Vec<PathBuf> {
+pub fn rust_files(dir: &Path) -> Vec<PathBuf> {
     let mut files = Vec::new();
     let mut entries: Vec<_> = std::fs::read_dir(dir)
         .unwrap_or_else(|e| panic!("read {}: {e}", dir.display()))
@@ -106,7 +45,7 @@ fn rust_files(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// The module of the file at `path` (see the module docs).
-fn module_of(src: &Path, path: &Path) -> String {
+pub fn module_of(src: &Path, path: &Path) -> String {
     let relative = path.strip_prefix(src).unwrap().with_extension("");
     let mut parts: Vec<String> = relative
         .iter()
@@ -123,7 +62,7 @@ fn module_of(src: &Path, path: &Path) -> String {
 }
 
 /// The edges between the modules of `files` (module → text), self-references left out.
-fn module_graph(files: &BTreeMap<String, String>) -> BTreeMap<String, BTreeSet<String>> {
+pub fn module_graph(files: &BTreeMap<String, String>) -> BTreeMap<String, BTreeSet<String>> {
     // Root names re-exported by `pub use <module>::…` in the crate root.
     let mut reexports = BTreeMap::new();
     if let Some(root) = files.get(ROOT) {
@@ -231,21 +170,25 @@ fn use_tree(
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
-enum Tok {
+pub enum Tok {
+    /// An identifier or keyword.
     Ident(String),
+    /// `::`.
     PathSep,
+    /// Any other punctuation character.
     Punct(char),
 }
 
 impl Tok {
-    fn ident(s: &str) -> Self {
+    /// The identifier `s`.
+    pub fn ident(s: &str) -> Self {
         Tok::Ident(s.to_string())
     }
 }
 
 /// The identifiers, `::` and punctuation of Rust source; comments, string, char and
 /// numeric literals are dropped, lifetimes are a bare `'`.
-fn tokenize(text: &str) -> Vec<Tok> {
+pub fn tokenize(text: &str) -> Vec<Tok> {
     let c: Vec<char> = text.chars().collect();
     let ident_char = |ch: char| ch.is_alphanumeric() || ch == '_';
     let mut tokens = Vec::new();
@@ -354,7 +297,7 @@ fn skip_string(c: &[char], mut i: usize, hashes: usize) -> usize {
 }
 
 /// A circle in `graph`, as the modules along it with the first repeated at the end.
-fn find_cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+pub fn find_cycle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
     fn visit<'g>(
         node: &'g str,
         graph: &'g BTreeMap<String, BTreeSet<String>>,

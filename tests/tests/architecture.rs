@@ -1,0 +1,111 @@
+//! Architecture invariants of the workspace that a test can check (ARCHITECTURE.md lists
+//! them): no module import circle in any crate; nothing below the trainer's `config`
+//! imports it.
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use hgr_tests::modgraph::{ROOT, crate_files, find_cycle, module_graph};
+
+/// The workspace root.
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the workspace")
+        .to_path_buf()
+}
+
+fn edges(graph: &BTreeMap<String, BTreeSet<String>>) -> Vec<String> {
+    graph
+        .iter()
+        .flat_map(|(from, tos)| tos.iter().map(move |to| format!("{from} -> {to}")))
+        .collect()
+}
+
+#[test]
+fn no_crate_has_an_import_circle() {
+    for (krate, known) in [
+        ("core", "policy -> nn"),
+        ("runtime", "rollout -> agent"),
+        ("trainer", "algo::hgr -> engine::ppo"),
+        ("xtask", ""),
+    ] {
+        let files = crate_files(&root().join(krate).join("src"));
+        assert!(!files.is_empty(), "{krate}: no sources found");
+        let graph = module_graph(&files);
+        let all = edges(&graph);
+        // The walk sees the crate: an edge that exists is found.
+        assert!(
+            known.is_empty() || all.iter().any(|e| e == known),
+            "{krate}: {known} missing from:\n{}",
+            all.join("\n")
+        );
+        if let Some(cycle) = find_cycle(&graph) {
+            panic!(
+                "{krate}/src has an import circle: {}\nall edges:\n{}",
+                cycle.join(" -> "),
+                all.join("\n")
+            );
+        }
+    }
+}
+
+/// Modules of the trainer that may import `config`: the layers above it.
+const ABOVE_CONFIG: [&str; 4] = ["cli", "launch", "experiment", "experiment::table"];
+
+#[test]
+fn nothing_below_the_trainer_config_imports_it() {
+    let files = crate_files(&root().join("trainer/src"));
+    let graph = module_graph(&files);
+    let importers: Vec<&String> = graph
+        .iter()
+        .filter(|(from, tos)| tos.contains("config") && !ABOVE_CONFIG.contains(&from.as_str()))
+        .map(|(from, _)| from)
+        .collect();
+    assert!(
+        graph.get("launch").is_some_and(|t| t.contains("config")),
+        "the walk should see launch -> config"
+    );
+    assert!(
+        importers.is_empty(),
+        "these trainer modules import config, which only {ABOVE_CONFIG:?} may: {importers:?}"
+    );
+}
+
+/// The parser on a crafted file: groups, nesting, `self`, aliases, expression paths,
+/// re-exported root names; nothing from comments, strings, char literals or visibility.
+#[test]
+fn module_references_are_read_from_code_only() {
+    let files = BTreeMap::from([
+        (
+            ROOT.to_string(),
+            "pub mod a;\npub use a::{Thing as Alias, b::Other};\n".to_string(),
+        ),
+        ("a".to_string(), String::new()),
+        ("a::b".to_string(), String::new()),
+        ("c".to_string(), String::new()),
+        ("d".to_string(), String::new()),
+        ("e".to_string(), String::new()),
+        (
+            "x".to_string(),
+            concat!(
+                "//! see crate::c\n",
+                "/// crate::c::f\n",
+                "/* crate::c /* nested crate::c */ still crate::c */\n",
+                "use crate::{a::b::{self, Y}, Alias};\n",
+                "pub(crate) fn f<'l>(s: &'l str) -> char { let _ = \"crate::c\"; ",
+                "let _ = r#\"crate::c\"#; let _q = '\"'; crate::d::g::<u8>(); ",
+                "crate :: e ::h(); crate::x::f(s); 'c' } // crate::c\n",
+            )
+            .to_string(),
+        ),
+    ]);
+    let graph = module_graph(&files);
+    let found: Vec<&str> = graph["x"].iter().map(String::as_str).collect();
+    assert_eq!(found, ["a", "a::b", "d", "e"]);
+    let circle = BTreeMap::from([
+        ("a".to_string(), BTreeSet::from(["b".to_string()])),
+        ("b".to_string(), BTreeSet::from(["c".to_string()])),
+        ("c".to_string(), BTreeSet::from(["a".to_string()])),
+    ]);
+    assert_eq!(find_cycle(&circle).unwrap(), ["a", "b", "c", "a"]);
+}
