@@ -18,8 +18,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::algo::flat::FlatConfig;
 use crate::algo::game::GameConfig;
-use crate::algo::hgr::HgrConfig;
 use crate::algo::hgr::ant::{AntHgrConfig, AntHgrSettings};
+use crate::algo::hgr::{Gather, HgrConfig, Maze};
 use crate::algo::variants::Variant;
 use crate::engine::ppo::PpoConfig;
 
@@ -161,8 +161,9 @@ pub struct RunConfig {
     /// HGR on AntGather (used when `env.name = "ant"`, by HGR, its variants and HRAC).
     pub ant: AntHgrSettings,
     /// HRAC's region on AntGather (used when `algo = "hrac"` and `env.name = "ant"`, with
-    /// `[ant]`).
-    pub ant_hrac: crate::algo::hrac::ant::AntHracSettings,
+    /// `[ant]`; missing keys take the ant's defaults).
+    #[serde(deserialize_with = "crate::algo::hrac::HracSettings::deserialize_for::<Gather, _>")]
+    pub ant_hrac: crate::algo::hrac::HracSettings,
     /// SNN4HRL on AntGather (used when `algo = "snn4hrl"` and `env.name = "ant"`).
     pub ant_snn4hrl: crate::algo::snn4hrl::ant::AntSnnSettings,
     /// HGR on MazeBase: start from the student and φ of another HGR run (the run folder's
@@ -186,7 +187,7 @@ impl Default for RunConfig {
             hrac: Default::default(),
             snn4hrl: Default::default(),
             ant: AntHgrSettings::default(),
-            ant_hrac: Default::default(),
+            ant_hrac: crate::algo::hrac::HracSettings::ant(),
             ant_snn4hrl: Default::default(),
             student_from: None,
         }
@@ -262,7 +263,9 @@ impl RunConfig {
     /// The HRAC trainer's config, validated (HGR's from `[hgr]`, the region from `[hrac]`).
     pub fn hrac_config(&self) -> Result<crate::algo::hrac::HracConfig, String> {
         let hgr = self.hgr_config()?;
-        self.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
+        self.hrac
+            .validate_for::<Maze>()
+            .map_err(|e| format!("hrac.{e}"))?;
         Ok(crate::algo::hrac::HracConfig {
             hgr,
             hrac: self.hrac.clone(),
@@ -301,7 +304,7 @@ impl RunConfig {
             .validate()
             .map_err(|e| format!("ant.{e}"))?;
         self.ant_hrac
-            .validate()
+            .validate_for::<Gather>()
             .map_err(|e| format!("ant_hrac.{e}"))?;
         self.ant_snn_config()?;
         if self.env.name == EnvName::Ant {
@@ -382,7 +385,7 @@ impl RunConfig {
     pub fn ant_hrac_config(&self) -> Result<crate::algo::hrac::ant::AntHracConfig, String> {
         let hgr = self.ant_config()?;
         self.ant_hrac
-            .validate()
+            .validate_for::<Gather>()
             .map_err(|e| format!("ant_hrac.{e}"))?;
         Ok(crate::algo::hrac::ant::AntHracConfig {
             hgr,

@@ -3,8 +3,8 @@
 use anyhow::{Result, anyhow};
 
 use crate::algo::flat::FlatTrainer;
-use crate::algo::hgr::MazeHgr;
 use crate::algo::hgr::ant::AntHgrTrainer;
+use crate::algo::hgr::{Maze, MazeHgr};
 use crate::algo::hrac::HracTrainer;
 use crate::algo::hrac::ant::AntHracTrainer;
 use crate::algo::snn4hrl::SnnTrainer;
@@ -112,8 +112,8 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
         Algo::Hrac => {
             let c = cfg.hrac_config().map_err(other)?;
             boxed(match checkpoint {
-                Some(b) => HracTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
-                None => HracTrainer::new(c).map_err(other)?,
+                Some(b) => HracTrainer::<Maze>::restore(c, b).map_err(BuildError::Checkpoint)?,
+                None => HracTrainer::<Maze>::new(c).map_err(other)?,
             })
         }
         Algo::Snn4hrl => {

@@ -3,9 +3,9 @@
 //! the mutual-information bonus reads the x-y grid, and bad settings are refused by key.
 use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
-use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, Stage};
-use hgr_trainer::algo::hrac::ant::{AntHracConfig, AntHracSettings, AntHracTrainer};
-use hgr_trainer::algo::hrac::{CODE_BOUND, project_code};
+use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, Gather, Stage};
+use hgr_trainer::algo::hrac::ant::{AntHracConfig, AntHracTrainer};
+use hgr_trainer::algo::hrac::{CODE_BOUND, HracSettings, project_code};
 use hgr_trainer::algo::snn4hrl::ant::{
     AntSnnConfig, AntSnnSettings, AntSnnTrainer, cell_of, mi_bonus,
 };
@@ -42,9 +42,9 @@ fn small_hrac(seed: u64) -> AntHracConfig {
     settings.game.auxiliary_penalty = false;
     AntHracConfig {
         hgr: AntHgrConfig::from_section(settings, seed, 1_000_000),
-        hrac: AntHracSettings {
+        hrac: HracSettings {
             samples: 8,
-            ..AntHracSettings::default()
+            ..HracSettings::ant()
         },
     }
 }
@@ -302,10 +302,10 @@ fn ant_mi_bonus_reads_the_xy_grid() {
 
 #[test]
 fn ant_baseline_settings_refuse_bad_values_by_key() {
-    let bad_hrac = |f: fn(&mut AntHracSettings), needle: &str| {
-        let mut s = AntHracSettings::default();
+    let bad_hrac = |f: fn(&mut HracSettings), needle: &str| {
+        let mut s = HracSettings::ant();
         f(&mut s);
-        let err = s.validate().unwrap_err();
+        let err = s.validate_for::<Gather>().unwrap_err();
         assert!(err.contains(needle), "{needle:?} not in {err:?}");
     };
     bad_hrac(|s| s.k = 0, "k must");
@@ -358,8 +358,13 @@ fn ant_baseline_settings_refuse_bad_values_by_key() {
     let err = RunConfig::parse("[ant_snn4hrl]\nskils = 3\n", false).unwrap_err();
     assert!(err.contains("skils"), "{err}");
     // The defaults: k = T_Tea, the manager every T_Tea steps for 20 choices, 6 skills.
-    let (h, s) = (AntHracSettings::default(), AntSnnSettings::default());
+    let (h, s) = (HracSettings::ant(), AntSnnSettings::default());
     assert_eq!((h.k, h.quantile), (50, 0.9));
+    // A section's missing keys take its own environment's defaults.
+    let cfg = RunConfig::parse("[hrac]\nsamples = 3\n[ant_hrac]\nsamples = 2\n", false).unwrap();
+    assert_eq!((cfg.hrac.k, cfg.hrac.samples), (5, 3));
+    assert_eq!((cfg.ant_hrac.k, cfg.ant_hrac.samples), (50, 2));
+    assert_eq!(RunConfig::default().ant_hrac, h);
     assert_eq!((s.t_manager, s.decisions), (50, 20));
     assert_eq!(hgr_trainer::nets::ant::SKILLS, 6);
     assert_eq!(s.manager_ppo.ent_coef, 0.01);

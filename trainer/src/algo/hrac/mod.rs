@@ -1,12 +1,13 @@
-//! HRAC on MazeBase: the teacher's subgoals restricted to the k-step adjacent region of the
-//! current state (Zhang et al., "Generating adjacency-constrained subgoals in hierarchical
-//! reinforcement learning"), on the same student, teacher and self-play pretraining as HSP.
-//! The projection here ([`project`], [`project_code`], the code map) is also the ant's:
-//! HRAC on AntGather is [`crate::algo::hrac::ant`].
+//! HRAC: the teacher's subgoals restricted to the k-step adjacent region of the current
+//! state (Zhang et al., "Generating adjacency-constrained subgoals in hierarchical
+//! reinforcement learning"), on the same student, teacher and self-play pretraining as HSP
+//! — one implementation, [`HracTrainer<E>`] around [`HgrTrainer<E>`], generic over the
+//! environment ([`HracEnv`]: [`maze`] for MazeBase, [`ant`] for AntGather).
 //!
 //! # What is built
 //! - **Pretraining**: HSP's asymmetric self-play (HGR's game with relay and penalty off, the
-//!   `[hgr]` section's switches as set), so the only difference from HSP is the constraint.
+//!   `[hgr]` or `[ant]` section's switches as set), so the only difference from HSP is the
+//!   constraint.
 //! - **Adjacent region**: in code space, where the teacher acts. The teacher's code stands
 //!   for a target's `φ(s*)` (the student sees it as is with the target-only encoder, or as
 //!   `z − φ(s)` with the difference form), so a subgoal is reachable in k steps when its
@@ -15,8 +16,10 @@
 //!   cannot leave it). Both are convex, so the region is.
 //! - **Radius**: estimated once, when fine-tuning starts, from pretraining data: the pretrained
 //!   monitor (the policy that proposed the pretraining targets) plays `samples` k-step turns
-//!   from fresh training layouts, and r is the `quantile` of `‖φ(s_k) − φ(s_0)‖` over them.
-//!   `radius` in the config fixes r instead.
+//!   ([`HracEnv::k_step_distances`]), and r is the `quantile` of `‖φ(s_k) − φ(s_0)‖` over
+//!   them, on a stream of its own (900 001) so that the estimate is the same bits on resume.
+//!   These sampling steps are a measurement of the pretrained policy, not training: they are
+//!   not counted in the run's environment steps. `radius` in the config fixes r instead.
 //! - **Projection**: every code the teacher proposes is replaced by its Euclidean projection
 //!   onto the region, `argmin_x ‖x − p‖² s.t. ‖x − c‖ ≤ r, lo ≤ x ≤ hi`, a small
 //!   second-order-cone program solved with `clarabel` ([`project_clarabel`]). [`project`]
@@ -25,11 +28,14 @@
 //!   each is then the projection onto the intersection) and calls the solver otherwise, which
 //!   keeps the solver off the hot path without changing any answer (a test checks that both
 //!   agree). If the ball misses the box (possible only if φ(s_t) lies far outside it) the
-//!   region is empty and the box point nearest the centre is used.
+//!   region is empty and the box point nearest the centre is used. It reaches HGR's
+//!   fine-tuning through its [`CodeMap`] hook.
 //! - **Teacher learning**: PPO on its raw Gaussian action as in HGR; the projection is part
 //!   of the teacher's environment (its log-probabilities are of the raw action).
-//! - **Evaluation**: `eval/success_rate` is the greedy teacher + student on unseen seeds *with*
-//!   the projection (the runtime's blob cannot carry it, so no `agent.blob` is written).
+//! - **Evaluation**: the greedy teacher + student on unseen seeds *with* the projection
+//!   ([`HracTrainer::evaluate`]; MazeBase's `eval/success_rate`, AntGather's
+//!   `eval/episode_reward`). The runtime's blob cannot carry the projection, so no
+//!   `agent.blob` is written.
 //!
 //! # Where this differs from the original HRAC, and why
 //! - The original learns an **adjacency network** (a siamese embedding trained on
@@ -47,7 +53,36 @@
 //!   so that the comparison isolates the adjacency constraint.
 //! - ε_k (the radius) is a quantile of k-step code distances under the pretrained monitor,
 //!   not a threshold on a learned distance.
+//!
+//! # MazeBase
+//! `[hrac]` beside `[hgr]`; k defaults to T_Tea = 5 (one teacher macro-step), 512 radius
+//! samples, each a monitor turn from a fresh training layout. HGR's own evaluation of the
+//! exported blob has no projection, so HRAC replaces `eval/success_rate` with its own.
+//!
+//! # AntGather
+//! `[ant_hrac]` beside `[ant]`; k defaults to T_Tea = 50, one teacher macro-step (the
+//! original uses its high-level interval, 10 low-level steps in its ant tasks), 128 radius
+//! samples, each a monitor turn of k moves from a fresh reset of the plain ant (its time
+//! input runs over turns of T_M, as in the game; a turn in which the ant dies ends there
+//! and counts with the distance it reached). The ant HGR trainer's evaluation already runs
+//! its greedy agent through the code map, so `eval/episode_reward` is kept.
+//!
+//! The issue (and DESIGN.md) describe the ant's region as a ball around the current
+//! *position* (torso x-y), where the original's ant subgoals (and its adjacency distances)
+//! are x-y positions. That ball cannot be imposed here: the ant's teacher does not propose
+//! an x-y point but a code `z` for the student's difference encoder (`g = z − φ(s)`, eq. 7),
+//! and φ reads all 125 values, so there is no map from an x-y ball into codes (φ has no
+//! inverse, and a code says nothing certain about the x-y position it leads to). A ball in
+//! x-y would need a teacher acting in x-y, which is another architecture than the one HGR
+//! and HSP are compared on. The code-space ball is the honest counterpart: with the
+//! difference encoder it is simply `‖g‖ ≤ r` on the student's own goal input, i.e. the
+//! teacher may only ask for as much change as the student is seen to make in k steps.
+//! Because pretraining places states the student reaches from one another close in φ (its
+//! reward is torso x-y proximity, D), a small code distance stands for a small x-y
+//! displacement the student can reach, which is what HRAC's adjacency stands for.
 pub mod ant;
+pub mod maze;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -56,58 +91,92 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT,
     SolverStatus, SupportedConeT,
 };
-use hgr_core::heads;
-use hgr_core::maze::{self, Action, ActiveIndices, State};
-use hgr_core::policy::{MonitorActs, Obs};
+use hgr_core::maze as core_maze;
 use hgr_core::rng::Pcg32;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
-use crate::algo::hgr::{CodeMap, HgrConfig, HgrTrainer, MazeHgr, Stage, TRAINING_SEED_BIT};
+use crate::algo::hgr::{CODE, CodeMap, HgrConfig, HgrEnv, HgrTrainer, Maze, Stage};
 use crate::engine::ppo::TrainError;
-use crate::nets::maze::{self as maze_nets, CODE, MazeMonitor, MazePhi};
 use crate::run::metrics::Row;
+
+pub use self::ant::{AntHracConfig, AntHracTrainer};
 
 /// The box of valid codes: the teacher's mapping `clip(0.3·a, −1, 1)·5` lands in
 /// `[−5, 5]^K`.
 pub const CODE_BOUND: f64 = 5.0;
 
-/// HRAC settings (`[hrac]` in a config file).
+/// HRAC settings (`[hrac]` on MazeBase, `[ant_hrac]` on AntGather). The defaults are the
+/// environment's ([`HracEnv::SETTINGS`]): [`HracSettings::default`] is MazeBase's (and
+/// fills the missing keys of the derived `Deserialize`), [`HracSettings::ant`]
+/// AntGather's; [`HracSettings::deserialize_for`] reads a section with another
+/// environment's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HracSettings {
-    /// k of the k-step adjacent region (default T_Tea = 5: one teacher macro-step).
+    /// k of the k-step adjacent region (default T_Tea: MazeBase 5, AntGather 50 — one
+    /// teacher macro-step).
     pub k: usize,
     /// Quantile of k-step code distances that sets the radius (default 0.9).
     pub quantile: f64,
-    /// Monitor turns sampled to estimate the radius.
+    /// Monitor turns sampled to estimate the radius (MazeBase 512, AntGather 128).
     pub samples: usize,
-    /// A fixed radius instead of the estimate.
+    /// A fixed radius instead of the estimate (default none).
     pub radius: Option<f32>,
 }
 
 impl Default for HracSettings {
+    /// MazeBase's.
     fn default() -> Self {
-        HracSettings {
-            k: 5,
-            quantile: 0.9,
-            samples: 512,
-            radius: None,
-        }
+        Self::for_env::<Maze>()
     }
 }
 
+/// A settings section as written in a config file: every key optional (missing ones take
+/// the environment's defaults), and no others. Only for self-describing formats: the
+/// options are not [`HracSettings`]'s layout in postcard (checkpoints use the derived
+/// impl).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SettingsFile {
+    k: Option<usize>,
+    quantile: Option<f64>,
+    samples: Option<usize>,
+    radius: Option<f32>,
+}
+
 impl HracSettings {
-    /// Checks every value, naming the first bad one.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.k == 0 || self.k > 64 {
-            return Err(format!("k must be in 1..=64, got {}", self.k));
-        }
+    /// Environment `E`'s defaults.
+    pub fn for_env<E: HracEnv>() -> Self {
+        E::SETTINGS
+    }
+
+    /// AntGather's defaults.
+    pub fn ant() -> Self {
+        Self::for_env::<crate::algo::hgr::Gather>()
+    }
+
+    /// Reads environment `E`'s section of a config file (TOML or JSON), its missing keys
+    /// from `E`'s defaults: serde's container default is MazeBase's, so `[ant_hrac]` reads
+    /// through this with `deserialize_with`.
+    pub fn deserialize_for<'de, E: HracEnv, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let f = SettingsFile::deserialize(d)?;
+        let base = E::SETTINGS;
+        Ok(HracSettings {
+            k: f.k.unwrap_or(base.k),
+            quantile: f.quantile.unwrap_or(base.quantile),
+            samples: f.samples.unwrap_or(base.samples),
+            radius: f.radius.or(base.radius),
+        })
+    }
+
+    /// Checks every value for environment `E` (its bounds on k and samples), naming the
+    /// first bad one by its key.
+    pub fn validate_for<E: HracEnv>(&self) -> Result<(), String> {
+        E::check_k(self.k)?;
         if !(self.quantile > 0.0 && self.quantile <= 1.0) {
             return Err(format!("quantile must be in (0, 1], got {}", self.quantile));
         }
-        if self.samples == 0 {
-            return Err("samples must be at least 1".into());
-        }
+        E::check_samples(self.samples)?;
         if let Some(r) = self.radius
             && !(r.is_finite() && r > 0.0)
         {
@@ -117,13 +186,51 @@ impl HracSettings {
     }
 }
 
-/// An HRAC run's settings: HGR's (pretraining, teacher, student) plus the region's.
+/// An HRAC run's settings on the environment `C` describes: HGR's (pretraining, teacher,
+/// student) plus the region's.
 #[derive(Debug, Clone, PartialEq)]
-pub struct HracConfig {
+pub struct HracConfig<C = core_maze::Config> {
     /// The HGR machinery (HRAC's defaults turn relay and penalty off: HSP's pretraining).
-    pub hgr: HgrConfig,
+    pub hgr: HgrConfig<C>,
     /// The region.
     pub hrac: HracSettings,
+}
+
+/// What HRAC needs of an environment beyond HGR's [`HgrEnv`]. Implemented by
+/// [`Maze`] ([`maze`]) and [`crate::algo::hgr::Gather`] ([`ant`]).
+pub trait HracEnv: HgrEnv {
+    /// The algorithm name in checkpoints and logs (`hrac`, `hrac-ant`).
+    const HRAC_ALGO: &'static str;
+    /// The config file's section of the region (`hrac`, `ant_hrac`), which prefixes its
+    /// messages.
+    const SECTION: &'static str;
+    /// The region's defaults.
+    const SETTINGS: HracSettings;
+    /// The metrics column that HRAC's own evaluation ([`HracEnv::evaluate_projected`])
+    /// replaces, after the first iteration, every `eval_every`-th and the last; none where
+    /// HGR's evaluation already runs the agent through the code map.
+    const EVAL_COLUMN: Option<&'static str>;
+
+    /// The environment's bounds on `k` (the message names the key).
+    fn check_k(k: usize) -> Result<(), String>;
+    /// The environment's bounds on `samples` (the message names the key).
+    fn check_samples(samples: usize) -> Result<(), String>;
+    /// The k-step code distances `‖φ(s_k) − φ(s_0)‖` of `samples` turns of `t`'s monitor,
+    /// every draw from `rng`.
+    fn k_step_distances(
+        t: &HgrTrainer<Self>,
+        k: usize,
+        samples: usize,
+        rng: &mut Pcg32,
+    ) -> Result<Vec<f32>, TrainError>;
+    /// The greedy teacher + student with `t`'s projection (none before the radius is known)
+    /// on `episodes` unseen seeds from `seed_offset`: MazeBase's success fraction,
+    /// AntGather's mean episode reward.
+    fn evaluate_projected(
+        t: &HracTrainer<Self>,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<f64, TrainError>;
 }
 
 /// The Euclidean projection of `p` onto `{x : ‖x − c‖ ≤ r, lo ≤ x ≤ hi}` by `clarabel`, as
@@ -221,10 +328,9 @@ pub fn project_code(p: &[f32; CODE], c: &[f32; CODE], r: f32) -> [f32; CODE] {
     core::array::from_fn(|i| x[i] as f32)
 }
 
-/// The region's code map for HGR's fine-tuning (MazeBase's and the ant's, whose codes have
-/// the same size): proposals projected onto the ball of radius `r` around φ(s_t)
-/// intersected with the code box; `moved` counts the proposals the projection changed and
-/// `total` all of them.
+/// The region's code map for HGR's fine-tuning: proposals projected onto the ball of
+/// radius `r` around φ(s_t) intersected with the code box; `moved` counts the proposals
+/// the projection changed and `total` all of them.
 pub(crate) fn code_map(r: f32, moved: Arc<AtomicU64>, total: Arc<AtomicU64>) -> CodeMap {
     CodeMap(Arc::new(move |p: &[f32; CODE], c: &[f32; CODE]| {
         let out = project_code(p, c, r);
@@ -246,58 +352,22 @@ pub fn quantile(values: &mut [f32], q: f64) -> f32 {
     values[rank - 1]
 }
 
-/// The k-step code distances `‖φ(s_k) − φ(s_0)‖` of `samples` turns of the monitor (sampled
-/// actions; STOP keeps the state) from fresh training layouts of `maze`.
-pub fn k_step_distances(
-    monitor: &MazeMonitor,
-    phi: &MazePhi,
-    maze: maze::Config,
-    k: usize,
-    samples: usize,
-    rng: &mut Pcg32,
-) -> Result<Vec<f32>, TrainError> {
-    let mut obs = ActiveIndices::new();
-    let mut out = Vec::with_capacity(samples);
-    for _ in 0..samples {
-        let mut state = State::generate_training(maze, rng);
-        state.observe_active(&mut obs);
-        let start = phi.embed(Obs::Sparse(obs.as_slice()))?;
-        for t in 0..k {
-            state.observe_active(&mut obs);
-            let mut acts = MonitorActs::ZERO;
-            monitor.forward(Obs::Sparse(obs.as_slice()), t as f32 / k as f32, &mut acts)?;
-            let a = heads::sample(&acts.logits, rng)?;
-            let action = Action::ALL[a.min(maze::N_ACTIONS - 1)];
-            if action != Action::Stop {
-                state.step(action)?;
-                state.restart();
-            }
-        }
-        state.observe_active(&mut obs);
-        let end = phi.embed(Obs::Sparse(obs.as_slice()))?;
-        let d: f32 = start
-            .iter()
-            .zip(&end)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f32>()
-            .sqrt();
-        out.push(d);
-    }
-    Ok(out)
-}
-
-/// An HRAC run in progress: HGR's trainer with the projection as its code map.
+/// An HRAC run in progress on environment `E`: HGR's trainer with the projection as its
+/// code map once the radius is known.
 #[derive(Debug)]
-pub struct HracTrainer {
-    cfg: HracConfig,
-    inner: HgrTrainer,
+pub struct HracTrainer<E: HracEnv = Maze> {
+    cfg: HracConfig<E::Config>,
+    inner: HgrTrainer<E>,
+    /// The region's radius, once estimated (or fixed by `radius`).
     radius: Option<f32>,
+    /// Proposals the projection moved, and all of them, this iteration (`hrac/projected`).
     moved: Arc<AtomicU64>,
     total: Arc<AtomicU64>,
+    /// HRAC's own latest evaluation ([`HracEnv::EVAL_COLUMN`]; always none without one).
     last_eval: Option<f64>,
 }
 
-/// HRAC's checkpoint: HGR's sealed checkpoint, the radius and the latest evaluation.
+/// HRAC's checkpoint: HGR's sealed checkpoint, the radius and HRAC's latest evaluation.
 #[derive(Debug, Serialize, Deserialize)]
 struct HracCheckpoint {
     hrac: HracSettings,
@@ -306,26 +376,61 @@ struct HracCheckpoint {
     last_eval: Option<f64>,
 }
 
-impl HracTrainer {
-    /// The name in checkpoints and logs.
-    pub const ALGO: &'static str = "hrac";
+impl<E: HracEnv> HracTrainer<E> {
+    /// The name in checkpoints and logs (`hrac`, `hrac-ant`).
+    pub const ALGO: &'static str = E::HRAC_ALGO;
 
     /// A new run.
-    pub fn new(cfg: HracConfig) -> Result<Self, String> {
-        cfg.hrac.validate().map_err(|e| format!("hrac.{e}"))?;
-        let inner = MazeHgr::new(cfg.hgr.clone())?;
-        let mut t = HracTrainer {
+    pub fn new(cfg: HracConfig<E::Config>) -> Result<Self, String> {
+        Self::validate(&cfg.hrac)?;
+        let inner = HgrTrainer::<E>::new(cfg.hgr.clone())?;
+        let mut t = Self::around(cfg, inner, None);
+        if let Some(r) = t.cfg.hrac.radius {
+            t.set_radius(r);
+        }
+        Ok(t)
+    }
+
+    /// The run `checkpoint` saved, for `cfg`.
+    pub fn restore(cfg: HracConfig<E::Config>, bytes: &[u8]) -> Result<Self, String> {
+        let ck: HracCheckpoint = crate::run::decode(bytes, E::HRAC_ALGO)?;
+        crate::run::check_same_run(&ck.hrac, &cfg.hrac)?;
+        Self::validate(&cfg.hrac)?;
+        if E::EVAL_COLUMN.is_none() && ck.last_eval.is_some() {
+            return Err("checkpoint has an HRAC evaluation, but this environment has none".into());
+        }
+        let inner = HgrTrainer::<E>::restore(cfg.hgr.clone(), &ck.inner)?;
+        let mut t = Self::around(cfg, inner, ck.last_eval);
+        if let Some(r) = ck.radius {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(format!("checkpoint radius {r} is not positive and finite"));
+            }
+            t.set_radius(r);
+        }
+        Ok(t)
+    }
+
+    /// [`HracSettings::validate_for`] with the messages under `E`'s section.
+    fn validate(s: &HracSettings) -> Result<(), String> {
+        s.validate_for::<E>()
+            .map_err(|e| format!("{}.{e}", E::SECTION))
+    }
+
+    /// A run around `inner` with no radius yet.
+    fn around(cfg: HracConfig<E::Config>, inner: HgrTrainer<E>, last_eval: Option<f64>) -> Self {
+        HracTrainer {
             cfg,
             inner,
             radius: None,
             moved: Arc::new(AtomicU64::new(0)),
             total: Arc::new(AtomicU64::new(0)),
-            last_eval: None,
-        };
-        if let Some(r) = t.cfg.hrac.radius {
-            t.set_radius(r);
+            last_eval,
         }
-        Ok(t)
+    }
+
+    /// The run's settings.
+    pub fn config(&self) -> &HracConfig<E::Config> {
+        &self.cfg
     }
 
     /// The region's radius, once known.
@@ -334,7 +439,7 @@ impl HracTrainer {
     }
 
     /// The HGR machinery.
-    pub fn inner(&self) -> &HgrTrainer {
+    pub fn inner(&self) -> &HgrTrainer<E> {
         &self.inner
     }
 
@@ -347,14 +452,12 @@ impl HracTrainer {
         )));
     }
 
-    /// Estimates the radius from the pretrained monitor and φ (module doc), with a stream of
-    /// its own so the estimate is the same bits on resume.
+    /// Estimates the radius from the pretrained monitor and φ (module doc), on a stream of
+    /// its own so that the estimate is the same bits on resume.
     fn estimate_radius(&self) -> Result<f32, TrainError> {
         let mut rng = Pcg32::for_stream(self.cfg.hgr.seed, 900_001);
-        let mut d = k_step_distances(
-            self.inner.monitor(),
-            &self.inner.student().phi,
-            self.cfg.hgr.env,
+        let mut d = E::k_step_distances(
+            &self.inner,
             self.cfg.hrac.k,
             self.cfg.hrac.samples,
             &mut rng,
@@ -363,55 +466,17 @@ impl HracTrainer {
         Ok(quantile(&mut d, self.cfg.hrac.quantile).max(1e-3))
     }
 
-    /// Greedy teacher + student with the projection on `episodes` unseen seeds from
-    /// `seed_offset`: the fraction that completed the task.
+    /// The greedy teacher + student with the projection (none before the radius is known)
+    /// on `episodes` unseen seeds from `seed_offset` ([`HracEnv::evaluate_projected`]):
+    /// MazeBase's success fraction, AntGather's mean episode reward.
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, TrainError> {
-        let cfg = &self.cfg.hgr;
-        let maze = maze::Config::with_task(cfg.env.width(), cfg.env.height(), cfg.env.task())?;
-        let (student, teacher) = (self.inner.student(), self.inner.teacher());
-        let r = self.radius;
-        let mut obs = ActiveIndices::new();
-        let mut successes = 0u64;
-        for i in 0..episodes {
-            let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
-            let mut state = State::generate(maze, seed);
-            let mut code = [0.0f32; CODE];
-            let mut t = 0usize;
-            let mut done = false;
-            while !state.is_done() {
-                state.observe_active(&mut obs);
-                let o = Obs::Sparse(obs.as_slice());
-                if t.is_multiple_of(cfg.t_teacher) {
-                    code = teacher.greedy_code(o)?;
-                    if let Some(r) = r {
-                        code = project_code(&code, &student.phi.embed(o)?, r);
-                    }
-                }
-                // The student's goal from the code in the run's encoder form (the code is a
-                // target code either way, so the region is the same).
-                let g = student.code(
-                    &maze_nets::Goal::teacher_code(cfg.encoder, code),
-                    obs.as_slice(),
-                )?;
-                let mut acts = hgr_core::policy::StudentActs::ZERO;
-                student.student.forward(o, &g, &mut acts)?;
-                let a = crate::algo::oracle::deployed_action(&acts.logits, &state)?;
-                let tr = state.step(a)?;
-                done |= tr.completed;
-                t += 1;
-            }
-            successes += u64::from(done);
-        }
-        Ok(if episodes == 0 {
-            0.0
-        } else {
-            successes as f64 / episodes as f64
-        })
+        E::evaluate_projected(self, episodes, seed_offset)
     }
 
     /// One HGR iteration with the region in place once fine-tuning starts; the row is HGR's
-    /// with `eval/success_rate` from [`HracTrainer::evaluate`], plus `hrac/radius` and
-    /// `hrac/projected` (fraction of this iteration's proposals the projection moved).
+    /// (with [`HracEnv::EVAL_COLUMN`] from [`HracTrainer::evaluate`]), plus `hrac/radius`
+    /// and `hrac/projected` (the fraction of this iteration's proposals the projection
+    /// moved).
     pub fn iterate(&mut self) -> Result<Row, TrainError> {
         if self.radius.is_none() && self.inner.stage() == Stage::Finetune {
             let r = self.estimate_radius()?;
@@ -420,15 +485,18 @@ impl HracTrainer {
         self.moved.store(0, Ordering::Relaxed);
         self.total.store(0, Ordering::Relaxed);
         let stats = self.inner.iterate()?;
-        let it = self.inner.iteration();
-        let cfg = &self.cfg.hgr;
-        if it == 1 || it.is_multiple_of(cfg.eval_every) || self.inner.finished() {
-            self.last_eval = Some(self.evaluate(cfg.eval_episodes, cfg.eval_seed_offset)?);
-        }
-        let mut row = <crate::algo::hgr::Maze as crate::algo::hgr::HgrEnv>::row(&stats);
-        for (name, v) in &mut row {
-            if *name == "eval/success_rate" {
-                *v = self.last_eval.unwrap_or(f64::NAN);
+        let mut row = E::row(&stats);
+        if let Some(column) = E::EVAL_COLUMN {
+            // On HGR's evaluation schedule.
+            let it = self.inner.iteration();
+            let cfg = &self.cfg.hgr;
+            if it == 1 || it.is_multiple_of(cfg.eval_every) || self.inner.finished() {
+                self.last_eval = Some(self.evaluate(cfg.eval_episodes, cfg.eval_seed_offset)?);
+            }
+            for (name, v) in &mut row {
+                if *name == column {
+                    *v = self.last_eval.unwrap_or(f64::NAN);
+                }
             }
         }
         let (moved, total) = (
@@ -455,35 +523,13 @@ impl HracTrainer {
             radius: self.radius,
             last_eval: self.last_eval,
         };
-        crate::run::encode(Self::ALGO, &ck)
-    }
-
-    /// The run `checkpoint` saved, for `cfg`.
-    pub fn restore(cfg: HracConfig, bytes: &[u8]) -> Result<Self, String> {
-        let ck: HracCheckpoint = crate::run::decode(bytes, Self::ALGO)?;
-        crate::run::check_same_run(&ck.hrac, &cfg.hrac)?;
-        let inner = MazeHgr::restore(cfg.hgr.clone(), &ck.inner)?;
-        let mut t = HracTrainer {
-            cfg,
-            inner,
-            radius: None,
-            moved: Arc::new(AtomicU64::new(0)),
-            total: Arc::new(AtomicU64::new(0)),
-            last_eval: ck.last_eval,
-        };
-        if let Some(r) = ck.radius {
-            if !(r.is_finite() && r > 0.0) {
-                return Err(format!("checkpoint radius {r} is not positive and finite"));
-            }
-            t.set_radius(r);
-        }
-        Ok(t)
+        crate::run::encode(E::HRAC_ALGO, &ck)
     }
 }
 
-impl crate::run::Algorithm for HracTrainer {
+impl<E: HracEnv> crate::run::Algorithm for HracTrainer<E> {
     fn name(&self) -> &'static str {
-        Self::ALGO
+        E::HRAC_ALGO
     }
 
     fn iterate(&mut self) -> Result<Row, TrainError> {
