@@ -1,10 +1,10 @@
 //! Architecture invariants of the workspace that a test can check (ARCHITECTURE.md lists
-//! them): no module import circle in any crate; nothing below the trainer's `config`
-//! imports it.
+//! them): no module import circle in any crate; only `trainer/src/env/ant/` names MuJoCo;
+//! nothing below the trainer's `config` imports it; one trainer type per algorithm.
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use hgr_tests::modgraph::{ROOT, crate_files, find_cycle, module_graph};
+use hgr_tests::modgraph::{self, ROOT, crate_files, find_cycle, module_graph};
 
 /// The workspace root.
 fn root() -> PathBuf {
@@ -68,6 +68,81 @@ fn nothing_below_the_trainer_config_imports_it() {
     assert!(
         importers.is_empty(),
         "these trainer modules import config, which only {ABOVE_CONFIG:?} may: {importers:?}"
+    );
+}
+
+/// Code tokens that name MuJoCo's bindings or types.
+fn names_mujoco(text: &str) -> Vec<String> {
+    modgraph::tokenize(text)
+        .into_iter()
+        .filter_map(|t| match t {
+            modgraph::Tok::Ident(w)
+                if w == "mujoco_rs"
+                    || (w.starts_with("Mj")
+                        && w.chars().nth(2).is_some_and(char::is_uppercase)) =>
+            {
+                Some(w)
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn only_env_ant_names_mujoco() {
+    let mut seen_inside = false;
+    for krate in ["core", "runtime", "trainer", "tests", "xtask"] {
+        // The crates' code, not their tests and benchmarks: the ant's own tests and its
+        // step benchmark measure it against MuJoCo directly.
+        for dir in ["src"] {
+            let path = root().join(krate).join(dir);
+            if !path.is_dir() {
+                continue;
+            }
+            for file in modgraph::rust_files(&path) {
+                let text = std::fs::read_to_string(&file).unwrap();
+                let found = names_mujoco(&text);
+                let inside = file.starts_with(root().join("trainer/src/env/ant"));
+                if inside {
+                    seen_inside |= !found.is_empty();
+                } else {
+                    assert!(
+                        found.is_empty(),
+                        "{} names MuJoCo ({found:?}): only trainer/src/env/ant/ may",
+                        file.display()
+                    );
+                }
+            }
+        }
+    }
+    assert!(seen_inside, "env/ant itself should name MuJoCo's types");
+}
+
+#[test]
+fn each_algorithm_has_one_trainer_type() {
+    let files = crate_files(&root().join("trainer/src"));
+    let mut trainers = Vec::new();
+    for (module, text) in &files {
+        let tokens = modgraph::tokenize(text);
+        for w in tokens.windows(2) {
+            if let [modgraph::Tok::Ident(kw), modgraph::Tok::Ident(name)] = w
+                && kw == "struct"
+                && (name.ends_with("Trainer") || name == "Snn4hrl")
+            {
+                trainers.push(format!("{module}::{name}"));
+            }
+        }
+    }
+    trainers.sort();
+    assert_eq!(
+        trainers,
+        [
+            "algo::flat::FlatTrainer",
+            "algo::hgr::HgrTrainer",
+            "algo::hrac::HracTrainer",
+            "algo::snn4hrl::Snn4hrl",
+        ],
+        "one generic trainer per algorithm, none per environment"
     );
 }
 
