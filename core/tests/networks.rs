@@ -1,5 +1,6 @@
-//! Every network on a tiny hand-set model, against the formulas of DESIGN.md evaluated in
-//! f64 with `std`'s `tanh`. These check the wiring (which matrix multiplies what, where the
+//! Every network on a tiny hand-set model, against its formulas (the paper's eq. 13 student,
+//! φ, the monitor with its time input, the teacher; `core/src/policy.rs` writes them out)
+//! evaluated in f64 with `std`'s `tanh`. These check the wiring (which matrix multiplies what, where the
 //! code and the time fraction enter, which activation is used); the tolerance covers f32
 //! rounding and the tanh approximation.
 use hgr_core::Error;

@@ -1,4 +1,4 @@
-<!-- hgr's ant and arena for AntGather (DESIGN.md "AntGather"): rllab's ant rebuilt to the
+<!-- hgr's ant and arena for AntGather (paper IV-B): rllab's ant rebuilt to the
      spec's numbers. 0.02 s RK4 steps; hinge joints with armature 1 and damping 1; hips ±30°,
      ankles 30°-70° (every ankle axis points so that a positive angle curls the leg down);
      8 torque motors with control range ±150 (gear 1); the torso starts 0.55 above the floor.

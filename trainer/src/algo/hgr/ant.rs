@@ -26,7 +26,8 @@
 //!   spec's "−10 death penalty excepted"): a monitor that kills the ant gets −10 on its last
 //!   move, the round ends with no student turn, its imitation samples are dropped and the
 //!   next round starts fresh; a student that dies gets −10 on that step and fails.
-//! - Observations are not normalised (the blob carries no normaliser; see STYLE.md).
+//! - Observations are not normalised: the weight blob carries no normaliser, and a
+//!   deployed agent must need nothing that is not in its blob.
 //! - Whole games and whole episodes per iteration: between iterations nothing is in flight,
 //!   so a checkpoint is the networks, optimisers, PRNG streams and failure counts.
 use hgr_core::policy::{EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, code_from_action};

@@ -67,7 +67,7 @@
 //! and counts with the distance it reached). The ant HGR trainer's evaluation already runs
 //! its greedy agent through the code map, so `eval/episode_reward` is kept.
 //!
-//! The issue (and DESIGN.md) describe the ant's region as a ball around the current
+//! The project's original design describes the ant's region as a ball around the current
 //! *position* (torso x-y), where the original's ant subgoals (and its adjacency distances)
 //! are x-y positions. That ball cannot be imposed here: the ant's teacher does not propose
 //! an x-y point but a code `z` for the student's difference encoder (`g = z − φ(s)`, eq. 7),
