@@ -17,6 +17,10 @@ fn fail(message: &str) -> ! {
 }
 
 fn main() {
+    // Without the `ant` feature nothing links MuJoCo.
+    if std::env::var_os("CARGO_FEATURE_ANT").is_none() {
+        return;
+    }
     println!("cargo::rerun-if-env-changed=HGR_MUJOCO_LIB_DIR");
     let Some(dir) = std::env::var_os("HGR_MUJOCO_LIB_DIR") else {
         fail(

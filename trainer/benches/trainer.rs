@@ -6,7 +6,8 @@ use std::time::{Duration, Instant};
 
 use hgr_core::rng::Pcg32;
 use hgr_trainer::algo::flat::{FlatConfig, FlatTrainer};
-use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer};
+use hgr_trainer::algo::hgr::ant::{AntHgrTrainer, GatherConfig};
+use hgr_trainer::algo::hgr::settings::HgrSettings;
 use hgr_trainer::algo::hgr::{HgrConfig, MazeHgr};
 use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
 use hgr_trainer::env::ant::{Action, BIN_TORQUES, N_BINS, load_model};
@@ -150,20 +151,16 @@ fn ant_train(c: &mut Criterion) {
         .num_threads(2)
         .build()
         .expect("thread pool");
-    let mut settings = AntHgrSettings {
+    let mut settings = HgrSettings {
         eval_every: u64::MAX,
         eval_episodes: 1,
-        ..AntHgrSettings::default()
+        ..HgrSettings::ant()
     };
     settings.pretrain_steps = Some(u64::MAX / 2);
-    let mut pretrain = AntHgrTrainer::new(AntHgrConfig::from_section(
-        settings.clone(),
-        1,
-        u64::MAX / 2,
-    ))
-    .expect("valid config");
+    let mut pretrain = AntHgrTrainer::new(settings.to_config(GatherConfig, 1, u64::MAX / 2))
+        .expect("valid config");
     settings.pretrain = false;
-    let mut finetune = AntHgrTrainer::new(AntHgrConfig::from_section(settings, 1, u64::MAX / 2))
+    let mut finetune = AntHgrTrainer::new(settings.to_config(GatherConfig, 1, u64::MAX / 2))
         .expect("valid config");
     let mut group = c.benchmark_group("trainer");
     group.sample_size(10);

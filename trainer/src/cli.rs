@@ -97,7 +97,7 @@ struct TrainArgs {
     /// Environment: `maze` (MazeBase Key-Door) or `ant` (AntGather on MuJoCo, with the
     /// paper's T_M 50, T_S 70, T_Tea 50, 20 teacher actions per episode; HGR and its
     /// variants, hrac and snn4hrl, not flat; its other settings are the config file's
-    /// `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]` sections). [default: maze]
+    /// sections with the ant's defaults). [default: maze]
     #[arg(long, value_name = "ENV")]
     env: Option<String>,
     /// MazeBase task: 1 (reach the goal), 2 (open the door), 3 (goal behind the door).
@@ -303,16 +303,23 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = args.jobs.unwrap_or(cores).max(1);
     let threads = args.threads.unwrap_or((cores / jobs).max(1)).max(1);
-    let base = match &args.config {
+    let config = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("--config {}: could not read it", path.display()))?;
-            let json = path.extension().is_some_and(|e| e == "json");
-            RunConfig::parse(&text, json)
-                .map_err(|e| anyhow!("--config {}: {e}", path.display()))?
+            Some((path, text, path.extension().is_some_and(|e| e == "json")))
         }
-        None => RunConfig::default(),
+        None => None,
     };
+    // The MazeBase tables read the file over MazeBase's defaults, the ant's over the ant's.
+    let base_for = |env: EnvName| -> Result<RunConfig> {
+        match &config {
+            Some((path, text, json)) => RunConfig::parse_for(text, *json, Some(env))
+                .map_err(|e| anyhow!("--config {}: {e}", path.display())),
+            None => Ok(RunConfig::defaults_for(env)),
+        }
+    };
+    let (base, ant_base) = (base_for(EnvName::Maze)?, base_for(EnvName::Ant)?);
     let settings = experiment::Settings {
         seeds: args.seeds,
         steps: args.steps,
@@ -320,6 +327,7 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         jobs,
         threads,
         base,
+        ant_base,
     };
     let runs = exp.runs(&settings)?;
     std::fs::create_dir_all(args.out.join("runs"))
@@ -459,23 +467,22 @@ fn source_student(src: &str) -> Option<String> {
 /// Defaults, then the config file, then the options; each option checked by name, then the
 /// whole config by key.
 fn resolve(args: &TrainArgs) -> Result<RunConfig> {
+    let env = match args.env.as_deref() {
+        None => None,
+        Some("maze") => Some(EnvName::Maze),
+        Some("ant") => Some(EnvName::Ant),
+        Some(env) => bail!("--env {env}: unknown environment (expected maze or ant)"),
+    };
     let mut cfg = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("--config {}: could not read it", path.display()))?;
             let json = path.extension().is_some_and(|e| e == "json");
-            RunConfig::parse(&text, json)
+            RunConfig::parse_for(&text, json, env)
                 .map_err(|e| anyhow!("--config {}: {e}", path.display()))?
         }
-        None => RunConfig::default(),
+        None => RunConfig::defaults_for(env.unwrap_or(EnvName::Maze)),
     };
-    if let Some(env) = &args.env {
-        cfg.env.name = match env.as_str() {
-            "maze" => EnvName::Maze,
-            "ant" => EnvName::Ant,
-            _ => bail!("--env {env}: unknown environment (expected maze or ant)"),
-        };
-    }
     let ant = cfg.env.name == EnvName::Ant;
     if ant {
         for (flag, given) in [
@@ -495,13 +502,6 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
             );
         };
         v.apply(&mut cfg);
-        if ant {
-            // The variant's switches are those of the run's environment section.
-            cfg.ant.game.relay = cfg.hgr.game.relay;
-            cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;
-            cfg.ant.pretrain = cfg.hgr.pretrain;
-            cfg.ant.finetune = cfg.hgr.finetune;
-        }
     }
     if let Some(task) = args.task {
         if !(1..=3).contains(&task) {
@@ -555,24 +555,12 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
                 cfg.total_steps
             );
         }
-        if ant {
-            cfg.ant.pretrain_steps = Some(n);
-        } else {
-            cfg.hgr.pretrain_steps = Some(n);
-        }
+        cfg.hgr.pretrain_steps = Some(n);
     }
-    // The switches are the same on both environments; they set the run's section.
-    if ant {
-        cfg.ant.game.relay &= !args.no_relay;
-        cfg.ant.game.auxiliary_penalty &= !args.no_penalty;
-        cfg.ant.pretrain &= !args.no_pretrain;
-        cfg.ant.finetune &= !args.no_finetune;
-    } else {
-        cfg.hgr.game.relay &= !args.no_relay;
-        cfg.hgr.game.auxiliary_penalty &= !args.no_penalty;
-        cfg.hgr.pretrain &= !args.no_pretrain;
-        cfg.hgr.finetune &= !args.no_finetune;
-    }
+    cfg.hgr.game.relay &= !args.no_relay;
+    cfg.hgr.game.auxiliary_penalty &= !args.no_penalty;
+    cfg.hgr.pretrain &= !args.no_pretrain;
+    cfg.hgr.finetune &= !args.no_finetune;
     if let Some(src) = &args.student_from {
         if ant || cfg.algo != Algo::Hgr {
             bail!("--student-from: for HGR on MazeBase only");
@@ -594,11 +582,6 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
     // config.json records the pretraining budget as a number, not as "40% of the steps".
     if cfg.hgr.pretrain_steps.is_none() {
         cfg.hgr.pretrain_steps = Some(HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(
-            cfg.total_steps,
-        ));
-    }
-    if cfg.ant.pretrain_steps.is_none() {
-        cfg.ant.pretrain_steps = Some(HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(
             cfg.total_steps,
         ));
     }

@@ -10,16 +10,22 @@
 //! default. Conversions destructure exhaustively: a field added to a typed config fails to
 //! compile here until its file form is added too.
 //!
-//! Each algorithm with settings of its own has a section ([`RunConfig::hgr`],
-//! [`RunConfig::flat`]); [`RunConfig::validate`] checks both, whichever the run uses, so a
-//! bad value is refused wherever it is written.
+//! One shape for both environments: `[env]` names the environment (`name = "maze"` with
+//! its task and size, or `name = "ant"`), and each algorithm has one section (`[hgr]`,
+//! `[flat]`, `[hrac]`, `[snn4hrl]`) whose defaults are the environment's
+//! ([`RunConfig::defaults_for`]): a file's keys are laid over the defaults of the
+//! environment it runs on ([`RunConfig::parse_for`]). The sections of an older shape
+//! (`[ant]`, `[ant_hrac]`, `[ant_snn4hrl]`) are refused with the key that replaced them.
+//! [`RunConfig::validate`] checks every section for the run's environment, whichever
+//! algorithm the run uses, so a bad value is refused wherever it is written.
 use hgr_core::maze;
 use serde::{Deserialize, Serialize};
 
 use crate::algo::flat::FlatConfig;
 use crate::algo::game::GameConfig;
-use crate::algo::hgr::ant::{AntHgrConfig, AntHgrSettings};
-use crate::algo::hgr::{Gather, HgrConfig, Maze};
+use crate::algo::hgr::{HgrConfig, Maze};
+use crate::algo::hrac::HracSettings;
+use crate::algo::snn4hrl::SnnSettings;
 use crate::algo::variants::Variant;
 use crate::engine::ppo::PpoConfig;
 
@@ -57,9 +63,19 @@ impl Algo {
 pub enum EnvName {
     /// MazeBase Key-Door (Tasks 1–3).
     Maze,
-    /// AntGather on MuJoCo (HGR and its variants, HRAC, SNN4HRL; their settings are the
-    /// `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]` sections).
+    /// AntGather on MuJoCo (HGR and its variants, HRAC, SNN4HRL; their sections are the
+    /// same as on MazeBase, with the ant's defaults). Needs the trainer's `ant` feature.
     Ant,
+}
+
+impl EnvName {
+    /// The name used in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            EnvName::Maze => "maze",
+            EnvName::Ant => "ant",
+        }
+    }
 }
 
 /// The environment section (`[env]`).
@@ -150,22 +166,15 @@ pub struct RunConfig {
     pub plot_every: u64,
     /// The environment.
     pub env: EnvFile,
-    /// HGR settings (used when `algo = "hgr"`).
+    /// HGR settings (used when `algo = "hgr"` and by HRAC), the environment's defaults
+    /// under the keys a file leaves out.
     pub hgr: HgrFile,
-    /// Flat PPO settings (used when `algo = "flat"`).
+    /// Flat PPO settings (used when `algo = "flat"`; MazeBase only).
     pub flat: FlatFile,
     /// HRAC's region (used when `algo = "hrac"`, with `[hgr]`).
-    pub hrac: crate::algo::hrac::HracSettings,
+    pub hrac: HracSettings,
     /// SNN4HRL settings (used when `algo = "snn4hrl"`).
-    pub snn4hrl: crate::algo::snn4hrl::SnnSettings,
-    /// HGR on AntGather (used when `env.name = "ant"`, by HGR, its variants and HRAC).
-    pub ant: AntHgrSettings,
-    /// HRAC's region on AntGather (used when `algo = "hrac"` and `env.name = "ant"`, with
-    /// `[ant]`; missing keys take the ant's defaults).
-    #[serde(deserialize_with = "crate::algo::hrac::HracSettings::deserialize_for::<Gather, _>")]
-    pub ant_hrac: crate::algo::hrac::HracSettings,
-    /// SNN4HRL on AntGather (used when `algo = "snn4hrl"` and `env.name = "ant"`).
-    pub ant_snn4hrl: crate::algo::snn4hrl::ant::AntSnnSettings,
+    pub snn4hrl: SnnSettings,
     /// HGR on MazeBase: start from the student and φ of another HGR run (the run folder's
     /// `checkpoint.bin`) instead of pretraining one; `hgr.pretrain_steps` must be 0. The
     /// source's map size and encoder must match this run's; its task may differ. Read once
@@ -184,26 +193,75 @@ impl Default for RunConfig {
             env: EnvFile::default(),
             hgr: HgrFile::default(),
             flat: FlatFile::default(),
-            hrac: Default::default(),
-            snn4hrl: Default::default(),
-            ant: AntHgrSettings::default(),
-            ant_hrac: crate::algo::hrac::HracSettings::ant(),
-            ant_snn4hrl: Default::default(),
+            hrac: HracSettings::default(),
+            snn4hrl: SnnSettings::default(),
             student_from: None,
         }
     }
 }
 
 impl RunConfig {
-    /// Reads a config file: JSON if its name ends in `.json`, else TOML. Unknown keys and
-    /// values of the wrong type are errors naming them; values are checked by
-    /// [`RunConfig::validate`], not here.
-    pub fn parse(text: &str, json: bool) -> Result<RunConfig, String> {
-        if json {
-            serde_json::from_str(text).map_err(|e| e.to_string())
-        } else {
-            toml::from_str(text).map_err(|e| e.to_string())
+    /// The default config of a run on `env`: [`RunConfig::default`] on MazeBase; on
+    /// AntGather the ant's sections ([`HgrFile::ant`], [`HracSettings::ant`],
+    /// [`SnnSettings::ant`]).
+    pub fn defaults_for(env: EnvName) -> RunConfig {
+        let mut cfg = RunConfig::default();
+        cfg.env.name = env;
+        if env == EnvName::Ant {
+            cfg.hgr = HgrFile::ant();
+            cfg.hrac = HracSettings::ant();
+            cfg.snn4hrl = SnnSettings::ant();
         }
+        cfg
+    }
+
+    /// Reads a config file (JSON if `json`, else TOML) for the environment its `[env]`
+    /// names ([`RunConfig::parse_for`] with no override).
+    pub fn parse(text: &str, json: bool) -> Result<RunConfig, String> {
+        Self::parse_for(text, json, None)
+    }
+
+    /// Reads a config file for environment `env`, or, if `None`, the one its `[env] name`
+    /// gives (MazeBase if none): the file's keys over [`RunConfig::defaults_for`] that
+    /// environment. Syntax errors, unknown keys, values of the wrong type, values that are
+    /// not numbers (`nan`, `inf`) and the retired sections (`[ant]`, `[ant_hrac]`,
+    /// `[ant_snn4hrl]`) are errors naming them; the values are checked by
+    /// [`RunConfig::validate`], not here.
+    pub fn parse_for(text: &str, json: bool, env: Option<EnvName>) -> Result<RunConfig, String> {
+        let given: serde_json::Value = if json {
+            serde_json::from_str(text).map_err(|e| e.to_string())?
+        } else {
+            let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+            non_finite("", &toml::Value::Table(table.clone()))?;
+            serde_json::to_value(table).map_err(|e| e.to_string())?
+        };
+        let serde_json::Value::Object(top) = &given else {
+            return Err("a config file is a table of sections and keys".into());
+        };
+        for (old, new) in RETIRED_SECTIONS {
+            if top.contains_key(*old) {
+                return Err(format!(
+                    "[{old}]: this section is retired; with [env] name = \"ant\" the \
+                     settings are {new}, as on MazeBase (keys the file leaves out take the \
+                     ant's defaults)"
+                ));
+            }
+        }
+        // The file on its own first: unknown keys and wrong types are named with their
+        // place in the file.
+        let own: RunConfig = if json {
+            serde_json::from_str(text).map_err(|e| e.to_string())?
+        } else {
+            toml::from_str(text).map_err(|e| e.to_string())?
+        };
+        let env = env.unwrap_or(own.env.name);
+        let mut merged = serde_json::to_value(RunConfig::defaults_for(env))
+            .unwrap_or_else(|e| unreachable!("plain data: {e}"));
+        merge(&mut merged, given);
+        if let Some(e) = merged.get_mut("env").and_then(|e| e.as_object_mut()) {
+            e.insert("name".into(), serde_json::Value::from(env.name()));
+        }
+        serde_json::from_value(merged).map_err(|e| e.to_string())
     }
 
     /// The config as pretty JSON (what `config.json` holds; [`RunConfig::parse`] reads it
@@ -284,9 +342,10 @@ impl RunConfig {
         Ok(cfg)
     }
 
-    /// Checks every value, naming the first bad one by its key. Both algorithms' sections
-    /// are checked whichever the run uses, so no bad value sits unnoticed in `config.json`;
-    /// the other algorithm's episode-length rules apply only to the algorithm in use.
+    /// Checks every value, naming the first bad one by its key. Every section the run's
+    /// environment reads is checked whichever algorithm the run uses, so no bad value sits
+    /// unnoticed in `config.json` (and a resume never meets one); another algorithm's
+    /// episode-length rules apply only to the algorithm in use.
     pub fn validate(&self) -> Result<(), String> {
         let at_least_one = |key: &str, v: u64| {
             if v == 0 {
@@ -299,38 +358,14 @@ impl RunConfig {
         at_least_one("checkpoint_every", self.checkpoint_every)?;
         at_least_one("plot_every", self.plot_every)?;
         self.maze()?;
-        // The AntGather sections are checked whichever environment the run uses.
-        AntHgrConfig::from_section(self.ant.clone(), self.seed, self.total_steps)
-            .validate()
-            .map_err(|e| format!("ant.{e}"))?;
-        self.ant_hrac
-            .validate_for::<Gather>()
-            .map_err(|e| format!("ant_hrac.{e}"))?;
-        self.ant_snn_config()?;
         if self.env.name == EnvName::Ant {
-            match self.algo {
-                Algo::Hgr => {
-                    self.ant_config()?;
-                }
-                Algo::Hrac => {
-                    self.ant_hrac_config()?;
-                }
-                Algo::Snn4hrl => {}
-                Algo::Flat => {
-                    return Err(format!(
-                        "algo {}: AntGather is trained with the hierarchical algorithms \
-                         (hgr and its variants, hrac, snn4hrl), not flat",
-                        self.algo.name()
-                    ));
-                }
-            }
+            return self.validate_ant();
         }
         if let Some(src) = &self.student_from {
-            if self.algo != Algo::Hgr || self.env.name != EnvName::Maze {
+            if self.algo != Algo::Hgr {
                 return Err(format!(
-                    "student_from: only for HGR on MazeBase (this run is {} on {:?})",
-                    self.algo.name(),
-                    self.env.name
+                    "student_from: only for HGR on MazeBase (this run is {} on maze)",
+                    self.algo.name()
                 ));
             }
             if src.is_empty() {
@@ -349,20 +384,18 @@ impl RunConfig {
                     .into());
             }
         }
+        // Every section, whichever algorithm runs; HGR's episode-length rules only where
+        // HGR's episodes are the run's.
+        self.flat_config()?;
+        self.snn_config()?;
+        self.hrac
+            .validate_for::<Maze>()
+            .map_err(|e| format!("hrac.{e}"))?;
         match self.algo {
-            Algo::Hrac => {
-                self.hrac_config()?;
-            }
-            Algo::Snn4hrl => {
-                self.snn_config()?;
-            }
-            Algo::Hgr => {
+            Algo::Hgr | Algo::Hrac => {
                 self.hgr_config()?;
-                self.flat_config()?;
             }
-            Algo::Flat => {
-                self.flat_config()?;
-                // Only the section's own values: its episode length is not the flat run's.
+            Algo::Flat | Algo::Snn4hrl => {
                 self.hgr
                     .to_config(self.maze()?, self.seed, self.total_steps)
                     .validate()
@@ -372,61 +405,135 @@ impl RunConfig {
         Ok(())
     }
 
+    /// Checks an AntGather run: every section the ant reads, for the ant; flat is refused.
+    #[cfg(feature = "ant")]
+    fn validate_ant(&self) -> Result<(), String> {
+        if self.algo == Algo::Flat {
+            return Err(format!(
+                "algo {}: AntGather is trained with the hierarchical algorithms (hgr and its \
+                 variants, hrac, snn4hrl), not flat",
+                self.algo.name()
+            ));
+        }
+        if self.student_from.is_some() {
+            return Err(format!(
+                "student_from: only for HGR on MazeBase (this run is {} on ant)",
+                self.algo.name()
+            ));
+        }
+        self.ant_config()?;
+        self.ant_hrac_config()?;
+        self.ant_snn_config()?;
+        Ok(())
+    }
+
+    /// An AntGather run in a build without the ant: refused, naming the feature.
+    #[cfg(not(feature = "ant"))]
+    fn validate_ant(&self) -> Result<(), String> {
+        Err(NO_ANT.into())
+    }
+
     /// The AntGather HGR trainer's config, validated (messages name keys such as
-    /// `ant.game.t_student`).
-    pub fn ant_config(&self) -> Result<AntHgrConfig, String> {
-        let cfg = AntHgrConfig::from_section(self.ant.clone(), self.seed, self.total_steps);
-        cfg.validate().map_err(|e| format!("ant.{e}"))?;
+    /// `hgr.game.t_student`).
+    #[cfg(feature = "ant")]
+    pub fn ant_config(&self) -> Result<crate::algo::hgr::AntHgrConfig, String> {
+        let cfg = self
+            .hgr
+            .to_config(crate::algo::hgr::GatherConfig, self.seed, self.total_steps);
+        cfg.validate().map_err(|e| format!("hgr.{e}"))?;
         Ok(cfg)
     }
 
-    /// The AntGather HRAC trainer's config, validated (the ant's HGR from `[ant]`, the
-    /// region from `[ant_hrac]`).
+    /// The AntGather HRAC trainer's config, validated (the ant's HGR from `[hgr]`, the
+    /// region from `[hrac]`).
+    #[cfg(feature = "ant")]
     pub fn ant_hrac_config(&self) -> Result<crate::algo::hrac::ant::AntHracConfig, String> {
         let hgr = self.ant_config()?;
-        self.ant_hrac
-            .validate_for::<Gather>()
-            .map_err(|e| format!("ant_hrac.{e}"))?;
+        self.hrac
+            .validate_for::<crate::algo::hgr::Gather>()
+            .map_err(|e| format!("hrac.{e}"))?;
         Ok(crate::algo::hrac::ant::AntHracConfig {
             hgr,
-            hrac: self.ant_hrac.clone(),
+            hrac: self.hrac.clone(),
         })
     }
 
-    /// The AntGather SNN4HRL trainer's config, validated (keys under `ant_snn4hrl.`).
+    /// The AntGather SNN4HRL trainer's config, validated (keys under `snn4hrl.`).
+    #[cfg(feature = "ant")]
     pub fn ant_snn_config(&self) -> Result<crate::algo::snn4hrl::ant::AntSnnConfig, String> {
         let cfg = crate::algo::snn4hrl::ant::AntSnnConfig {
             seed: self.seed,
             total_steps: self.total_steps,
-            snn: self.ant_snn4hrl.clone(),
+            snn: self.snn4hrl.clone(),
         };
-        cfg.validate().map_err(|e| format!("ant_snn4hrl.{e}"))?;
+        cfg.validate().map_err(|e| format!("snn4hrl.{e}"))?;
         Ok(cfg)
     }
 
     /// The run directory's default name, from the config and seed:
     /// `{algo}-maze-task{T}-{W}x{H}-seed{S}`, where an HGR run with switches off is named
     /// by its variant ([`crate::algo::variants::Variant::of`]: `hsp`, `hgr-relay-only`, ...), or
-    /// `{variant}-ant-seed{S}` on AntGather (the variant of the `[ant]` section's switches).
+    /// `{variant}-ant-seed{S}` on AntGather.
     pub fn run_name(&self) -> String {
+        let variant =
+            crate::algo::variants::Variant::of(self).map_or(self.algo.name(), |v| v.name());
         if self.env.name == EnvName::Ant {
-            let mut probe = self.clone();
-            probe.hgr.game.relay = self.ant.game.relay;
-            probe.hgr.game.auxiliary_penalty = self.ant.game.auxiliary_penalty;
-            probe.hgr.pretrain = self.ant.pretrain;
-            probe.hgr.finetune = self.ant.finetune;
-            let name =
-                crate::algo::variants::Variant::of(&probe).map_or(self.algo.name(), |v| v.name());
-            return format!("{name}-ant-seed{}", self.seed);
+            return format!("{variant}-ant-seed{}", self.seed);
         }
         format!(
-            "{}-maze-task{}-{}x{}-seed{}",
-            crate::algo::variants::Variant::of(self).map_or(self.algo.name(), |v| v.name()),
-            self.env.task,
-            self.env.width,
-            self.env.height,
-            self.seed
+            "{variant}-maze-task{}-{}x{}-seed{}",
+            self.env.task, self.env.width, self.env.height, self.seed
         )
+    }
+}
+
+/// The sections of the old config shape and the keys that replaced them.
+pub const RETIRED_SECTIONS: &[(&str, &str)] = &[
+    ("ant", "[hgr]"),
+    ("ant_hrac", "[hrac]"),
+    ("ant_snn4hrl", "[snn4hrl]"),
+];
+
+/// What an AntGather run says in a build without the `ant` feature.
+#[cfg(not(feature = "ant"))]
+pub const NO_ANT: &str = "env ant: this trainer was built without the `ant` cargo feature \
+    (MuJoCo); rebuild with the default features (after `cargo xtask setup`) to train on \
+    AntGather";
+
+/// Lays `given` over `base`: tables merge key by key, anything else replaces.
+fn merge(base: &mut serde_json::Value, given: serde_json::Value) {
+    match (base, given) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(g)) => {
+            for (k, v) in g {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
+    }
+}
+
+/// Refuses a float that is not a number (`nan`, `inf`), naming its key: no setting takes
+/// one, and JSON (`config.json`) could not record it.
+fn non_finite(key: &str, v: &toml::Value) -> Result<(), String> {
+    match v {
+        toml::Value::Float(f) if !f.is_finite() => {
+            Err(format!("{key}: {f} is not a value any setting takes"))
+        }
+        toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| {
+            let path = if key.is_empty() {
+                k.clone()
+            } else {
+                format!("{key}.{k}")
+            };
+            non_finite(&path, v)
+        }),
+        toml::Value::Array(a) => a.iter().try_for_each(|v| non_finite(key, v)),
+        _ => Ok(()),
     }
 }
 
@@ -545,6 +652,80 @@ mod tests {
             HgrFile::from(&hgr).to_config(hgr.env, hgr.seed, hgr.total_steps),
             hgr
         );
+    }
+}
+
+#[cfg(test)]
+mod shape_tests {
+    use super::*;
+
+    #[test]
+    fn a_file_is_read_over_its_environments_defaults() {
+        let ant = RunConfig::defaults_for(EnvName::Ant);
+        assert_eq!(ant.hgr, HgrFile::ant());
+        assert_eq!((ant.hgr.t_teacher, ant.hgr.teacher_decisions), (50, 20));
+        assert_eq!((ant.hrac.k, ant.snn4hrl.t_manager), (50, 50));
+        assert_eq!(RunConfig::defaults_for(EnvName::Maze), RunConfig::default());
+        // One key set, in the file's own environment or in the one given.
+        let text = "[env]\nname = \"ant\"\n[hgr]\nnum_envs = 2\n[hgr.teacher_ppo]\nlr = 0.5\n";
+        for (cfg, env) in [
+            (RunConfig::parse(text, false).unwrap(), EnvName::Ant),
+            (
+                RunConfig::parse_for(text, false, Some(EnvName::Maze)).unwrap(),
+                EnvName::Maze,
+            ),
+        ] {
+            let mut want = RunConfig::defaults_for(env);
+            want.hgr.num_envs = 2;
+            want.hgr.teacher_ppo.lr = 0.5;
+            assert_eq!(cfg, want, "{env:?}");
+        }
+        // What config.json records reads back to the same config, on either environment.
+        for env in [EnvName::Maze, EnvName::Ant] {
+            let mut c = RunConfig::defaults_for(env);
+            c.hgr.pretrain_steps = Some(7);
+            c.seed = 9;
+            assert_eq!(RunConfig::parse(&c.to_json(), true).unwrap(), c);
+        }
+    }
+
+    #[test]
+    fn the_old_sections_and_non_numbers_are_refused_by_name() {
+        for (old, new) in RETIRED_SECTIONS {
+            for json in [false, true] {
+                let text = if json {
+                    format!("{{\"{old}\": {{}}}}")
+                } else {
+                    format!("[{old}]\n")
+                };
+                let e = RunConfig::parse(&text, json).unwrap_err();
+                assert!(e.contains(&format!("[{old}]")) && e.contains(new), "{e}");
+            }
+        }
+        let e = RunConfig::parse("[hgr.game]\npenalty = -inf\n", false).unwrap_err();
+        assert!(e.contains("hgr.game.penalty") && e.contains("-inf"), "{e}");
+        let e = RunConfig::parse("[hrac]\nradius = nan\n", false).unwrap_err();
+        assert!(e.contains("hrac.radius") && e.contains("NaN"), "{e}");
+        // Unknown keys are still named with their place in the file.
+        let e = RunConfig::parse("[hgr]\n\nnum_env = 3\n", false).unwrap_err();
+        assert!(e.contains("num_env") && e.contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn the_example_in_docs_config_md_reads_and_validates() {
+        let doc = include_str!("../../docs/config.md");
+        let start = doc
+            .find("```toml\n")
+            .expect("docs/config.md has a TOML example")
+            + 8;
+        let text = &doc[start..start + doc[start..].find("```").expect("closed")];
+        let cfg = RunConfig::parse(text, false).unwrap();
+        cfg.validate().unwrap();
+        let mut want = RunConfig::default();
+        want.hgr.num_envs = 256;
+        want.hgr.game.t_student = 10;
+        want.hgr.student_finetune.ent_coef = 0.001;
+        assert_eq!(cfg, want);
     }
 }
 

@@ -3,11 +3,14 @@
 use anyhow::{Result, anyhow};
 
 use crate::algo::flat::FlatTrainer;
+#[cfg(feature = "ant")]
 use crate::algo::hgr::ant::AntHgrTrainer;
 use crate::algo::hgr::{Maze, MazeHgr};
 use crate::algo::hrac::HracTrainer;
+#[cfg(feature = "ant")]
 use crate::algo::hrac::ant::AntHracTrainer;
 use crate::algo::snn4hrl::SnnTrainer;
+#[cfg(feature = "ant")]
 use crate::algo::snn4hrl::ant::AntSnnTrainer;
 use crate::config::{Algo, EnvName, RunConfig};
 use crate::run::{self, Algorithm, Curve, RunDir, RunOptions, RunSummary};
@@ -59,7 +62,10 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
         Box::new(a)
     }
     Ok(match cfg.algo {
+        #[cfg(not(feature = "ant"))]
+        _ if cfg.env.name == EnvName::Ant => return Err(other(crate::config::NO_ANT.into())),
         // AntGather: HGR (and its variants), HRAC and SNN4HRL; validate refuses flat on it.
+        #[cfg(feature = "ant")]
         Algo::Hrac if cfg.env.name == EnvName::Ant => {
             let c = cfg.ant_hrac_config().map_err(other)?;
             boxed(match checkpoint {
@@ -67,6 +73,7 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
                 None => AntHracTrainer::new(c).map_err(other)?,
             })
         }
+        #[cfg(feature = "ant")]
         Algo::Snn4hrl if cfg.env.name == EnvName::Ant => {
             let c = cfg.ant_snn_config().map_err(other)?;
             boxed(match checkpoint {
@@ -74,6 +81,7 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
                 None => AntSnnTrainer::new(c).map_err(other)?,
             })
         }
+        #[cfg(feature = "ant")]
         Algo::Hgr if cfg.env.name == EnvName::Ant => {
             let c = cfg.ant_config().map_err(other)?;
             boxed(match checkpoint {
@@ -136,7 +144,6 @@ pub fn options(cfg: &RunConfig, progress: bool) -> RunOptions {
         checkpoint_every: cfg.checkpoint_every,
         plot_every: cfg.plot_every,
         title: if ant {
-            // The run name carries the variant of the `[ant]` section's switches.
             format!("{} on AntGather", cfg.run_name())
         } else {
             format!(

@@ -3,12 +3,12 @@
 //! the mutual-information bonus reads the x-y grid, and bad settings are refused by key.
 use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
-use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, Gather, Stage};
+use hgr_trainer::algo::hgr::ant::{Gather, GatherConfig, Stage};
+use hgr_trainer::algo::hgr::settings::HgrSettings;
 use hgr_trainer::algo::hrac::ant::{AntHracConfig, AntHracTrainer};
 use hgr_trainer::algo::hrac::{CODE_BOUND, HracSettings, project_code};
-use hgr_trainer::algo::snn4hrl::ant::{
-    AntSnnConfig, AntSnnSettings, AntSnnTrainer, cell_of, mi_bonus,
-};
+use hgr_trainer::algo::snn4hrl::SnnSettings;
+use hgr_trainer::algo::snn4hrl::ant::{AntSnnConfig, AntSnnTrainer, cell_of, mi_bonus};
 use hgr_trainer::engine::grad::Tensors;
 use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
 use hgr_trainer::env::ant::{OBS_ANT, load_model};
@@ -32,16 +32,16 @@ fn col(row: &Row, name: &str) -> f64 {
 /// HSP's pretraining on 3 environments for one iteration, then fine-tuning; 8 radius
 /// samples, one evaluation episode.
 fn small_hrac(seed: u64) -> AntHracConfig {
-    let mut settings = AntHgrSettings {
+    let mut settings = HgrSettings {
         num_envs: 3,
         pretrain_steps: Some(1),
         eval_episodes: 1,
-        ..AntHgrSettings::default()
+        ..HgrSettings::ant()
     };
     settings.game.relay = false;
     settings.game.auxiliary_penalty = false;
     AntHracConfig {
-        hgr: AntHgrConfig::from_section(settings, seed, 1_000_000),
+        hgr: settings.to_config(GatherConfig, seed, 1_000_000),
         hrac: HracSettings {
             samples: 8,
             ..HracSettings::ant()
@@ -189,12 +189,12 @@ fn small_snn(seed: u64) -> AntSnnConfig {
     AntSnnConfig {
         seed,
         total_steps: 1_000_000,
-        snn: AntSnnSettings {
+        snn: SnnSettings {
             num_envs: 3,
             pretrain_steps: Some(1),
             skill_steps: 40,
             eval_episodes: 1,
-            ..AntSnnSettings::default()
+            ..SnnSettings::ant()
         },
     }
 }
@@ -314,8 +314,8 @@ fn ant_baseline_settings_refuse_bad_values_by_key() {
     bad_hrac(|s| s.quantile = f64::NAN, "quantile");
     bad_hrac(|s| s.samples = 0, "samples");
     bad_hrac(|s| s.radius = Some(-1.0), "radius");
-    let bad_snn = |f: fn(&mut AntSnnSettings), needle: &str| {
-        let mut s = AntSnnSettings::default();
+    let bad_snn = |f: fn(&mut SnnSettings), needle: &str| {
+        let mut s = SnnSettings::ant();
         f(&mut s);
         let cfg = AntSnnConfig {
             seed: 1,
@@ -337,16 +337,19 @@ fn ant_baseline_settings_refuse_bad_values_by_key() {
     bad_snn(|s| s.eval_seed_offset = u64::MAX, "eval_seed_offset");
     bad_snn(|s| s.manager_ppo.clip = -1.0, "manager_ppo.clip");
     // Through the run config, the messages carry the section's name.
-    use hgr_trainer::config::RunConfig;
+    use hgr_trainer::config::{EnvName, RunConfig};
     for (text, needle) in [
-        ("[ant_hrac]\nquantile = 2.0\n", "ant_hrac.quantile"),
         (
-            "[ant_snn4hrl]\ndecisions = 10\n",
-            "ant_snn4hrl.decisions 10",
+            "[env]\nname = \"ant\"\n[hrac]\nquantile = 2.0\n",
+            "hrac.quantile",
         ),
         (
-            "algo = \"hrac\"\n[env]\nname = \"ant\"\n[ant_hrac]\nk = 0\n",
-            "ant_hrac.k",
+            "[env]\nname = \"ant\"\n[snn4hrl]\ndecisions = 10\n",
+            "snn4hrl.decisions 10",
+        ),
+        (
+            "algo = \"hrac\"\n[env]\nname = \"ant\"\n[hrac]\nk = 1001\n",
+            "hrac.k",
         ),
     ] {
         let err = RunConfig::parse(text, false)
@@ -355,16 +358,18 @@ fn ant_baseline_settings_refuse_bad_values_by_key() {
             .unwrap_err();
         assert!(err.contains(needle), "{needle:?} not in {err:?}");
     }
-    let err = RunConfig::parse("[ant_snn4hrl]\nskils = 3\n", false).unwrap_err();
+    let err = RunConfig::parse("[env]\nname = \"ant\"\n[snn4hrl]\nskils = 3\n", false).unwrap_err();
     assert!(err.contains("skils"), "{err}");
     // The defaults: k = T_Tea, the manager every T_Tea steps for 20 choices, 6 skills.
-    let (h, s) = (HracSettings::ant(), AntSnnSettings::default());
+    let (h, s) = (HracSettings::ant(), SnnSettings::ant());
     assert_eq!((h.k, h.quantile), (50, 0.9));
-    // A section's missing keys take its own environment's defaults.
-    let cfg = RunConfig::parse("[hrac]\nsamples = 3\n[ant_hrac]\nsamples = 2\n", false).unwrap();
+    // A section's missing keys take the run's environment's defaults.
+    let text = "[hrac]\nsamples = 3\n";
+    let cfg = RunConfig::parse(text, false).unwrap();
     assert_eq!((cfg.hrac.k, cfg.hrac.samples), (5, 3));
-    assert_eq!((cfg.ant_hrac.k, cfg.ant_hrac.samples), (50, 2));
-    assert_eq!(RunConfig::default().ant_hrac, h);
+    let cfg = RunConfig::parse_for(text, false, Some(EnvName::Ant)).unwrap();
+    assert_eq!((cfg.hrac.k, cfg.hrac.samples), (50, 3));
+    assert_eq!(RunConfig::defaults_for(EnvName::Ant).hrac, h);
     assert_eq!((s.t_manager, s.decisions), (50, 20));
     assert_eq!(hgr_trainer::nets::ant::SKILLS, 6);
     assert_eq!(s.manager_ppo.ent_coef, 0.01);

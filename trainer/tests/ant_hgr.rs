@@ -4,7 +4,8 @@
 //! the game keeps its bookkeeping on the ant.
 use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
-use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer, Stage};
+use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrTrainer, GatherConfig, Stage};
+use hgr_trainer::algo::hgr::settings::HgrSettings;
 use hgr_trainer::engine::grad::Tensors;
 use hgr_trainer::engine::loss::{self, LossStats, Target};
 use hgr_trainer::engine::ppo::{PpoConfig, PpoModel};
@@ -16,13 +17,13 @@ use crate::util::{check_all, randomise};
 
 /// Two environments, a pretraining budget of one iteration, one evaluation episode.
 fn small(seed: u64) -> AntHgrConfig {
-    let settings = AntHgrSettings {
+    let settings = HgrSettings {
         num_envs: 3,
         pretrain_steps: Some(1),
         eval_episodes: 1,
-        ..AntHgrSettings::default()
+        ..HgrSettings::ant()
     };
-    AntHgrConfig::from_section(settings, seed, 1_000_000)
+    settings.to_config(GatherConfig, seed, 1_000_000)
 }
 
 /// One pretraining and one fine-tuning iteration on `threads` threads.
@@ -178,12 +179,10 @@ fn ant_student_difference_backward_matches_finite_differences() {
 
 #[test]
 fn ant_config_refuses_bad_values_by_key() {
-    let bad = |f: fn(&mut AntHgrSettings), needle: &str| {
-        let mut s = AntHgrSettings::default();
+    let bad = |f: fn(&mut HgrSettings), needle: &str| {
+        let mut s = HgrSettings::ant();
         f(&mut s);
-        let err = AntHgrConfig::from_section(s, 1, 1000)
-            .validate()
-            .unwrap_err();
+        let err = s.to_config(GatherConfig, 1, 1000).validate().unwrap_err();
         assert!(err.contains(needle), "{needle:?} not in {err:?}");
     };
     bad(|s| s.teacher_decisions = 19, "teacher_decisions 19");
@@ -196,7 +195,7 @@ fn ant_config_refuses_bad_values_by_key() {
     bad(|s| s.imitation = f32::NAN, "imitation");
     bad(|s| s.eval_seed_offset = u64::MAX, "eval_seed_offset");
     // The paper's values are the defaults.
-    let d = AntHgrSettings::default();
+    let d = HgrSettings::ant();
     assert_eq!(
         (d.game.t_monitor, d.game.t_student, d.game.rounds),
         (50, 70, 4)

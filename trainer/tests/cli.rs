@@ -139,43 +139,29 @@ fn bad_config_values_are_rejected_by_key() {
             "[env]\nname = \"mars\"\n",
             &["unknown variant", "mars"],
         ),
-        // The AntGather section, by key (checked whichever environment runs).
+        // MazeBase's episodes are 40 steps: the ant's T_Tea would not fit.
+        ("c.toml", "[hgr]\nt_teacher = 50\n", &["hgr.t_teacher"]),
+        // The old shape's sections are refused, naming the new key.
         (
             "c.toml",
-            "[env]\nname = \"ant\"\n[ant]\nteacher_decisions = 10\n",
-            &["ant.teacher_decisions 10"],
+            "[ant]\nnum_envs = 2\n",
+            &["[ant]", "retired", "[hgr]"],
         ),
         (
             "c.toml",
-            "[ant.game]\nt_student = 0\n",
-            &["ant.game.t_student"],
+            "[ant_hrac]\nsamples = 2\n",
+            &["[ant_hrac]", "retired", "[hrac]"],
         ),
         (
-            "c.toml",
-            "[ant.student_ppo]\nlr = -1\n",
-            &["ant.student_ppo.lr"],
+            "c.json",
+            "{\"ant_snn4hrl\": {\"num_envs\": 2}}",
+            &["[ant_snn4hrl]", "retired", "[snn4hrl]"],
         ),
-        ("c.toml", "[ant]\nnum_envs = 0\n", &["ant.num_envs"]),
+        // Not a number: refused at once, by key.
         (
             "c.toml",
-            "[ant]\nn_envs = 3\n",
-            &["unknown field", "n_envs"],
-        ),
-        (
-            "c.toml",
-            "algo = \"flat\"\n[env]\nname = \"ant\"\n",
-            &["algo flat", "not flat"],
-        ),
-        ("c.toml", "[ant_hrac]\nsamples = 0\n", &["ant_hrac.samples"]),
-        (
-            "c.toml",
-            "[ant_snn4hrl]\ncell_size = -1\n",
-            &["ant_snn4hrl.cell_size"],
-        ),
-        (
-            "c.toml",
-            "[ant_snn4hrl]\nmanager = 3\n",
-            &["unknown field", "manager"],
+            "[hrac]\nquantile = nan\n",
+            &["hrac.quantile", "NaN"],
         ),
         ("c.toml", "algo = \"sac\"\n", &["unknown variant", "sac"]),
         ("c.toml", "total_steps = 0\n", &["total_steps"]),
@@ -271,6 +257,75 @@ fn bad_config_values_are_rejected_by_key() {
         &["train", "--config", "missing.toml"],
         None,
         &["missing.toml"],
+    );
+}
+
+/// On AntGather the same sections, by key, checked for the ant (1000-step episodes).
+#[cfg(feature = "ant")]
+#[test]
+fn bad_ant_config_values_are_rejected_by_key() {
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[hgr]\nteacher_decisions = 10\n",
+            &["hgr.teacher_decisions 10"],
+        ),
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[hgr.game]\nt_student = 0\n",
+            &["hgr.game.t_student"],
+        ),
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[hgr.student_ppo]\nlr = -1\n",
+            &["hgr.student_ppo.lr"],
+        ),
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[hgr]\nn_envs = 3\n",
+            &["unknown field", "n_envs"],
+        ),
+        (
+            "c.toml",
+            "algo = \"flat\"\n[env]\nname = \"ant\"\n",
+            &["algo flat", "not flat"],
+        ),
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[hrac]\nsamples = 0\n",
+            &["hrac.samples"],
+        ),
+        (
+            "c.toml",
+            "[env]\nname = \"ant\"\n[snn4hrl]\ncell_size = -1\n",
+            &["snn4hrl.cell_size"],
+        ),
+    ];
+    for (name, text, needles) in cases {
+        refused(&["train"], Some((name, text)), needles);
+    }
+}
+
+/// A build without the `ant` feature refuses an AntGather run, naming the feature, from
+/// the option and from a config file.
+#[cfg(not(feature = "ant"))]
+#[test]
+fn without_the_ant_feature_an_ant_run_names_the_feature() {
+    refused(&["train", "--env", "ant"], None, &["`ant` cargo feature"]);
+    refused(
+        &["train"],
+        Some(("c.toml", "[env]\nname = \"ant\"\n")),
+        &["`ant` cargo feature"],
+    );
+    let out = trainer(
+        std::path::Path::new("."),
+        &["experiment", "ant-compare", "--out", "/nonexistent/never"],
+    );
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("`ant` cargo feature"),
+        "{}",
+        stderr(&out)
     );
 }
 
@@ -500,16 +555,18 @@ fn hgr_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
 /// HGR on AntGather with 2 environments: pretraining for the first 2000 steps (games of up
 /// to 480 steps each), then fine-tuning epochs of two 1000-step episodes, a checkpoint
 /// every epoch, a one-episode evaluation every 2.
+#[cfg(feature = "ant")]
 const ANT_CONFIG: &str = "\
 total_steps = 7000
 checkpoint_every = 1
-[ant]
+[hgr]
 num_envs = 2
 pretrain_steps = 2000
 eval_every = 2
 eval_episodes = 1
 ";
 
+#[cfg(feature = "ant")]
 #[test]
 fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
@@ -520,8 +577,10 @@ fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
 
     let cfg_text = fs::read_to_string(tmp.path().join("killed").join(RunDir::CONFIG)).unwrap();
     let cfg = RunConfig::parse(&cfg_text, true).unwrap();
-    assert_eq!(cfg.ant.pretrain_steps, Some(2000));
-    assert_eq!(cfg.ant.game.t_monitor, 50);
+    assert_eq!(cfg.hgr.pretrain_steps, Some(2000));
+    // The keys the file left out are the ant's.
+    assert_eq!(cfg.hgr.game.t_monitor, 50);
+    assert_eq!(cfg.hgr.t_teacher, 50);
     let at_kill = hgr_trainer::algo::hgr::ant::AntHgrTrainer::restore(
         cfg.ant_config().unwrap(),
         &fs::read(&ckpt).unwrap(),
@@ -587,12 +646,13 @@ fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
     assert_eq!(spec.t_teacher(), 50);
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn ant_variants_set_the_ant_sections_switches() {
     let tmp = tempfile::tempdir().unwrap();
     fs::write(
         tmp.path().join("c.toml"),
-        "[ant]\nnum_envs = 1\neval_episodes = 1\n",
+        "[hgr]\nnum_envs = 1\neval_episodes = 1\n",
     )
     .unwrap();
     let args = [
@@ -604,18 +664,19 @@ fn ant_variants_set_the_ant_sections_switches() {
     let dir = tmp.path().join("runs").join("hsp-ant-seed1");
     let cfg =
         RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
-    assert!(!cfg.ant.game.relay && !cfg.ant.game.auxiliary_penalty);
-    assert!(cfg.ant.pretrain && cfg.ant.finetune);
+    assert!(!cfg.hgr.game.relay && !cfg.hgr.game.auxiliary_penalty);
+    assert!(cfg.hgr.pretrain && cfg.hgr.finetune);
     assert!(dir.join(RunDir::BLOB).exists());
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn hrac_and_snn4hrl_train_on_the_ant_from_the_cli() {
     let tmp = tempfile::tempdir().unwrap();
     fs::write(
         tmp.path().join("c.toml"),
-        "[ant]\nnum_envs = 1\neval_episodes = 1\n[ant_hrac]\nsamples = 2\n\
-         [ant_snn4hrl]\nnum_envs = 1\nskill_steps = 20\neval_episodes = 1\n",
+        "[hgr]\nnum_envs = 1\neval_episodes = 1\n[hrac]\nsamples = 2\n\
+         [snn4hrl]\nnum_envs = 1\nskill_steps = 20\neval_episodes = 1\n",
     )
     .unwrap();
     for (algo, column) in [("hrac", "hrac/projected"), ("snn4hrl", "skills/mi_bonus")] {
@@ -649,7 +710,7 @@ fn hrac_and_snn4hrl_train_on_the_ant_from_the_cli() {
         true,
     )
     .unwrap();
-    assert!(!cfg.ant.game.relay && !cfg.ant.game.auxiliary_penalty);
+    assert!(!cfg.hgr.game.relay && !cfg.hgr.game.auxiliary_penalty);
 }
 
 /// A 7×7 Task 3 student pretrained for 6000 steps, then fine-tuned on Task 1 from it.

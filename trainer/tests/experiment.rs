@@ -3,7 +3,7 @@
 //! another run is refused.
 use std::path::Path;
 
-use hgr_trainer::config::RunConfig;
+use hgr_trainer::config::{EnvName, RunConfig};
 use hgr_trainer::experiment::{self, RunSpec, Settings, Status};
 use hgr_trainer::run::RunDir;
 
@@ -21,6 +21,7 @@ fn settings() -> Settings {
         jobs: 2,
         threads: 1,
         base,
+        ant_base: RunConfig::defaults_for(EnvName::Ant),
     }
 }
 
@@ -118,9 +119,9 @@ fn rerun_skips_finished_runs_and_resumes_stopped_ones_bit_for_bit() {
     assert!(format!("{e:#}").contains("another config"), "{e:#}");
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
-    use hgr_trainer::config::{EnvName, RunConfig};
     use hgr_trainer::experiment::{Settings, by_name};
     let s = Settings {
         seeds: 2,
@@ -129,6 +130,7 @@ fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
         jobs: 1,
         threads: 1,
         base: RunConfig::default(),
+        ant_base: RunConfig::defaults_for(EnvName::Ant),
     };
     let abl = by_name("ant-ablation").unwrap();
     let runs = abl.runs(&s).unwrap();
@@ -136,18 +138,18 @@ fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
     for r in &runs {
         assert_eq!(r.config.env.name, EnvName::Ant, "{}", r.folder);
         assert!(r.folder.contains("-ant-seed"), "{}", r.folder);
-        assert_eq!(r.config.ant.pretrain_steps, Some(40_000));
+        assert_eq!(r.config.hgr.pretrain_steps, Some(40_000));
     }
     let by = |f: &str| runs.iter().find(|r| r.folder == f).unwrap();
-    let hsp = &by("hsp-ant-seed1").config.ant;
+    let hsp = &by("hsp-ant-seed1").config.hgr;
     assert!(!hsp.game.relay && !hsp.game.auxiliary_penalty && hsp.pretrain && hsp.finetune);
-    let nf = &by("hgr-no-finetune-ant-seed2").config.ant;
+    let nf = &by("hgr-no-finetune-ant-seed2").config.hgr;
     assert!(nf.game.relay && nf.game.auxiliary_penalty && !nf.finetune);
     let sweep = by_name("table10").unwrap().runs(&s).unwrap();
     let tm: Vec<(usize, usize)> = sweep
         .iter()
         .filter(|r| r.config.seed == 1)
-        .map(|r| (r.config.ant.game.t_monitor, r.config.ant.game.t_student))
+        .map(|r| (r.config.hgr.game.t_monitor, r.config.hgr.game.t_student))
         .collect();
     assert_eq!(tm, [(30, 50), (50, 70), (70, 90), (90, 110)]);
     let cmp = by_name("ant-compare").unwrap();
@@ -166,7 +168,7 @@ fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
     assert_eq!(hrac.algo, hgr_trainer::config::Algo::Hrac);
     assert_eq!(hrac.env.name, EnvName::Ant);
     // HRAC's pretraining is HSP's.
-    assert!(!hrac.ant.game.relay && !hrac.ant.game.auxiliary_penalty && hrac.ant.pretrain);
+    assert!(!hrac.hgr.game.relay && !hrac.hgr.game.auxiliary_penalty && hrac.hgr.pretrain);
     let snn = &by("snn4hrl-ant-seed1").config;
     assert_eq!(snn.algo, hgr_trainer::config::Algo::Snn4hrl);
     assert_eq!(snn.env.name, EnvName::Ant);
@@ -189,23 +191,25 @@ fn antgather_tables_read_episode_rewards() {
     assert_eq!(c.final_success, 0.5);
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn ant_compare_reruns_resume_hrac_and_snn4hrl_bit_for_bit_and_table11_has_four_rows() {
     use hgr_trainer::config::Algo;
-    let mut base = RunConfig::default();
-    base.ant.num_envs = 2;
-    base.ant.eval_episodes = 1;
-    base.ant_hrac.samples = 4;
-    base.ant_snn4hrl.num_envs = 2;
-    base.ant_snn4hrl.skill_steps = 50;
-    base.ant_snn4hrl.eval_episodes = 1;
+    let mut ant_base = RunConfig::defaults_for(EnvName::Ant);
+    ant_base.hgr.num_envs = 2;
+    ant_base.hgr.eval_episodes = 1;
+    ant_base.hrac.samples = 4;
+    ant_base.snn4hrl.num_envs = 2;
+    ant_base.snn4hrl.skill_steps = 50;
+    ant_base.snn4hrl.eval_episodes = 1;
     let s = Settings {
         seeds: 1,
         steps: 6_000,
         size: 9,
         jobs: 1,
         threads: 1,
-        base,
+        base: RunConfig::default(),
+        ant_base,
     };
     let exp = experiment::by_name("table11").unwrap();
     let all = exp.runs(&s).unwrap();

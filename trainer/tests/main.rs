@@ -1,6 +1,9 @@
 //! The one integration-test binary of `hgr-trainer`.
+#[cfg(feature = "ant")]
 mod ant;
+#[cfg(feature = "ant")]
 mod ant_baselines;
+#[cfg(feature = "ant")]
 mod ant_hgr;
 mod checkpoint;
 mod cli;

@@ -70,6 +70,7 @@ fn maze(variant: Variant) -> RunConfig {
 
 /// An AntGather run of `variant`: 3 environments, one pretraining iteration, then
 /// fine-tuning (or the manager) to the budget.
+#[cfg(feature = "ant")]
 fn ant(variant: Variant) -> RunConfig {
     let mut cfg = RunConfig::parse(
         r#"
@@ -77,11 +78,11 @@ fn ant(variant: Variant) -> RunConfig {
         total_steps = 4000
         [env]
         name = "ant"
-        [ant]
+        [hgr]
         num_envs = 3
         pretrain_steps = 1
         eval_episodes = 1
-        [ant_snn4hrl]
+        [snn4hrl]
         num_envs = 3
         pretrain_steps = 1
         eval_episodes = 1
@@ -90,11 +91,6 @@ fn ant(variant: Variant) -> RunConfig {
     )
     .unwrap();
     variant.apply(&mut cfg);
-    // The ant's switches live in its own section.
-    cfg.ant.game.relay = cfg.hgr.game.relay;
-    cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;
-    cfg.ant.pretrain = cfg.hgr.pretrain;
-    cfg.ant.finetune = cfg.hgr.finetune;
     cfg
 }
 
@@ -170,6 +166,7 @@ fn pin_maze_snn4hrl() {
     );
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn pin_ant_hgr() {
     check(
@@ -178,6 +175,7 @@ fn pin_ant_hgr() {
     );
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn pin_ant_hsp() {
     check(
@@ -186,6 +184,7 @@ fn pin_ant_hsp() {
     );
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn pin_ant_hrac() {
     check(
@@ -194,6 +193,7 @@ fn pin_ant_hrac() {
     );
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn pin_ant_snn4hrl() {
     check(

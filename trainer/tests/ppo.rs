@@ -280,6 +280,7 @@ fn live_column_passes_match_the_passes_over_every_element() {
 /// `loss::categorical` on the ant's 8 × 5 heads, compiled into `simd::widest` (the closure
 /// must be `#[inline(always)]`, as the PPO update's is: a closure that is not inlined is
 /// compiled without the vector features, and the comparison would prove nothing).
+#[cfg(feature = "ant")]
 fn ant_categorical(logits: &[[f32; 40]], actions: &[[u8; 8]]) -> Vec<u32> {
     use hgr_trainer::nets::ant::action_layout;
     let coefs = PpoConfig::default().coefs();
@@ -316,6 +317,7 @@ fn ant_categorical(logits: &[[f32; 40]], actions: &[[u8; 8]]) -> Vec<u32> {
     out
 }
 
+#[cfg(feature = "ant")]
 #[test]
 fn categorical_on_the_ant_heads_gives_the_baseline_bits() {
     // The AVX-512 build of `fold(NEG_INFINITY, f32::max)` over a 5-value head once left

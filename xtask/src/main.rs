@@ -64,9 +64,15 @@ fn target_dir() -> PathBuf {
 
 /// Runs a command in the workspace root, echoing it, and fails with its exit status.
 fn run(program: &str, args: &[&str]) -> Result<()> {
+    run_with(program, args, &[])
+}
+
+/// [`run`] with extra environment variables.
+fn run_with(program: &str, args: &[&str], env: &[(&str, &str)]) -> Result<()> {
     eprintln!("$ {program} {}", args.join(" "));
     let status = Command::new(program)
         .args(args)
+        .envs(env.iter().copied())
         .current_dir(root())
         .status()
         .with_context(|| format!("could not start `{program}`"))?;
@@ -224,7 +230,35 @@ fn ci() -> Result<()> {
     // Tests last, closing with one total over every test binary, so that the log's last
     // line says how many tests ran (cargo's own last line is often a doc-test binary's
     // "0 passed").
-    let (passed, failed) = run_tests(&["test", "--workspace"])?;
+    let (mut passed, mut failed) = run_tests(&["test", "--workspace"], &[])?;
+    // The trainer without its `ant` feature, on a machine without MuJoCo: its library
+    // folder points at an empty one, so anything that still linked MuJoCo would fail.
+    let no_mujoco = target_dir().join("no-mujoco");
+    std::fs::create_dir_all(&no_mujoco)
+        .with_context(|| format!("could not create {}", no_mujoco.display()))?;
+    let no_mujoco = no_mujoco
+        .to_str()
+        .context("the target folder is not UTF-8")?;
+    let env = [
+        ("HGR_MUJOCO_LIB_DIR", no_mujoco),
+        ("MUJOCO_DYNAMIC_LINK_DIR", no_mujoco),
+    ];
+    let clippy = [
+        "clippy",
+        "--package",
+        "hgr-trainer",
+        "--no-default-features",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ];
+    run_with("cargo", &clippy, &env)?;
+    let (p, f) = run_tests(
+        &["test", "--package", "hgr-trainer", "--no-default-features"],
+        &env,
+    )?;
+    (passed, failed) = (passed + p, failed + f);
     println!("ci: {passed} passed, {failed} failed");
     if failed > 0 {
         bail!("{failed} tests failed");
@@ -234,12 +268,13 @@ fn ci() -> Result<()> {
 
 /// Runs `cargo <args>` (a test command), echoing its output, and adds up the
 /// `test result: … N passed; M failed` lines of every test binary.
-fn run_tests(args: &[&str]) -> Result<(u64, u64)> {
+fn run_tests(args: &[&str], env: &[(&str, &str)]) -> Result<(u64, u64)> {
     use std::io::{BufRead, BufReader};
     use std::process::Stdio;
     eprintln!("$ cargo {}", args.join(" "));
     let mut child = Command::new("cargo")
         .args(args)
+        .envs(env.iter().copied())
         .current_dir(root())
         .stdout(Stdio::piped())
         .spawn()

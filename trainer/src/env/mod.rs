@@ -3,6 +3,7 @@
 //!
 //! - [`maze`]: MazeBase (the core's rules) with its sparse observation form.
 //! - [`ant`]: the MuJoCo ant and AntGather (paper IV-B); the only user of MuJoCo.
+#[cfg(feature = "ant")]
 pub mod ant;
 pub mod maze;
 

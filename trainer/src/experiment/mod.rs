@@ -16,8 +16,8 @@
 //!   tables together in `DIR/{experiment}.md`.
 //!
 //! The AntGather tables (X–XII: `ant-sweep`, `ant-compare`, `ant-ablation`) run on the ant
-//! (`--env ant` settings from the base config's `[ant]`, `[ant_hrac]` and `[ant_snn4hrl]`
-//! sections) and read the epoch's episode reward instead of a success rate; Table XI
+//! (the base config's sections read with the ant's defaults, as `--env ant` reads them)
+//! and read the epoch's episode reward instead of a success rate; Table XI
 //! compares HGR, HSP, HRAC and SNN4HRL.
 pub mod table;
 use std::collections::VecDeque;
@@ -296,8 +296,11 @@ pub struct Settings {
     pub jobs: usize,
     /// Threads per run.
     pub threads: usize,
-    /// Base config (a `--config` file), under every run's own settings.
+    /// Base config of the MazeBase tables (a `--config` file over MazeBase's defaults),
+    /// under every run's own settings.
     pub base: RunConfig,
+    /// Base config of the AntGather tables (the same file over the ant's defaults).
+    pub ant_base: RunConfig,
 }
 
 impl Experiment {
@@ -327,25 +330,23 @@ fn folder(t: &TableSpec, row: &RowSpec, seed: u64, size: usize) -> String {
 }
 
 fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<RunSpec> {
-    let mut cfg = s.base.clone();
+    let mut cfg = if t.ant {
+        s.ant_base.clone()
+    } else {
+        s.base.clone()
+    };
     row.variant.apply(&mut cfg);
     cfg.seed = seed;
     cfg.total_steps = s.steps;
+    cfg.hgr.pretrain_steps = Some(
+        crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(s.steps),
+    );
+    if let Some((tm, ts)) = row.t_monitor_student {
+        cfg.hgr.game.t_monitor = tm;
+        cfg.hgr.game.t_student = ts;
+    }
     if t.ant {
-        // On the ant the variant's switches go to the [ant] section (as `trainer train --env
-        // ant --algo ...` does); SNN4HRL reads only [ant_snn4hrl].
         cfg.env.name = EnvName::Ant;
-        cfg.ant.game.relay = cfg.hgr.game.relay;
-        cfg.ant.game.auxiliary_penalty = cfg.hgr.game.auxiliary_penalty;
-        cfg.ant.pretrain = cfg.hgr.pretrain;
-        cfg.ant.finetune = cfg.hgr.finetune;
-        cfg.ant.pretrain_steps = Some(
-            crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(s.steps),
-        );
-        if let Some((tm, ts)) = row.t_monitor_student {
-            cfg.ant.game.t_monitor = tm;
-            cfg.ant.game.t_student = ts;
-        }
         cfg.validate()
             .map_err(|e| anyhow!("{} on AntGather: invalid config: {e}", row.label))?;
         return Ok(RunSpec {
@@ -356,13 +357,6 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
     cfg.env.task = t.task;
     cfg.env.width = s.size;
     cfg.env.height = s.size;
-    cfg.hgr.pretrain_steps = Some(
-        crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(s.steps),
-    );
-    if let Some((tm, ts)) = row.t_monitor_student {
-        cfg.hgr.game.t_monitor = tm;
-        cfg.hgr.game.t_student = ts;
-    }
     cfg.validate()
         .map_err(|e| anyhow!("{} task {}: invalid config: {e}", row.label, t.task))?;
     Ok(RunSpec {

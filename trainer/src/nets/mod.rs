@@ -3,5 +3,6 @@
 //!
 //! - [`maze`]: MazeBase (sparse inputs, with batched chunk passes).
 //! - [`ant`]: AntGather (dense 125/145-value inputs, 8 × 5 action heads).
+#[cfg(feature = "ant")]
 pub mod ant;
 pub mod maze;

@@ -131,8 +131,10 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// `restart_optimizer`; 6, its `gae_lambda`, `lr_scale` and `epochs`, and
 /// `hgr.teacher_log_std`; 7, one HGR for both environments: an HGR checkpoint (MazeBase's or
 /// AntGather's) records `[hgr]`'s settings and the environment's record, its best agent a
-/// score, and a flat one the maze's record instead of the `[env]` section.
-pub const CHECKPOINT_VERSION: u16 = 7;
+/// score, and a flat one the maze's record instead of the `[env]` section; 8, one config
+/// shape: an SNN4HRL checkpoint (either environment's) records `[snn4hrl]` with the ant's
+/// `cell_size`.
+pub const CHECKPOINT_VERSION: u16 = 8;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {

@@ -37,12 +37,13 @@ use rayon::prelude::*;
 pub use crate::algo::game::GameConfig;
 use crate::algo::game::{Decision, GamePlayers, GameRecord, RoundBook, play_game};
 pub use crate::algo::hgr::Stage;
+use crate::algo::hgr::settings::HgrSettings;
 use crate::algo::hgr::{
     CodeMap, EpisodeSamples, GameSamples, HgrConfig, HgrEnv, HgrStats, HgrTrainer, MonitorSample,
-    Nets, Sample, StudentFinetune, TRAINING_SEED_BIT,
+    Nets, Sample, TRAINING_SEED_BIT,
 };
 use crate::engine::loss;
-use crate::engine::ppo::{PpoConfig, TrainError};
+use crate::engine::ppo::TrainError;
 use crate::env::GameEnv;
 pub use crate::env::ant::GatherConfig;
 use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
@@ -65,157 +66,19 @@ pub type AntHgrConfig = HgrConfig<GatherConfig>;
 
 /// The paper's AntGather game: K 4, T_M 50, T_S 70, relay and penalty on, n 4, r 2, 0.7.
 pub fn ant_game() -> GameConfig {
-    GameConfig {
-        t_monitor: 50,
-        t_student: 70,
-        ..GameConfig::default()
-    }
-}
-
-/// The HGR settings of an AntGather run (the `[ant]` section of a config file), with the
-/// paper's values as defaults where it gives them.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct AntHgrSettings {
-    /// Parallel environments.
-    pub num_envs: usize,
-    /// Environment steps spent pretraining; absent: 40% of the run's steps. The trainer
-    /// writes the resolved number into `config.json`.
-    pub pretrain_steps: Option<u64>,
-    /// The monitor–student game (K, T_M = 50, T_S = 70, relay, penalty, round discount).
-    pub game: GameConfig,
-    /// Games per environment per pretraining iteration.
-    pub games_per_iteration: usize,
-    /// Imitation coefficient α1 of the student on the monitor's moves (paper: 0.03).
-    pub imitation: f32,
-    /// Pretraining stage on (off: the "without pretraining" ablation).
-    pub pretrain: bool,
-    /// Fine-tuning stage on (off: the "without fine-tuning" ablation, the pretrained
-    /// student driven by random codes).
-    pub finetune: bool,
-    /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 50).
-    pub t_teacher: usize,
-    /// Teacher decisions per episode (paper: 20; T_Tea × this must be AntGather's 1000).
-    pub teacher_decisions: usize,
-    /// Episodes per environment per fine-tuning iteration.
-    pub episodes_per_iteration: usize,
-    /// Evaluate after the first iteration, every this many and after the last.
-    pub eval_every: u64,
-    /// Greedy AntGather episodes per evaluation.
-    pub eval_episodes: u64,
-    /// First evaluation seed (evaluation seeds stay below 2^63; training's never do).
-    pub eval_seed_offset: u64,
-    /// PPO of the monitor (entropy β = 0.01).
-    pub monitor_ppo: PpoConfig,
-    /// PPO of the student and φ.
-    pub student_ppo: PpoConfig,
-    /// PPO of the teacher.
-    pub teacher_ppo: PpoConfig,
-}
-
-impl Default for AntHgrSettings {
-    fn default() -> Self {
-        AntHgrSettings {
-            num_envs: 16,
-            pretrain_steps: None,
-            game: ant_game(),
-            games_per_iteration: 1,
-            imitation: 0.03,
-            pretrain: true,
-            finetune: true,
-            t_teacher: 50,
-            teacher_decisions: 20,
-            episodes_per_iteration: 1,
-            eval_every: 10,
-            eval_episodes: 8,
-            eval_seed_offset: 0,
-            monitor_ppo: PpoConfig::default(),
-            student_ppo: PpoConfig::default(),
-            teacher_ppo: PpoConfig::default(),
-        }
-    }
+    HgrSettings::ant().game
 }
 
 impl HgrConfig<GatherConfig> {
-    /// The settings of an `[ant]` section for a seed and budget; the pretraining budget
-    /// defaults to 40%. The keys the section does not have keep the ant's own values: the
-    /// student fine-tunes with its pretraining's PPO settings and keeps its optimiser, the
-    /// teacher starts at log-std 0 and the last agent is deployed.
-    pub fn from_section(settings: AntHgrSettings, seed: u64, total_steps: u64) -> Self {
-        let s = settings;
-        let p = &s.student_ppo;
-        let student_finetune = StudentFinetune {
-            ent_coef: p.ent_coef,
-            norm_adv: p.norm_adv,
-            gamma: p.gamma,
-            temperature: p.temperature,
-            temperature_end: p.temperature,
-            fresh_value: false,
-            restart_optimizer: false,
-            gae_lambda: p.gae_lambda,
-            lr_scale: 1.0,
-            epochs: 0,
-        };
-        HgrConfig {
-            env: GatherConfig,
-            seed,
-            num_envs: s.num_envs,
-            total_steps,
-            pretrain_steps: s
-                .pretrain_steps
-                .unwrap_or_else(|| Self::default_pretrain_steps(total_steps)),
-            game: s.game,
-            games_per_iteration: s.games_per_iteration,
-            imitation: s.imitation,
-            pretrain: s.pretrain,
-            finetune: s.finetune,
-            finetune_student: true,
-            student_finetune,
-            t_teacher: s.t_teacher,
-            teacher_decisions: s.teacher_decisions,
-            teacher_log_std: 0.0,
-            episodes_per_iteration: s.episodes_per_iteration,
-            monitor_ppo: s.monitor_ppo,
-            student_ppo: s.student_ppo,
-            teacher_ppo: s.teacher_ppo,
-            eval_every: s.eval_every,
-            eval_episodes: s.eval_episodes,
-            eval_seed_offset: s.eval_seed_offset,
-            deploy_best: false,
-            encoder: EncoderForm::Difference,
-        }
-    }
-
-    /// The paper's settings.
+    /// The paper's settings ([`HgrSettings::ant`]) for a seed and budget; the pretraining
+    /// budget is 40%.
     pub fn paper(seed: u64, total_steps: u64) -> Self {
-        Self::from_section(AntHgrSettings::default(), seed, total_steps)
+        HgrSettings::ant().to_config(GatherConfig, seed, total_steps)
     }
 
-    /// Checks every value, naming the first bad one by its key in the `[ant]` section.
+    /// Checks every value, naming the first bad one by its key in the `[hgr]` section.
     pub fn validate(&self) -> Result<(), String> {
         self.validate_for::<Gather>()
-    }
-
-    /// The config file section with the resolved pretraining budget.
-    pub fn settings_file(&self) -> AntHgrSettings {
-        AntHgrSettings {
-            num_envs: self.num_envs,
-            pretrain_steps: Some(self.pretrain_steps),
-            game: self.game,
-            games_per_iteration: self.games_per_iteration,
-            imitation: self.imitation,
-            pretrain: self.pretrain,
-            finetune: self.finetune,
-            t_teacher: self.t_teacher,
-            teacher_decisions: self.teacher_decisions,
-            episodes_per_iteration: self.episodes_per_iteration,
-            eval_every: self.eval_every,
-            eval_episodes: self.eval_episodes,
-            eval_seed_offset: self.eval_seed_offset,
-            monitor_ppo: self.monitor_ppo.clone(),
-            student_ppo: self.student_ppo.clone(),
-            teacher_ppo: self.teacher_ppo.clone(),
-        }
     }
 }
 

@@ -28,6 +28,7 @@
 //!
 //! Whole games and whole episodes per iteration mean that between iterations no episode is
 //! in flight: the run's state is the networks, optimisers, PRNG streams and counters.
+#[cfg(feature = "ant")]
 pub mod ant;
 pub mod maze;
 pub mod settings;
@@ -49,7 +50,8 @@ use crate::engine::optim::RmsProp;
 use crate::engine::ppo::{self, PpoConfig, PpoModel, TrainError, UpdateStats};
 use crate::run::metrics::Row;
 
-pub use self::ant::{AntHgrConfig, AntHgrSettings, AntHgrTrainer, Gather, GatherConfig};
+#[cfg(feature = "ant")]
+pub use self::ant::{AntHgrConfig, AntHgrTrainer, Gather, GatherConfig};
 pub use self::maze::Maze;
 
 /// An HGR run on MazeBase (the name to call constructors through: `MazeHgr::new(cfg)`).

@@ -1,7 +1,8 @@
-//! HGR's settings as config files and checkpoints hold them (`[hgr]`): [`HgrSettings`],
-//! the serde form of [`HgrConfig`] without the environment, seed and budget. Every key has
-//! a default, a misspelt key is an error, and a partial `[hgr.*_ppo]` section fills its
-//! other keys from that network's own defaults.
+//! HGR's settings as config files and checkpoints hold them (`[hgr]`, on either
+//! environment): [`HgrSettings`], the serde form of [`HgrConfig`] without the environment,
+//! seed and budget. Every key has a default ([`HgrSettings::default`] on MazeBase,
+//! [`HgrSettings::ant`] on AntGather), a misspelt key is an error, and a partial
+//! `[hgr.*_ppo]` section fills its other keys from that network's own defaults.
 use hgr_core::maze;
 use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
@@ -203,6 +204,55 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
 }
 
 impl HgrSettings {
+    /// AntGather's defaults (the paper's where it gives them): 16 environments, games of
+    /// T_M = 50 and T_S = 70, one game and one episode per environment per iteration,
+    /// T_Tea = 50 over 20 decisions (1000-step episodes), 8 evaluation episodes, the
+    /// difference encoder g = φ(s*) − φ(s), and every PPO section at [`PpoConfig::default`].
+    /// Fine-tuning keeps the student's pretraining PPO (no optimiser restart, no fresh
+    /// value head), the teacher starts at log-std 0 with entropy 0.01, and the last agent
+    /// is deployed.
+    pub fn ant() -> Self {
+        let ppo = PpoConfig::default();
+        HgrSettings {
+            num_envs: 16,
+            pretrain_steps: None,
+            game: GameConfig {
+                t_monitor: 50,
+                t_student: 70,
+                ..GameConfig::default()
+            },
+            games_per_iteration: 1,
+            imitation: 0.03,
+            pretrain: true,
+            finetune: true,
+            finetune_student: true,
+            student_finetune: StudentFinetune {
+                ent_coef: ppo.ent_coef,
+                norm_adv: ppo.norm_adv,
+                gamma: ppo.gamma,
+                temperature: ppo.temperature,
+                temperature_end: ppo.temperature,
+                fresh_value: false,
+                restart_optimizer: false,
+                gae_lambda: ppo.gae_lambda,
+                lr_scale: 1.0,
+                epochs: 0,
+            },
+            t_teacher: 50,
+            teacher_decisions: 20,
+            teacher_log_std: 0.0,
+            episodes_per_iteration: 1,
+            eval_every: 10,
+            eval_episodes: 8,
+            eval_seed_offset: 0,
+            deploy_best: false,
+            monitor_ppo: ppo.clone(),
+            student_ppo: ppo.clone(),
+            teacher_ppo: ppo,
+            encoder: EncoderFile::Difference,
+        }
+    }
+
     /// The typed config for an environment, seed and step budget (not yet validated).
     pub fn to_config<C>(&self, env: C, seed: u64, total_steps: u64) -> HgrConfig<C> {
         let HgrSettings {

@@ -22,20 +22,14 @@ const _: () = assert!(CODE == crate::algo::hgr::CODE);
 /// An HRAC run on the ant in progress.
 pub type AntHracTrainer = HracTrainer<Gather>;
 
-/// An HRAC run on the ant: the ant's HGR settings (`[ant]`; `--algo hrac` turns relay and
-/// penalty off) plus the region's (`[ant_hrac]`).
+/// An HRAC run on the ant: the ant's HGR settings (`[hgr]`; `--algo hrac` turns relay and
+/// penalty off) plus the region's (`[hrac]`).
 pub type AntHracConfig = HracConfig<GatherConfig>;
 
 impl HracEnv for Gather {
     const HRAC_ALGO: &'static str = "hrac-ant";
-    const SECTION: &'static str = "ant_hrac";
-    /// k = T_Tea = 50 (one teacher macro-step), 128 radius samples.
-    const SETTINGS: HracSettings = HracSettings {
-        k: 50,
-        quantile: 0.9,
-        samples: 128,
-        radius: None,
-    };
+    const SECTION: &'static str = "hrac";
+    const SETTINGS: HracSettings = HracSettings::ANT;
     const EVAL_COLUMN: Option<&'static str> = None;
 
     fn check_k(k: usize) -> Result<(), String> {

@@ -6,7 +6,7 @@
 //!
 //! # What is built
 //! - **Pretraining**: HSP's asymmetric self-play (HGR's game with relay and penalty off, the
-//!   `[hgr]` or `[ant]` section's switches as set), so the only difference from HSP is the
+//!   `[hgr]` section's switches as set), so the only difference from HSP is the
 //!   constraint.
 //! - **Adjacent region**: in code space, where the teacher acts. The teacher's code stands
 //!   for a target's `φ(s*)` (the student sees it as is with the target-only encoder, or as
@@ -60,7 +60,7 @@
 //! exported blob has no projection, so HRAC replaces `eval/success_rate` with its own.
 //!
 //! # AntGather
-//! `[ant_hrac]` beside `[ant]`; k defaults to T_Tea = 50, one teacher macro-step (the
+//! `[hrac]` beside `[hgr]`, with the ant's defaults; k defaults to T_Tea = 50, one teacher macro-step (the
 //! original uses its high-level interval, 10 low-level steps in its ant tasks), 128 radius
 //! samples, each a monitor turn of k moves from a fresh reset of the plain ant (its time
 //! input runs over turns of T_M, as in the game; a turn in which the ant dies ends there
@@ -80,6 +80,7 @@
 //! Because pretraining places states the student reaches from one another close in φ (its
 //! reward is torso x-y proximity, D), a small code distance stands for a small x-y
 //! displacement the student can reach, which is what HRAC's adjacency stands for.
+#[cfg(feature = "ant")]
 pub mod ant;
 pub mod maze;
 
@@ -93,23 +94,22 @@ use clarabel::solver::{
 };
 use hgr_core::maze as core_maze;
 use hgr_core::rng::Pcg32;
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 
 use crate::algo::hgr::{CODE, CodeMap, HgrConfig, HgrEnv, HgrTrainer, Maze, Stage};
 use crate::engine::ppo::TrainError;
 use crate::run::metrics::Row;
 
+#[cfg(feature = "ant")]
 pub use self::ant::{AntHracConfig, AntHracTrainer};
 
 /// The box of valid codes: the teacher's mapping `clip(0.3·a, −1, 1)·5` lands in
 /// `[−5, 5]^K`.
 pub const CODE_BOUND: f64 = 5.0;
 
-/// HRAC settings (`[hrac]` on MazeBase, `[ant_hrac]` on AntGather). The defaults are the
-/// environment's ([`HracEnv::SETTINGS`]): [`HracSettings::default`] is MazeBase's (and
-/// fills the missing keys of the derived `Deserialize`), [`HracSettings::ant`]
-/// AntGather's; [`HracSettings::deserialize_for`] reads a section with another
-/// environment's.
+/// HRAC settings (`[hrac]`, on either environment). The defaults are the environment's
+/// ([`HracEnv::SETTINGS`]): [`HracSettings::default`] is MazeBase's, [`HracSettings::ant`]
+/// AntGather's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HracSettings {
@@ -131,42 +131,23 @@ impl Default for HracSettings {
     }
 }
 
-/// A settings section as written in a config file: every key optional (missing ones take
-/// the environment's defaults), and no others. Only for self-describing formats: the
-/// options are not [`HracSettings`]'s layout in postcard (checkpoints use the derived
-/// impl).
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SettingsFile {
-    k: Option<usize>,
-    quantile: Option<f64>,
-    samples: Option<usize>,
-    radius: Option<f32>,
-}
-
 impl HracSettings {
     /// Environment `E`'s defaults.
     pub fn for_env<E: HracEnv>() -> Self {
         E::SETTINGS
     }
 
-    /// AntGather's defaults.
-    pub fn ant() -> Self {
-        Self::for_env::<crate::algo::hgr::Gather>()
-    }
+    /// AntGather's defaults: k = T_Tea = 50 (one teacher macro-step), 128 radius samples.
+    pub const ANT: HracSettings = HracSettings {
+        k: 50,
+        quantile: 0.9,
+        samples: 128,
+        radius: None,
+    };
 
-    /// Reads environment `E`'s section of a config file (TOML or JSON), its missing keys
-    /// from `E`'s defaults: serde's container default is MazeBase's, so `[ant_hrac]` reads
-    /// through this with `deserialize_with`.
-    pub fn deserialize_for<'de, E: HracEnv, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let f = SettingsFile::deserialize(d)?;
-        let base = E::SETTINGS;
-        Ok(HracSettings {
-            k: f.k.unwrap_or(base.k),
-            quantile: f.quantile.unwrap_or(base.quantile),
-            samples: f.samples.unwrap_or(base.samples),
-            radius: f.radius.or(base.radius),
-        })
+    /// AntGather's defaults ([`HracSettings::ANT`]).
+    pub fn ant() -> Self {
+        Self::ANT
     }
 
     /// Checks every value for environment `E` (its bounds on k and samples), naming the
@@ -201,8 +182,7 @@ pub struct HracConfig<C = core_maze::Config> {
 pub trait HracEnv: HgrEnv {
     /// The algorithm name in checkpoints and logs (`hrac`, `hrac-ant`).
     const HRAC_ALGO: &'static str;
-    /// The config file's section of the region (`hrac`, `ant_hrac`), which prefixes its
-    /// messages.
+    /// The config file's section of the region (`hrac`), which prefixes its messages.
     const SECTION: &'static str;
     /// The region's defaults.
     const SETTINGS: HracSettings;

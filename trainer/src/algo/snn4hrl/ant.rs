@@ -1,16 +1,16 @@
-//! SNN4HRL's AntGather hooks ([`AntSnn`]) and settings (`[ant_snn4hrl]`): the ant's
+//! SNN4HRL's AntGather hooks ([`AntSnn`]) and settings (`[snn4hrl]`): the ant's
 //! student on its 125 values and a manager over all 145, skill rollouts on the plain ant with
 //! the speed proxy, the x-y grid and death, 1000-step AntGather episodes scored by reward.
 //! The algorithm and its differences from SNN4HRL's are [`crate::algo::snn4hrl`]'s.
+use crate::algo::snn4hrl::SnnSettings;
 use hgr_core::policy::{MonitorActs, Obs, StudentActs};
 use hgr_core::rng::Pcg32;
-use serde::{Deserialize, Serialize};
 
 use super::{Choice, Eval, Figures, Outcome, SkillMove, Snn4hrl, SnnEnv, SnnParams};
 pub use super::{mi_bonus, skill_code};
 use crate::algo::hgr::ant::sample_bins;
 use crate::engine::loss;
-use crate::engine::ppo::{PpoConfig, TrainError};
+use crate::engine::ppo::TrainError;
 use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
 use crate::env::ant::{AntModel, DEATH_REWARD, N_HEADS, OBS_ANT, action_of, training_seed};
 use crate::nets::ant::{
@@ -18,64 +18,6 @@ use crate::nets::ant::{
     LOGITS, SKILLS,
 };
 use crate::run::metrics::Row;
-
-/// SNN4HRL on the ant (`[ant_snn4hrl]` in a config file).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct AntSnnSettings {
-    /// Parallel environments.
-    pub num_envs: usize,
-    /// Steps of skill pretraining; absent: 40% of the run's steps.
-    pub pretrain_steps: Option<u64>,
-    /// Moves per skill rollout in pretraining.
-    pub skill_steps: usize,
-    /// Coefficient of the proxy reward, the torso's x-y speed (m/s).
-    pub proxy: f32,
-    /// Coefficient of the mutual-information bonus `ln p̂(z | c)`.
-    pub mi_coef: f32,
-    /// Side of the grid's square cells on the x-y displacement.
-    pub cell_size: f32,
-    /// Steps between manager decisions, T (default 50, HGR's T_Tea).
-    pub t_manager: usize,
-    /// Manager decisions per episode (t_manager × decisions = AntGather's 1000 steps).
-    pub decisions: usize,
-    /// Rollouts (pretraining) or episodes (manager) per environment per iteration.
-    pub episodes_per_iteration: usize,
-    /// Evaluate after the first iteration, every this many and after the last.
-    pub eval_every: u64,
-    /// Greedy AntGather episodes per evaluation.
-    pub eval_episodes: u64,
-    /// First evaluation seed (below 2^63).
-    pub eval_seed_offset: u64,
-    /// PPO of the skills.
-    pub skill_ppo: PpoConfig,
-    /// PPO of the manager (entropy β = 0.01).
-    pub manager_ppo: PpoConfig,
-}
-
-impl Default for AntSnnSettings {
-    fn default() -> Self {
-        AntSnnSettings {
-            num_envs: 16,
-            pretrain_steps: None,
-            skill_steps: 200,
-            proxy: 1.0,
-            mi_coef: 0.5,
-            cell_size: 1.0,
-            t_manager: 50,
-            decisions: 20,
-            episodes_per_iteration: 1,
-            eval_every: 10,
-            eval_episodes: 8,
-            eval_seed_offset: 0,
-            skill_ppo: PpoConfig::default(),
-            manager_ppo: PpoConfig {
-                ent_coef: 0.01,
-                ..PpoConfig::default()
-            },
-        }
-    }
-}
 
 /// An SNN4HRL run on the ant.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,7 +27,7 @@ pub struct AntSnnConfig {
     /// Environment steps of the whole run.
     pub total_steps: u64,
     /// The rest.
-    pub snn: AntSnnSettings,
+    pub snn: SnnSettings,
 }
 
 impl AntSnnConfig {
@@ -94,7 +36,7 @@ impl AntSnnConfig {
         AntSnn::params(self).pretrain_steps()
     }
 
-    /// Checks every value, naming the first bad one by its key under `[ant_snn4hrl]`.
+    /// Checks every value, naming the first bad one by its key under `[snn4hrl]`.
     pub fn validate(&self) -> Result<(), String> {
         AntSnn::params(self).validate("AntGather", EPISODE_STEPS as usize)?;
         let s = &self.snn;
@@ -185,7 +127,7 @@ fn ant_part(full: &[f32; OBS_GATHER]) -> AntObs {
 
 impl SnnEnv for AntSnn {
     type Config = AntSnnConfig;
-    type Settings = AntSnnSettings;
+    type Settings = SnnSettings;
     type Skills = AntStudent;
     type Manager = AntManager;
     /// An AntGather (its plain ant runs the skill rollouts).
@@ -220,7 +162,7 @@ impl SnnEnv for AntSnn {
         }
     }
 
-    fn settings(cfg: &AntSnnConfig) -> &AntSnnSettings {
+    fn settings(cfg: &AntSnnConfig) -> &SnnSettings {
         &cfg.snn
     }
 

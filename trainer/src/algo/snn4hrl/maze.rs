@@ -16,7 +16,8 @@ use crate::nets::maze::{
 };
 use crate::run::metrics::Row;
 
-/// SNN4HRL's own settings (`[snn4hrl]` in a config file).
+/// SNN4HRL's own settings (`[snn4hrl]` in a config file, on either environment; the
+/// defaults are MazeBase's, [`SnnSettings::ant`] AntGather's).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SnnSettings {
@@ -26,13 +27,18 @@ pub struct SnnSettings {
     pub pretrain_steps: Option<u64>,
     /// Moves per skill rollout in pretraining.
     pub skill_steps: usize,
-    /// Reward per move onto a cell the rollout had not visited.
+    /// Coefficient of the proxy reward: on MazeBase the reward per move onto a cell the
+    /// rollout had not visited, on AntGather per m/s of the torso's x-y speed.
     pub proxy: f32,
     /// Coefficient of the mutual-information bonus `ln p̂(z | c)`.
     pub mi_coef: f32,
-    /// Steps between manager decisions, T (= T_Tea = 5).
+    /// AntGather: side of the grid's square cells on the x-y displacement that the
+    /// mutual-information bonus counts (default 1.0; MazeBase counts its own cells).
+    pub cell_size: f32,
+    /// Steps between manager decisions, T (MazeBase 5 = T_Tea, AntGather 50).
     pub t_manager: usize,
-    /// Manager decisions per episode (8: episodes of 40 steps).
+    /// Manager decisions per episode (t_manager × decisions = the episode: MazeBase 8 × 5,
+    /// AntGather 20 × 50).
     pub decisions: usize,
     /// Rollouts (pretraining) or episodes (manager) per environment per iteration.
     pub episodes_per_iteration: usize,
@@ -56,6 +62,7 @@ impl Default for SnnSettings {
             skill_steps: 20,
             proxy: 1.0,
             mi_coef: 0.5,
+            cell_size: 1.0,
             t_manager: 5,
             decisions: 8,
             episodes_per_iteration: 2,
@@ -67,6 +74,23 @@ impl Default for SnnSettings {
                 ent_coef: 0.01,
                 ..PpoConfig::default()
             },
+        }
+    }
+}
+
+impl SnnSettings {
+    /// AntGather's defaults: 16 environments, skill rollouts of 200 moves, the proxy on
+    /// speed, cells of 1, T = 50 over 20 decisions, one rollout or episode per
+    /// environment per iteration, 8 evaluation episodes.
+    pub fn ant() -> Self {
+        SnnSettings {
+            num_envs: 16,
+            skill_steps: 200,
+            t_manager: 50,
+            decisions: 20,
+            episodes_per_iteration: 1,
+            eval_episodes: 8,
+            ..SnnSettings::default()
         }
     }
 }

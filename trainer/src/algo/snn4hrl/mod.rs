@@ -58,6 +58,7 @@
 //! manager; 1 shuffles PPO's minibatches; `2 + i` samples slot `i`'s skills, actions and
 //! manager choices; `EPISODE_STREAM + i` ([`SnnEnv::EPISODE_STREAM`]) draws slot `i`'s
 //! layouts (MazeBase) or episode seeds (AntGather).
+#[cfg(feature = "ant")]
 pub mod ant;
 pub mod maze;
 use std::fmt::Debug;
@@ -224,7 +225,7 @@ impl Eval {
 }
 
 /// The values of a run's config that the algorithm reads: the run's seed and budget and the
-/// keys `[snn4hrl]` and `[ant_snn4hrl]` share (their docs are the sections').
+/// keys of `[snn4hrl]` (their docs are the section's).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SnnParams {
     /// Run seed.
