@@ -53,3 +53,44 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Agent<OBS
         crate::encode::to_vec(self.spec()?, &self.phi, &self.student, &self.teacher)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use hgr_core::policy::EncoderForm;
+
+    use crate::spec::{Env, Spec};
+    use crate::Agent;
+
+    #[test]
+    fn max_blob_len_bounds_the_largest_blob_an_agent_type_loads() {
+        // `hgr-run`'s agent type at full capacity: 1008 inputs, hidden 64, K 8, 8 × 8 logits.
+        type Cli = Agent<1008, 64, 8, 64>;
+        let values = [0.5; 8];
+        let full = Spec::new(
+            Env::AntGather {
+                student_obs: 1008,
+                teacher_obs: 1008,
+            },
+            EncoderForm::Difference,
+            64,
+            8,
+            u32::MAX,
+            8,
+            8,
+            &values,
+        )
+        .unwrap();
+        let len = crate::encode::encoded_len(&full).unwrap();
+        assert!(len <= Cli::MAX_BLOB_LEN, "{len} > {}", Cli::MAX_BLOB_LEN);
+        // The bound is tight up to the header and length slack.
+        assert!(Cli::MAX_BLOB_LEN - len < 512 + 60, "{len}");
+        // The figure `MAX_BLOB_BYTES`'s docs quote (`hgr-run` asserts it fits the cap).
+        assert_eq!(Cli::MAX_BLOB_LEN, 830_560);
+        let mut agent = std::boxed::Box::new(Cli::ZERO);
+        agent.init_random(&full, 1).unwrap();
+        let mut blob = std::vec![0; len];
+        assert_eq!(agent.encode(&mut blob).unwrap(), len);
+        let mut again = std::boxed::Box::new(Cli::ZERO);
+        again.load(&blob).unwrap();
+    }
+}

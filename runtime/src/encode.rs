@@ -8,13 +8,11 @@ use hgr_core::policy::{EncoderForm, Phi, Student, Teacher};
 
 use crate::Error;
 use crate::crc32::Crc32;
-use crate::format::{EncoderV1, EnvV1, HeaderV1, LayerShapeV1, MAGIC, Preamble, VERSION};
+use crate::format::{
+    EncoderV1, EnvV1, HeaderV1, LayerShapeV1, MAGIC, MAX_HEADER, Preamble, VERSION,
+};
 use crate::model::{layer_views, storage_index};
 use crate::spec::{Env, Spec};
-
-/// The largest header a v1 blob can have: the environment, seven varints, 32 bin values and
-/// 12 layer shapes, with room to spare.
-const MAX_HEADER: usize = 512;
 
 /// The v1 header of `spec`.
 fn header(spec: &Spec) -> Result<HeaderV1, Error> {

@@ -15,6 +15,19 @@ pub const VERSION: u32 = 1;
 pub const MAX_BIN_VALUES: usize = 32;
 /// Layers in a v1 blob.
 pub const LAYER_COUNT: usize = 12;
+/// The largest header a v1 blob can have, preamble included: 308 bytes (magic, a 5-byte
+/// version, the environment, seven 5-byte varints, 32 bin values and 12 layer shapes),
+/// rounded up.
+pub(crate) const MAX_HEADER: usize = 512;
+
+/// The size cap for reading an agent blob from a file: 1 MiB.
+///
+/// The largest blob `hgr-run`'s agent type (`Agent<1008, 64, 8, 64>`: MazeBase up to 12×12,
+/// hidden 64, K 8, 64 logits) can load is at most its [`crate::Agent::MAX_BLOB_LEN`],
+/// 830 560 bytes; the paper's agents are 150 KB (AntGather) to 477 KB (9×9 MazeBase). 1 MiB
+/// leaves a quarter of headroom, and a file larger than that cannot be a blob any agent of
+/// these sizes loads.
+pub const MAX_BLOB_BYTES: usize = 1 << 20;
 
 /// One weight matrix of the deployed agent (φ, student, teacher; the monitor is never
 /// deployed). The discriminants are the wire tags.

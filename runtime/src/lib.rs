@@ -12,18 +12,24 @@
 //! - [`rollout`]: the golden rollouts; [`trace`]: their text format and a checker.
 //! - [`crc32`]: the blob checksum.
 //! - [`error`]: the one [`Error`] enum.
+//! - [`file`] (feature `std`): [`read_capped`], reading a user's file with a size cap
+//!   ([`MAX_BLOB_BYTES`] for a blob).
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 #[cfg(feature = "alloc")]
 extern crate alloc;
+#[cfg(feature = "std")]
+extern crate std;
 
 pub mod agent;
 pub mod control;
 pub mod crc32;
 pub mod encode;
 pub mod error;
+#[cfg(feature = "std")]
+pub mod file;
 pub mod format;
 pub mod init;
 pub mod load;
@@ -36,5 +42,8 @@ pub mod trace;
 pub use agent::{Agent, AntGatherAgent, Maze7Agent, Maze9Agent};
 pub use control::{Controller, Decision};
 pub use error::Error;
+#[cfg(feature = "std")]
+pub use file::{ReadError, read_capped};
+pub use format::MAX_BLOB_BYTES;
 pub use load::inspect;
 pub use spec::{Env, Spec};

@@ -7,7 +7,7 @@
 use hgr_core::policy::{Phi, Student, Teacher};
 
 use crate::Error;
-use crate::format::{LAYER_COUNT, LAYERS_V1, LayerId};
+use crate::format::{LAYER_COUNT, LAYERS_V1, LayerId, MAX_HEADER};
 use crate::spec::Spec;
 
 /// A deployed hierarchical agent with capacities `OBS` (observation values, student and
@@ -111,6 +111,13 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Agent<OBS
         phi: Phi::ZERO,
         student: Student::ZERO,
         teacher: Teacher::ZERO,
+    };
+
+    /// An upper bound on the length of any blob this agent type can load: every layer at
+    /// full capacity, each with a 5-byte length, after the largest possible header.
+    pub const MAX_BLOB_LEN: usize = {
+        let floats = 3 * H * OBS + 2 * H * H + A * H + 3 * K * H + 2 * H + K;
+        MAX_HEADER + 4 * floats + 5 * LAYER_COUNT + 4
     };
 
     /// An agent with nothing loaded, on the heap.

@@ -2,9 +2,13 @@
 //! `hgr_runtime::maze::evaluate` computes in-process, lists the failed seeds on request,
 //! accepts another task than the trained one, and refuses a wrong size, a non-MazeBase
 //! blob, a bad file or an out-of-range argument with one line on stderr and a non-zero
-//! exit. (The crate's module graph is checked for import circles by `hgr-tests`.)
+//! exit. Blob files are read with a size cap: a huge file, `/dev/zero` and an endless pipe
+//! are refused at the cap. (The crate's module graph is checked for import circles by
+//! `hgr-tests`.)
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 use hgr_runtime::Maze9Agent;
 
@@ -250,4 +254,144 @@ fn eval_lists_the_failed_seeds_it_is_asked_for() {
 
 fn stdout_has(stdout: &str, line: &str) -> bool {
     stdout.lines().any(|l| l == line)
+}
+
+/// An empty scratch folder for one test, under Cargo's temporary folder for this target.
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The cap as the refusal states it.
+fn cap_needle() -> String {
+    format!("{}-byte cap for an agent blob", hgr_runtime::MAX_BLOB_BYTES)
+}
+
+#[test]
+fn a_blob_file_over_the_cap_is_refused_without_reading_it() {
+    let dir = scratch("oversized");
+    // Sparse files: no disk space, and reading one would take seconds and 2 GiB of memory.
+    let big = dir.join("big");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(2 << 30)
+        .unwrap();
+    let big = big.to_str().unwrap();
+    let start = Instant::now();
+    refused(
+        &["replay", big, "--seed", "1"],
+        &[&format!(
+            "{big}: 2147483648 bytes is more than the {}",
+            cap_needle()
+        )],
+    );
+    refused(
+        &["eval", big, "--task", "1", "--size", "9"],
+        &[big, "2147483648 bytes", &cap_needle()],
+    );
+    assert!(
+        start.elapsed() < Duration::from_secs(5),
+        "refusing took {:?}",
+        start.elapsed()
+    );
+    let cap = hgr_runtime::MAX_BLOB_BYTES as u64;
+    // The cap itself is allowed (the zeros are then not a blob); one byte more is not.
+    let at_cap = dir.join("at-cap");
+    std::fs::File::create(&at_cap)
+        .unwrap()
+        .set_len(cap)
+        .unwrap();
+    refused(
+        &["replay", at_cap.to_str().unwrap()],
+        &["could not load", "HGRB"],
+    );
+    let over = dir.join("over-cap");
+    std::fs::File::create(&over)
+        .unwrap()
+        .set_len(cap + 1)
+        .unwrap();
+    refused(
+        &["replay", over.to_str().unwrap()],
+        &[&format!(
+            "{} bytes is more than the {}",
+            cap + 1,
+            cap_needle()
+        )],
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn dev_zero_is_read_only_up_to_the_cap() {
+    // Under a 2 GiB address-space limit, so that a reader without a cap fails on its own
+    // instead of taking the machine's memory.
+    let out = Command::new("sh")
+        .args([
+            "-c",
+            "ulimit -v 2097152 && exec \"$0\" replay /dev/zero --seed 1",
+            env!("CARGO_BIN_EXE_hgr-run"),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(err.lines().count(), 1, "not one line:\n{err}");
+    assert!(
+        err.contains(&format!("/dev/zero: more than the {}", cap_needle())),
+        "{err:?}"
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn a_pipe_is_read_only_up_to_the_cap() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hgr-run"))
+        .args(["replay", "/dev/stdin"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    // 8 MiB of zeros; the writes fail with a broken pipe once hgr-run stops reading.
+    let writer = std::thread::spawn(move || {
+        let chunk = vec![0u8; 1 << 16];
+        let mut written = 0usize;
+        for _ in 0..128 {
+            if stdin.write_all(&chunk).is_err() {
+                break;
+            }
+            written += chunk.len();
+        }
+        written
+    });
+    let out = child.wait_with_output().unwrap();
+    let written = writer.join().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains(&format!("/dev/stdin: more than the {}", cap_needle())),
+        "{err:?}"
+    );
+    assert!(written < 8 << 20, "hgr-run read all {written} bytes");
+}
+
+#[test]
+fn a_fixture_blob_still_replays_its_golden_trace() {
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/maze7-task3-random");
+    let out = hgr_run(&[
+        "replay",
+        case.join("agent.hgrb").to_str().unwrap(),
+        "--seed",
+        "1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let golden = std::fs::read_to_string(case.join("seed-1.trace")).unwrap();
+    assert_eq!(String::from_utf8(out.stdout).unwrap(), golden);
 }

@@ -18,11 +18,14 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use hgr_core::maze::TRAINING_SEED_BIT;
 use hgr_runtime::maze::Decoding;
-use hgr_runtime::{Agent, Env};
+use hgr_runtime::{Agent, Env, MAX_BLOB_BYTES, read_capped};
 
 /// Storage for any blob this CLI replays: MazeBase up to 12×12 (1008 inputs), AntGather,
 /// hidden 64, K 8, up to 64 logits. A larger blob is refused with a capacity error.
 type CliAgent = Agent<1008, 64, 8, 64>;
+
+// Every blob the CLI's agent type can load fits the read cap.
+const _: () = assert!(CliAgent::MAX_BLOB_LEN <= MAX_BLOB_BYTES);
 
 #[derive(Debug, Parser)]
 #[command(
@@ -105,7 +108,8 @@ impl From<DecodingArg> for Decoding {
 }
 
 fn load(path: &Path) -> Result<Box<CliAgent>> {
-    let blob = std::fs::read(path).with_context(|| format!("could not read {}", path.display()))?;
+    // A user's file: read with the cap, so a huge file or a stream fails at once.
+    let blob = read_capped(path, MAX_BLOB_BYTES as u64, "an agent blob")?;
     let mut agent = CliAgent::boxed();
     agent
         .load(&blob)
