@@ -58,8 +58,8 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Agent<OBS
 mod tests {
     use hgr_core::policy::EncoderForm;
 
-    use crate::spec::{Env, Spec};
     use crate::Agent;
+    use crate::spec::{Env, Spec};
 
     #[test]
     fn max_blob_len_bounds_the_largest_blob_an_agent_type_loads() {
