@@ -248,11 +248,6 @@ impl fmt::Display for Error {
     }
 }
 
-impl core::error::Error for Error {
-    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
-        match self {
-            Error::Core(e) => Some(e),
-            _ => None,
-        }
-    }
-}
+/// No error has a `source()`: [`Error::Core`]'s message already includes the core's, and a
+/// source as well would make chain printers (anyhow's `{:#}`) print it twice.
+impl core::error::Error for Error {}

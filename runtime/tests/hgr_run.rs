@@ -395,3 +395,48 @@ fn a_fixture_blob_still_replays_its_golden_trace() {
     let golden = std::fs::read_to_string(case.join("seed-1.trace")).unwrap();
     assert_eq!(String::from_utf8(out.stdout).unwrap(), golden);
 }
+
+#[test]
+fn an_inference_error_is_printed_once() {
+    // Finite but huge teacher weights: the blob loads, and the teacher's mean overflows to
+    // infinity on the first step, which the inference core refuses.
+    let mut agent = hgr_runtime::Maze7Agent::boxed();
+    agent
+        .load(&std::fs::read(fixture("maze7-task3-random")).unwrap())
+        .unwrap();
+    let mut teacher = agent.teacher().clone();
+    teacher.l1.as_mut_slice().fill(1e30);
+    teacher.l2.as_mut_slice().fill(1e30);
+    teacher.mean.as_mut_slice().fill(1e30);
+    let blob = hgr_runtime::encode::to_vec(
+        agent.spec().unwrap(),
+        agent.phi(),
+        agent.student(),
+        &teacher,
+    )
+    .unwrap();
+    let path = scratch("inference").join("overflow.hgrb");
+    std::fs::write(&path, blob).unwrap();
+    let path = path.to_str().unwrap();
+    let cause = "teacher mean contains a NaN or infinite value";
+    for args in [
+        &["replay", path, "--seed", "1"][..],
+        &[
+            "eval",
+            path,
+            "--task",
+            "3",
+            "--size",
+            "7",
+            "--episodes",
+            "2",
+        ],
+    ] {
+        let out = hgr_run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert_eq!(err.lines().count(), 1, "{args:?}: not one line:\n{err}");
+        assert!(err.contains("inference failed"), "{err:?}");
+        assert_eq!(err.matches(cause).count(), 1, "{args:?}: {err:?}");
+    }
+}
