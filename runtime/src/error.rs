@@ -50,8 +50,16 @@ pub enum Error {
         /// Which field and why.
         what: &'static str,
     },
-    /// The header's layer list is not the v1 list, or a layer's shape does not follow from
-    /// the header's sizes.
+    /// A layer in the header's list has another id than format v1 has at its position.
+    LayerIdMismatch {
+        /// The position in the list (the layer's tag in `FORMAT.md`'s table).
+        index: usize,
+        /// The layer format v1 has there.
+        expected: LayerId,
+        /// The id listed.
+        found: LayerId,
+    },
+    /// A layer's shape does not follow from the header's sizes.
     ShapeMismatch {
         /// The layer at that position of the v1 list.
         layer: LayerId,
@@ -180,6 +188,11 @@ impl fmt::Display for Error {
                 write!(f, "{count} unexpected bytes after the blob's checksum")
             }
             Error::InvalidHeader { what } => write!(f, "invalid blob header: {what}"),
+            Error::LayerIdMismatch {
+                index,
+                expected,
+                found,
+            } => write!(f, "layer {index} has id `{found}`, expected `{expected}`"),
             Error::ShapeMismatch {
                 layer,
                 expected,

@@ -121,10 +121,21 @@ pub(crate) fn check(blob: &[u8]) -> Result<Checked<'_>, Error> {
             found: header.layers.len(),
         });
     }
-    for ((&(id, rows, cols), listed), bytes) in
-        spec.layer_shapes().iter().zip(&header.layers).zip(&layers)
+    for (index, ((&(id, rows, cols), listed), bytes)) in spec
+        .layer_shapes()
+        .iter()
+        .zip(&header.layers)
+        .zip(&layers)
+        .enumerate()
     {
-        if listed.id != id || listed.rows != rows || listed.cols != cols {
+        if listed.id != id {
+            return Err(Error::LayerIdMismatch {
+                index,
+                expected: id,
+                found: listed.id,
+            });
+        }
+        if listed.rows != rows || listed.cols != cols {
             return Err(Error::ShapeMismatch {
                 layer: id,
                 expected: (rows, cols),
@@ -195,8 +206,63 @@ pub(crate) fn load_into<const OBS: usize, const H: usize, const K: usize, const 
 
 #[cfg(test)]
 mod tests {
+    use std::string::ToString;
+    use std::vec::Vec;
+
     use super::*;
-    use crate::format::LAYERS_V1;
+    use crate::format::{LAYERS_V1, LayerId};
+
+    /// The committed tiny blob (`FORMAT.md` walks through its bytes).
+    const TINY: &[u8] = include_bytes!("../../fixtures/v1/tiny.hgrb");
+
+    /// Recomputes the trailing CRC-32 after an edit, so the edit reaches the checks behind it.
+    fn fix_crc(blob: &mut [u8]) {
+        let n = blob.len() - 4;
+        let crc = crc32(&blob[..n]);
+        blob[n..].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    fn edited(edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+        let mut blob = TINY.to_vec();
+        edit(&mut blob);
+        fix_crc(&mut blob);
+        blob
+    }
+
+    #[test]
+    fn a_wrong_layer_id_is_named() {
+        // Layer 2 (student.w1, 2×2) listed with phi.l1's tag 0: its shape is right, its id
+        // is not. The shapes start at byte 24, three bytes each.
+        assert_eq!(TINY[30..33], [2, 2, 2]);
+        let blob = edited(|b| b[30] = 0);
+        let e = inspect(&blob).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "layer 2 has id `phi.l1`, expected `student.w1`"
+        );
+        assert_eq!(
+            e,
+            Error::LayerIdMismatch {
+                index: 2,
+                expected: LayerId::StudentW1,
+                found: LayerId::PhiL1
+            }
+        );
+        // Every other id at every position is named the same way.
+        for (index, &expected) in LAYERS_V1.iter().enumerate() {
+            for found in LAYERS_V1.into_iter().filter(|&id| id != expected) {
+                let blob = edited(|b| b[24 + 3 * index] = found as u8);
+                assert_eq!(
+                    inspect(&blob),
+                    Err(Error::LayerIdMismatch {
+                        index,
+                        expected,
+                        found
+                    })
+                );
+            }
+        }
+    }
 
     #[test]
     fn the_v1_layer_order_is_the_wire_order() {
