@@ -33,6 +33,22 @@ pub enum Error {
         /// The part being read (`"preamble"`, `"header"`, `"layer"`).
         what: &'static str,
     },
+    /// A varint written in more bytes than its value needs (a final `0x00` after a
+    /// continuation byte): a blob has exactly one byte form, and this is not it.
+    NonCanonicalVarint {
+        /// The field, as `FORMAT.md` names it (`"version"`, `"hidden"`, `"rows"`, …).
+        field: &'static str,
+        /// The position in the layer list, for a layer's `id`, `rows`, `cols` and
+        /// `weights.len`.
+        layer: Option<usize>,
+    },
+    /// An `Option` byte other than `0` (none) or `1` (some).
+    NonCanonicalOption {
+        /// The field (`"task"`).
+        field: &'static str,
+        /// The byte found.
+        found: u8,
+    },
     /// The CRC-32 stored in the blob does not match its contents.
     Checksum {
         /// The checksum stored in the blob.
@@ -180,6 +196,17 @@ impl fmt::Display for Error {
                 "blob format version {found} is not supported (this runtime reads up to {supported})"
             ),
             Error::Malformed { what } => write!(f, "blob {what} cannot be decoded"),
+            Error::NonCanonicalVarint { field, layer } => {
+                write!(f, "non-canonical varint in `{field}`")?;
+                if let Some(layer) = layer {
+                    write!(f, " of layer {layer}")?;
+                }
+                write!(f, " (a blob has exactly one byte form)")
+            }
+            Error::NonCanonicalOption { field, found } => write!(
+                f,
+                "non-canonical Option byte {found:#04x} in `{field}`: it must be 0 (none) or 1 (some)"
+            ),
             Error::Checksum { stored, computed } => write!(
                 f,
                 "blob checksum mismatch (stored {stored:#010x}, computed {computed:#010x}): the file is corrupt"

@@ -1,6 +1,7 @@
 //! The versioned wire types of the weight blob (format v1; `FORMAT.md` is the spec).
 //!
-//! These types exist only to be serialized: the core's networks never derive `Serialize`.
+//! These types exist only to be serialized (postcard writes them; the loader decodes them
+//! by hand, canonical forms only): the core's networks never derive `Serialize`.
 //! postcard is not self-describing, so the header records every size and every layer's
 //! shape, and the loader checks them all before it touches the caller's storage.
 use core::fmt;
@@ -76,6 +77,12 @@ pub const LAYERS_V1: [LayerId; LAYER_COUNT] = [
 ];
 
 impl LayerId {
+    /// The layer whose wire tag is `tag` (its position in [`LAYERS_V1`]).
+    #[must_use]
+    pub(crate) fn from_tag(tag: usize) -> Option<LayerId> {
+        LAYERS_V1.get(tag).copied()
+    }
+
     /// The layer's name as `FORMAT.md` writes it.
     #[must_use]
     pub const fn name(self) -> &'static str {
@@ -103,7 +110,7 @@ impl fmt::Display for LayerId {
 }
 
 /// The fixed start of every blob, whatever its version.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) struct Preamble {
     /// [`MAGIC`].
     pub(crate) magic: [u8; 4],
@@ -112,7 +119,7 @@ pub(crate) struct Preamble {
 }
 
 /// The environment as v1 records it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) enum EnvV1 {
     /// MazeBase Key-Door: observation `width·height·7` binary values.
     MazeBase {
@@ -126,7 +133,7 @@ pub(crate) enum EnvV1 {
 }
 
 /// The target-encoder form as v1 records it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) enum EncoderV1 {
     /// `g = z` (eq. 8).
     TargetOnly,
@@ -135,7 +142,7 @@ pub(crate) enum EncoderV1 {
 }
 
 /// One layer's shape as the header records it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) struct LayerShapeV1 {
     pub(crate) id: LayerId,
     pub(crate) rows: u32,
@@ -143,7 +150,7 @@ pub(crate) struct LayerShapeV1 {
 }
 
 /// The v1 header, after the preamble.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub(crate) struct HeaderV1 {
     pub(crate) env: EnvV1,
     pub(crate) encoder: EncoderV1,

@@ -1,15 +1,22 @@
 //! Loading a blob into caller-owned storage.
 //!
 //! Two passes over the blob, none over a copy of it. The first decodes the preamble and the
-//! header with postcard, walks the layers as borrowed byte slices, checks the CRC-32, the
-//! trailing bytes, every size, every shape and every weight's finiteness. Only then does the
-//! second pass zero the agent and stream each layer's weights, 4 bytes at a time, straight
-//! into its matrix. No second agent, and no copy of a layer, ever exists on the stack.
+//! header, walks the layers as borrowed byte slices, checks the CRC-32, the trailing bytes,
+//! that every value had its one canonical byte form, every size, every shape and every
+//! weight's finiteness. Only then does the second pass zero the agent and stream each
+//! layer's weights, 4 bytes at a time, straight into its matrix. No second agent, and no
+//! copy of a layer, ever exists on the stack.
+//!
+//! The decoder is written here rather than postcard's, which accepts over-long varints
+//! (`81 00` for `1`), so that exactly one byte form loads for each agent: load, then encode,
+//! gives back the input bytes.
 use hgr_core::policy::EncoderForm;
 
 use crate::Error;
 use crate::crc32::crc32;
-use crate::format::{EncoderV1, EnvV1, HeaderV1, LAYER_COUNT, MAGIC, Preamble, VERSION};
+use crate::format::{
+    EncoderV1, EnvV1, HeaderV1, LAYER_COUNT, LayerId, LayerShapeV1, MAGIC, MAX_BIN_VALUES, VERSION,
+};
 use crate::model::{Agent, layer_views_mut, storage_index};
 use crate::spec::{Env, Spec};
 
@@ -20,11 +27,148 @@ pub(crate) struct Checked<'a> {
     pub(crate) layers: [&'a [u8]; LAYER_COUNT],
 }
 
-/// Maps a postcard error while reading `what`.
-fn decode_error(e: postcard::Error, what: &'static str) -> Error {
-    match e {
-        postcard::Error::DeserializeUnexpectedEnd => Error::Truncated { what },
-        _ => Error::Malformed { what },
+/// A cursor that decodes postcard's encodings (`FORMAT.md`) from the front of a blob.
+///
+/// A value in a non-canonical form (an over-long varint, an `Option` byte other than 0 or 1)
+/// is decoded all the same, so that the walk reaches the checksum, and the first one is kept
+/// for [`check`] to report once the checksum has passed: a corrupt file is reported as
+/// corrupt.
+struct Reader<'a> {
+    rest: &'a [u8],
+    /// The part being read, for [`Error::Truncated`] and [`Error::Malformed`].
+    part: &'static str,
+    /// The first value met in a non-canonical form.
+    non_canonical: Option<Error>,
+}
+
+impl<'a> Reader<'a> {
+    /// The next `n` bytes.
+    fn take(&mut self, n: usize) -> Result<&'a [u8], Error> {
+        if self.rest.len() < n {
+            return Err(Error::Truncated { what: self.part });
+        }
+        let (head, tail) = self.rest.split_at(n);
+        self.rest = tail;
+        Ok(head)
+    }
+
+    /// One raw byte (a `u8`).
+    fn byte(&mut self) -> Result<u8, Error> {
+        let b = self.take(1)?;
+        Ok(b.first().copied().unwrap_or(0))
+    }
+
+    /// A little-endian `f32`.
+    fn f32(&mut self) -> Result<f32, Error> {
+        let mut bytes = [0; 4];
+        bytes.copy_from_slice(self.take(4)?);
+        Ok(f32::from_le_bytes(bytes))
+    }
+
+    /// Keeps `e` if it is the first non-canonical form met.
+    fn note(&mut self, e: Error) {
+        self.non_canonical.get_or_insert(e);
+    }
+
+    /// An unsigned LEB128 varint of at most 32 bits (at most 5 bytes, the fifth holding 4
+    /// bits). A final `0x00` after a continuation byte is over-long, hence non-canonical.
+    fn varint(&mut self, field: &'static str, layer: Option<usize>) -> Result<u32, Error> {
+        let mut value = 0u32;
+        for i in 0..5 {
+            let b = self.byte()?;
+            value |= u32::from(b & 0x7F) << (7 * i);
+            if b & 0x80 == 0 {
+                if i == 4 && b > 0x0F {
+                    break;
+                }
+                if i > 0 && b == 0 {
+                    self.note(Error::NonCanonicalVarint { field, layer });
+                }
+                return Ok(value);
+            }
+        }
+        Err(Error::Malformed { what: self.part })
+    }
+
+    /// A varint that counts bytes or items.
+    fn len(&mut self, field: &'static str, layer: Option<usize>) -> Result<usize, Error> {
+        let n = self.varint(field, layer)?;
+        usize::try_from(n).map_err(|_| Error::Malformed { what: self.part })
+    }
+
+    /// An `Option<u8>`: `0`, or `1` then the byte.
+    fn option_u8(&mut self, field: &'static str) -> Result<Option<u8>, Error> {
+        match self.byte()? {
+            0 => Ok(None),
+            1 => Ok(Some(self.byte()?)),
+            found => {
+                self.note(Error::NonCanonicalOption { field, found });
+                Ok(Some(self.byte()?))
+            }
+        }
+    }
+
+    /// The v1 header after the preamble, in `FORMAT.md`'s order.
+    fn header(&mut self) -> Result<HeaderV1, Error> {
+        let malformed = Error::Malformed { what: self.part };
+        let env = match self.varint("env", None)? {
+            0 => EnvV1::MazeBase {
+                width: self.byte()?,
+                height: self.byte()?,
+                task: self.option_u8("task")?,
+            },
+            1 => EnvV1::AntGather {
+                student_obs: self.varint("student_obs", None)?,
+                teacher_obs: self.varint("teacher_obs", None)?,
+            },
+            _ => return Err(malformed),
+        };
+        let encoder = match self.varint("encoder", None)? {
+            0 => EncoderV1::TargetOnly,
+            1 => EncoderV1::Difference,
+            _ => return Err(malformed),
+        };
+        let hidden = self.varint("hidden", None)?;
+        let k = self.varint("k", None)?;
+        let t_teacher = self.varint("t_teacher", None)?;
+        let heads = self.varint("heads", None)?;
+        let bins = self.varint("bins", None)?;
+        let n = self.len("bin_values.len", None)?;
+        if n > MAX_BIN_VALUES {
+            return Err(malformed);
+        }
+        let mut bin_values = heapless::Vec::new();
+        for _ in 0..n {
+            bin_values.push(self.f32()?).map_err(|_| malformed)?;
+        }
+        let n = self.len("layers.len", None)?;
+        if n > LAYER_COUNT {
+            return Err(malformed);
+        }
+        let mut layers = heapless::Vec::new();
+        for layer in 0..n {
+            let tag = self.varint("id", Some(layer))?;
+            let id = usize::try_from(tag)
+                .ok()
+                .and_then(LayerId::from_tag)
+                .ok_or(malformed)?;
+            let rows = self.varint("rows", Some(layer))?;
+            let cols = self.varint("cols", Some(layer))?;
+            layers
+                .push(LayerShapeV1 { id, rows, cols })
+                .map_err(|_| malformed)?;
+        }
+        Ok(HeaderV1 {
+            env,
+            encoder,
+            hidden,
+            k,
+            t_teacher,
+            heads,
+            bins,
+            bin_values,
+            layers,
+        })
     }
 }
 
@@ -79,26 +223,30 @@ pub(crate) fn check(blob: &[u8]) -> Result<Checked<'_>, Error> {
         found.copy_from_slice(magic);
         return Err(Error::BadMagic { found });
     }
-    let (preamble, rest) =
-        postcard::take_from_bytes::<Preamble>(blob).map_err(|e| decode_error(e, "preamble"))?;
-    if preamble.version != VERSION {
+    let mut r = Reader {
+        rest: blob.get(4..).unwrap_or(&[]),
+        part: "preamble",
+        non_canonical: None,
+    };
+    let version = r.varint("version", None)?;
+    if version != VERSION {
         return Err(Error::UnsupportedVersion {
-            found: preamble.version,
+            found: version,
             supported: VERSION,
         });
     }
-    let (header, mut rest) =
-        postcard::take_from_bytes::<HeaderV1>(rest).map_err(|e| decode_error(e, "header"))?;
+    r.part = "header";
+    let header = r.header()?;
 
     // Walk the layers the header lists, to find the checksum; their number and shapes are
     // checked after the checksum, so that a corrupt file is reported as corrupt.
+    r.part = "layer";
     let mut layers: [&[u8]; LAYER_COUNT] = [&[]; LAYER_COUNT];
-    for slot in layers.iter_mut().take(header.layers.len()) {
-        let (bytes, after) =
-            postcard::take_from_bytes::<&[u8]>(rest).map_err(|e| decode_error(e, "layer"))?;
-        *slot = bytes;
-        rest = after;
+    for (layer, slot) in layers.iter_mut().enumerate().take(header.layers.len()) {
+        let n = r.len("weights.len", Some(layer))?;
+        *slot = r.take(n)?;
     }
+    let rest = r.rest;
     let body_len = blob.len() - rest.len();
     let Some(stored) = rest.get(..4) else {
         return Err(Error::Truncated { what: "checksum" });
@@ -112,6 +260,9 @@ pub(crate) fn check(blob: &[u8]) -> Result<Checked<'_>, Error> {
         return Err(Error::TrailingBytes {
             count: rest.len() - 4,
         });
+    }
+    if let Some(e) = r.non_canonical {
+        return Err(e);
     }
 
     let spec = spec_from_header(&header)?;
@@ -205,69 +356,4 @@ pub(crate) fn load_into<const OBS: usize, const H: usize, const K: usize, const 
 }
 
 #[cfg(test)]
-mod tests {
-    use std::string::ToString;
-    use std::vec::Vec;
-
-    use super::*;
-    use crate::format::{LAYERS_V1, LayerId};
-
-    /// The committed tiny blob (`FORMAT.md` walks through its bytes).
-    const TINY: &[u8] = include_bytes!("../../fixtures/v1/tiny.hgrb");
-
-    /// Recomputes the trailing CRC-32 after an edit, so the edit reaches the checks behind it.
-    fn fix_crc(blob: &mut [u8]) {
-        let n = blob.len() - 4;
-        let crc = crc32(&blob[..n]);
-        blob[n..].copy_from_slice(&crc.to_le_bytes());
-    }
-
-    fn edited(edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
-        let mut blob = TINY.to_vec();
-        edit(&mut blob);
-        fix_crc(&mut blob);
-        blob
-    }
-
-    #[test]
-    fn a_wrong_layer_id_is_named() {
-        // Layer 2 (student.w1, 2×2) listed with phi.l1's tag 0: its shape is right, its id
-        // is not. The shapes start at byte 24, three bytes each.
-        assert_eq!(TINY[30..33], [2, 2, 2]);
-        let blob = edited(|b| b[30] = 0);
-        let e = inspect(&blob).unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "layer 2 has id `phi.l1`, expected `student.w1`"
-        );
-        assert_eq!(
-            e,
-            Error::LayerIdMismatch {
-                index: 2,
-                expected: LayerId::StudentW1,
-                found: LayerId::PhiL1
-            }
-        );
-        // Every other id at every position is named the same way.
-        for (index, &expected) in LAYERS_V1.iter().enumerate() {
-            for found in LAYERS_V1.into_iter().filter(|&id| id != expected) {
-                let blob = edited(|b| b[24 + 3 * index] = found as u8);
-                assert_eq!(
-                    inspect(&blob),
-                    Err(Error::LayerIdMismatch {
-                        index,
-                        expected,
-                        found
-                    })
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn the_v1_layer_order_is_the_wire_order() {
-        let spec = Spec::maze_base(7, 7, Some(3)).unwrap();
-        let ids: [_; LAYER_COUNT] = spec.layer_shapes().map(|(id, _, _)| id);
-        assert_eq!(ids, LAYERS_V1);
-    }
-}
+mod tests;
