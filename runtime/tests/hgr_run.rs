@@ -3,14 +3,47 @@
 //! accepts another task than the trained one, and refuses a wrong size, a non-MazeBase
 //! blob, a bad file or an out-of-range argument with one line on stderr and a non-zero
 //! exit. Blob files are read with a size cap: a huge file, `/dev/zero` and an endless pipe
-//! are refused at the cap. (The crate's module graph is checked for import circles by
-//! `hgr-tests`.)
+//! are refused at the cap. Loading a blob allocates nothing. (The crate's module graph is
+//! checked for import circles by `hgr-tests`.)
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use hgr_runtime::Maze9Agent;
+
+/// The system allocator, counting the allocations each thread makes while its count is on.
+struct Counting;
+
+thread_local! {
+    /// `Some(n)`: this thread counts, `n` allocations so far.
+    static ALLOCATIONS: std::cell::Cell<Option<usize>> = const { std::cell::Cell::new(None) };
+}
+
+// SAFETY: every call goes straight to `System`; the count is a thread-local `Cell` of a
+// `Copy` value with a const initialiser, which never allocates.
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get().map(|n| n + 1)));
+        // SAFETY: the caller's contract is `System`'s.
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: the caller's contract is `System`'s.
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Runs `f`, returning how many allocations it made on this thread.
+fn allocations(f: impl FnOnce()) -> usize {
+    ALLOCATIONS.with(|c| c.set(Some(0)));
+    f();
+    ALLOCATIONS.with(|c| c.take()).unwrap_or(0)
+}
 
 fn fixture(case: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -439,4 +472,22 @@ fn an_inference_error_is_printed_once() {
         assert!(err.contains("inference failed"), "{err:?}");
         assert_eq!(err.matches(cause).count(), 1, "{args:?}: {err:?}");
     }
+}
+
+#[test]
+fn loading_a_blob_allocates_nothing() {
+    // The count sees an allocation made while it is on.
+    assert_eq!(allocations(|| drop(std::hint::black_box(vec![0u8; 16]))), 1);
+    let blob = std::fs::read(fixture("maze9-task1-random")).unwrap();
+    let mut agent = Maze9Agent::boxed();
+    assert_eq!(allocations(|| assert!(agent.load(&blob).is_ok())), 0);
+    assert_eq!(
+        allocations(|| assert!(hgr_runtime::inspect(&blob).is_ok())),
+        0
+    );
+    // A refused blob neither.
+    let mut bad = blob.clone();
+    bad[4] = 0x81;
+    bad.insert(5, 0);
+    assert_eq!(allocations(|| assert!(agent.load(&bad).is_err())), 0);
 }
