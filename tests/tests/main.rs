@@ -3,5 +3,6 @@ mod architecture;
 mod capacity;
 mod decoding;
 mod format;
+mod fuzz_seeds;
 mod golden;
 mod mutate;
