@@ -13,6 +13,8 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
+mod fuzz;
+
 /// The targets `hgr-core` and `hgr-runtime` must build for with no default features.
 const EMBEDDED_TARGETS: [&str; 2] = ["thumbv7em-none-eabihf", "wasm32-unknown-unknown"];
 /// The no_std crates.
@@ -27,7 +29,8 @@ commands:
   bench   run the benchmarks and write target/bench/summary.json
   demo    train HGR on MazeBase task 3 9x9 into target/demo/, replay the blob, evaluate it
   golden  regenerate fixtures/ (random-init blobs, golden traces, harness case index)
-  cross   replay the golden traces on wasm32 (node) and thumbv7em (qemu-system-arm)";
+  cross   replay the golden traces on wasm32 (node) and thumbv7em (qemu-system-arm)
+  fuzz    libFuzzer (stable) on a fuzz target: [--seconds N] [--target load]; docs/fuzzing.md";
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -38,6 +41,7 @@ fn main() -> Result<()> {
         Some("demo") => demo(),
         Some("golden") => golden(),
         Some("cross") => cross_targets(),
+        Some("fuzz") => fuzz::fuzz(&args[1..]),
         Some("-h" | "--help" | "help") | None => {
             println!("{USAGE}");
             Ok(())
