@@ -1,6 +1,7 @@
 //! The versioned wire types of the weight blob (format v1; `FORMAT.md` is the spec).
 //!
-//! These types exist only to be serialized: the core's networks never derive `Serialize`.
+//! These types exist only to be serialized (postcard writes them; the loader decodes them
+//! by hand, canonical forms only): the core's networks never derive `Serialize`.
 //! postcard is not self-describing, so the header records every size and every layer's
 //! shape, and the loader checks them all before it touches the caller's storage.
 use core::fmt;
@@ -15,6 +16,19 @@ pub const VERSION: u32 = 1;
 pub const MAX_BIN_VALUES: usize = 32;
 /// Layers in a v1 blob.
 pub const LAYER_COUNT: usize = 12;
+/// The largest header a v1 blob can have, preamble included: 308 bytes (magic, a 5-byte
+/// version, the environment, seven 5-byte varints, 32 bin values and 12 layer shapes),
+/// rounded up.
+pub(crate) const MAX_HEADER: usize = 512;
+
+/// The size cap for reading an agent blob from a file: 1 MiB.
+///
+/// The largest blob `hgr-run`'s agent type (`Agent<1008, 64, 8, 64>`: MazeBase up to 12×12,
+/// hidden 64, K 8, 64 logits) can load is at most its [`crate::Agent::MAX_BLOB_LEN`],
+/// 830 560 bytes; the paper's agents are 150 KB (AntGather) to 477 KB (9×9 MazeBase). 1 MiB
+/// leaves a quarter of headroom, and a file larger than that cannot be a blob any agent of
+/// these sizes loads.
+pub const MAX_BLOB_BYTES: usize = 1 << 20;
 
 /// One weight matrix of the deployed agent (φ, student, teacher; the monitor is never
 /// deployed). The discriminants are the wire tags.
@@ -63,6 +77,12 @@ pub const LAYERS_V1: [LayerId; LAYER_COUNT] = [
 ];
 
 impl LayerId {
+    /// The layer whose wire tag is `tag` (its position in [`LAYERS_V1`]).
+    #[must_use]
+    pub(crate) fn from_tag(tag: usize) -> Option<LayerId> {
+        LAYERS_V1.get(tag).copied()
+    }
+
     /// The layer's name as `FORMAT.md` writes it.
     #[must_use]
     pub const fn name(self) -> &'static str {
@@ -90,7 +110,7 @@ impl fmt::Display for LayerId {
 }
 
 /// The fixed start of every blob, whatever its version.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) struct Preamble {
     /// [`MAGIC`].
     pub(crate) magic: [u8; 4],
@@ -99,7 +119,7 @@ pub(crate) struct Preamble {
 }
 
 /// The environment as v1 records it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) enum EnvV1 {
     /// MazeBase Key-Door: observation `width·height·7` binary values.
     MazeBase {
@@ -113,7 +133,7 @@ pub(crate) enum EnvV1 {
 }
 
 /// The target-encoder form as v1 records it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) enum EncoderV1 {
     /// `g = z` (eq. 8).
     TargetOnly,
@@ -122,7 +142,7 @@ pub(crate) enum EncoderV1 {
 }
 
 /// One layer's shape as the header records it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub(crate) struct LayerShapeV1 {
     pub(crate) id: LayerId,
     pub(crate) rows: u32,
@@ -130,7 +150,7 @@ pub(crate) struct LayerShapeV1 {
 }
 
 /// The v1 header, after the preamble.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub(crate) struct HeaderV1 {
     pub(crate) env: EnvV1,
     pub(crate) encoder: EncoderV1,
