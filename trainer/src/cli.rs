@@ -11,7 +11,28 @@ use clap::{Args, Parser, Subcommand};
 use hgr_trainer::algo::hgr::{HgrConfig, MazeHgr};
 use hgr_trainer::algo::variants::Variant;
 use hgr_trainer::config::{Algo, EnvName, RunConfig};
-use hgr_trainer::run::{Algorithm, RunDir};
+use hgr_trainer::run::{self, Algorithm, RunDir};
+
+/// The most worker threads a run or an experiment may start (`--threads`, `--jobs`, and
+/// their product): far above any machine this trains on, far below a process limit.
+const MAX_THREADS: u64 = 256;
+
+/// `--threads N` / `--jobs N` checked: at least 1, at most [`MAX_THREADS`].
+fn thread_count(flag: &str, n: u64) -> Result<usize> {
+    if n == 0 {
+        bail!("{flag} 0: must be at least 1");
+    }
+    if n > MAX_THREADS {
+        bail!("{flag} {n}: at most {MAX_THREADS}");
+    }
+    usize::try_from(n).map_err(|_| anyhow!("{flag} {n}: too large"))
+}
+
+/// A `--config` file's text, read with the config cap.
+fn read_config_file(path: &Path) -> Result<String> {
+    run::read_text_capped(path, run::MAX_CONFIG_BYTES, "a config")
+        .with_context(|| format!("--config {}: could not read it", path.display()))
+}
 
 /// Train HGR agents on MazeBase and AntGather and export their weight blobs.
 #[derive(Debug, Parser)]
@@ -301,12 +322,20 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         bail!("--size {}: must be in 5..=12", args.size);
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let jobs = args.jobs.unwrap_or(cores).max(1);
-    let threads = args.threads.unwrap_or((cores / jobs).max(1)).max(1);
+    let jobs = match args.jobs {
+        Some(n) => thread_count("--jobs", n as u64)?,
+        None => cores.clamp(1, MAX_THREADS as usize),
+    };
+    let threads = match args.threads {
+        Some(n) => thread_count("--threads", n as u64)?,
+        None => (cores / jobs).max(1),
+    };
+    if (jobs * threads) as u64 > MAX_THREADS {
+        bail!("--jobs {jobs} × --threads {threads}: at most {MAX_THREADS} threads in all");
+    }
     let config = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("--config {}: could not read it", path.display()))?;
+            let text = read_config_file(path)?;
             Some((path, text, path.extension().is_some_and(|e| e == "json")))
         }
         None => None,
@@ -353,13 +382,12 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
 
 fn train(args: TrainArgs) -> Result<()> {
     let threads = match args.threads {
-        Some(0) => bail!("--threads 0: must be at least 1"),
-        Some(n) => Some(usize::try_from(n).map_err(|_| anyhow!("--threads {n}: too large"))?),
+        Some(n) => Some(thread_count("--threads", n)?),
         None => None,
     };
     let (cfg, dir, resuming) = match &args.resume {
         Some(root) => {
-            let dir = RunDir::open(root)?;
+            let dir = RunDir::resume(root)?;
             let text = dir.read_config()?;
             let path = dir.path(RunDir::CONFIG);
             let cfg =
@@ -374,7 +402,7 @@ fn train(args: TrainArgs) -> Result<()> {
                 .out
                 .clone()
                 .unwrap_or_else(|| Path::new("runs").join(cfg.run_name()));
-            // Before any training: the folder must exist, be writable and hold no run.
+            // Every check has passed; now the folder: created, locked, holding no run.
             let dir = RunDir::create(&out)?;
             dir.write_config(&cfg.to_json())?;
             (cfg, dir, false)
@@ -475,8 +503,7 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
     };
     let mut cfg = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("--config {}: could not read it", path.display()))?;
+            let text = read_config_file(path)?;
             let json = path.extension().is_some_and(|e| e == "json");
             RunConfig::parse_for(&text, json, env)
                 .map_err(|e| anyhow!("--config {}: {e}", path.display()))?
@@ -589,14 +616,26 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         Some(p) => anyhow!("--config {}: invalid config value: {e}", p.display()),
         None => anyhow!("invalid config value: {e}"),
     })?;
-    // A source that does not fit is refused before the run folder is made.
-    if let Some(src) = &args.student_from {
-        let ck = src.join(RunDir::CHECKPOINT);
-        let bytes =
-            std::fs::read(&ck).with_context(|| format!("--student-from {}", ck.display()))?;
+    // A source that does not fit is refused before the run folder is made, whether the
+    // option or the config file names it.
+    if let Some(src) = &cfg.student_from {
+        let key = if args.student_from.is_some() {
+            "--student-from"
+        } else {
+            "student_from"
+        };
+        let ck = Path::new(src).join(RunDir::CHECKPOINT);
+        if !ck.is_file() {
+            bail!(
+                "{key} {src}: no run checkpoint there ({} not found)",
+                ck.display()
+            );
+        }
+        let bytes = run::read_capped(&ck, run::MAX_CHECKPOINT_BYTES, "a checkpoint")
+            .with_context(|| format!("{key} {src}"))?;
         let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
         hgr_trainer::algo::hgr::MazeHgr::pretrained_student(&hgr, &bytes)
-            .map_err(|e| anyhow!("--student-from {}: {e}", ck.display()))?;
+            .map_err(|e| anyhow!("{key} {}: {e}", ck.display()))?;
     }
     Ok(cfg)
 }

@@ -354,6 +354,15 @@ impl RunConfig {
                 Ok(())
             }
         };
+        // Counts first: a huge one must not reach an allocation in the checks below.
+        let tree = serde_json::to_value(self).unwrap_or_else(|e| unreachable!("plain data: {e}"));
+        check_counts("", &tree)?;
+        if self.flat.num_envs.saturating_mul(self.flat.n_steps) > MAX_BATCH {
+            return Err(format!(
+                "flat.num_envs {} × flat.n_steps {}: at most {MAX_BATCH} samples an update",
+                self.flat.num_envs, self.flat.n_steps
+            ));
+        }
         at_least_one("total_steps", self.total_steps)?;
         at_least_one("checkpoint_every", self.checkpoint_every)?;
         at_least_one("plot_every", self.plot_every)?;
@@ -484,6 +493,75 @@ impl RunConfig {
             "{variant}-maze-task{}-{}x{}-seed{}",
             self.env.task, self.env.width, self.env.height, self.seed
         )
+    }
+}
+
+/// The largest value of each count a config holds, by key name (the last part of its
+/// path: `num_envs` bounds `hgr.num_envs`, `flat.num_envs` and `snn4hrl.num_envs`). Far above
+/// anything that trains on one machine, and low enough that a typo cannot make a run ask
+/// for terabytes or hang in a loop before it fails. A test checks that every integer key of
+/// both environments' defaults is here or in [`UNBOUNDED`].
+pub const COUNT_BOUNDS: &[(&str, u64)] = &[
+    ("total_steps", 1_000_000_000_000),
+    ("pretrain_steps", 1_000_000_000_000),
+    ("checkpoint_every", 1_000_000),
+    ("plot_every", 1_000_000),
+    ("eval_every", 1_000_000),
+    ("eval_episodes", 1_000_000),
+    ("num_envs", 4096),
+    ("n_steps", 65_536),
+    ("games_per_iteration", 65_536),
+    ("episodes_per_iteration", 65_536),
+    ("epochs", 1000),
+    ("minibatches", 256),
+    ("t_teacher", 10_000),
+    ("teacher_decisions", 10_000),
+    ("rounds", 10_000),
+    ("t_monitor", 10_000),
+    ("t_student", 10_000),
+    ("penalty_after", 1_000_000),
+    ("skill_steps", 10_000),
+    ("t_manager", 10_000),
+    ("decisions", 10_000),
+    ("samples", 1_000_000),
+    ("k", 1_000_000),
+    ("task", 255),
+    ("width", 255),
+    ("height", 255),
+    ("step_limit", 65_535),
+];
+
+/// Integer keys any value of which is meaningful: seeds and seed offsets.
+pub const UNBOUNDED: &[&str] = &["seed", "eval_seed_offset"];
+
+/// The most samples one flat PPO update may hold (`flat.num_envs × flat.n_steps`).
+pub const MAX_BATCH: usize = 1 << 22;
+
+/// Refuses a count above its [`COUNT_BOUNDS`] entry, naming the key and the bound.
+fn check_counts(key: &str, v: &serde_json::Value) -> Result<(), String> {
+    match v {
+        // A section's own values before its subsections: `total_steps` is named before the
+        // `hgr.pretrain_steps` derived from it.
+        serde_json::Value::Object(m) => {
+            let (values, sections): (Vec<_>, Vec<_>) = m.iter().partition(|(_, v)| !v.is_object());
+            values.into_iter().chain(sections).try_for_each(|(k, v)| {
+                let path = if key.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{key}.{k}")
+                };
+                check_counts(&path, v)
+            })
+        }
+        serde_json::Value::Number(n) if !n.is_f64() => {
+            let name = key.rsplit('.').next().unwrap_or(key);
+            let bound = COUNT_BOUNDS.iter().find(|(k, _)| *k == name);
+            match (bound, n.as_u64()) {
+                (Some(&(_, max)), Some(v)) if v > max => Err(format!("{key} {v}: at most {max}")),
+                _ => Ok(()),
+            }
+        }
+        _ => Ok(()),
     }
 }
 
@@ -709,6 +787,115 @@ mod shape_tests {
         // Unknown keys are still named with their place in the file.
         let e = RunConfig::parse("[hgr]\n\nnum_env = 3\n", false).unwrap_err();
         assert!(e.contains("num_env") && e.contains("line 3"), "{e}");
+    }
+
+    /// Every integer key of both environments' defaults, with its path.
+    fn integer_keys(key: &str, v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Object(m) => {
+                for (k, v) in m {
+                    let path = if key.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{key}.{k}")
+                    };
+                    integer_keys(&path, v, out);
+                }
+            }
+            serde_json::Value::Number(n) if !n.is_f64() => out.push(key.to_string()),
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn every_count_has_a_bound_and_a_count_above_it_is_refused_by_key() {
+        for env in [EnvName::Maze, EnvName::Ant] {
+            let mut cfg = RunConfig::defaults_for(env);
+            cfg.hgr.pretrain_steps = Some(1);
+            let mut keys = Vec::new();
+            integer_keys("", &serde_json::to_value(&cfg).unwrap(), &mut keys);
+            assert!(keys.len() > 20, "{keys:?}");
+            for key in keys {
+                let name = key.rsplit('.').next().unwrap();
+                if UNBOUNDED.contains(&name) {
+                    continue;
+                }
+                let &(_, max) = COUNT_BOUNDS
+                    .iter()
+                    .find(|(k, _)| *k == name)
+                    .unwrap_or_else(|| panic!("{key}: an integer key without a bound"));
+                // One above the bound, set through the file form, is refused by its key.
+                let mut tree = serde_json::to_value(&cfg).unwrap();
+                let mut slot = &mut tree;
+                for part in key.split('.') {
+                    slot = slot.get_mut(part).unwrap();
+                }
+                *slot = serde_json::Value::from(max.saturating_add(1));
+                // A key whose type cannot hold max + 1 (task: u8) is refused by its type.
+                let Ok(over) = serde_json::from_value::<RunConfig>(tree) else {
+                    continue;
+                };
+                let e = over.validate().unwrap_err();
+                assert!(
+                    e.starts_with(&format!("{key} {}: at most {max}", max + 1)),
+                    "{key}: {e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_probes_huge_counts_are_refused_naming_key_and_bound() {
+        for (text, want) in [
+            (
+                "[hgr]\nnum_envs = 100000000\n",
+                "hgr.num_envs 100000000: at most 4096",
+            ),
+            (
+                "[flat]\nnum_envs = 100000000\n",
+                "flat.num_envs 100000000: at most 4096",
+            ),
+            (
+                "[hgr.student_ppo]\nminibatches = 5000\n",
+                "hgr.student_ppo.minibatches 5000: at most 256",
+            ),
+            (
+                "[flat]\nnum_envs = 4096\nn_steps = 4096\n",
+                "flat.num_envs 4096 × flat.n_steps 4096: at most 4194304",
+            ),
+        ] {
+            let e = RunConfig::parse(text, false)
+                .unwrap()
+                .validate()
+                .unwrap_err();
+            assert!(e.contains(want), "{text}: {e}");
+        }
+        let e = RunConfig::parse(r#"{"hgr": {"num_envs": 18446744073709551615}}"#, true)
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert!(
+            e.contains("hgr.num_envs 18446744073709551615: at most 4096"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn every_sections_non_numbers_are_refused_by_key_whatever_the_algorithm() {
+        for (text, key) in [
+            ("[hrac]\nquantile = nan\n", "hrac.quantile"),
+            ("[snn4hrl]\nproxy = nan\n", "snn4hrl.proxy"),
+            ("[hrac]\nradius = nan\n", "hrac.radius"),
+            ("[hgr.student_ppo]\nlr = nan\n", "hgr.student_ppo.lr"),
+            (
+                "algo = \"flat\"\n[hgr.game]\npenalty = inf\n",
+                "hgr.game.penalty",
+            ),
+            ("[flat.ppo]\nclip = -inf\n", "flat.ppo.clip"),
+        ] {
+            let e = RunConfig::parse(text, false).unwrap_err();
+            assert!(e.starts_with(&format!("{key}: ")), "{text}: {e}");
+        }
     }
 
     #[test]

@@ -104,12 +104,12 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
                     let mut t = MazeHgr::new(c).map_err(other)?;
                     if let Some(src) = &cfg.student_from {
                         let path = std::path::Path::new(src).join(RunDir::CHECKPOINT);
-                        let bytes = std::fs::read(&path).map_err(|e| {
-                            other(format!(
-                                "student_from: could not read {}: {e}",
-                                path.display()
-                            ))
-                        })?;
+                        let bytes = crate::run::read_capped(
+                            &path,
+                            crate::run::MAX_CHECKPOINT_BYTES,
+                            "a checkpoint",
+                        )
+                        .map_err(|e| other(format!("student_from: {e:#}")))?;
                         t.load_student(&bytes)
                             .map_err(|e| other(format!("student_from {}: {e}", path.display())))?;
                     }

@@ -17,5 +17,6 @@ mod hgr;
 mod oracle;
 mod pins;
 mod ppo;
+mod reliability;
 mod util;
 mod variants;

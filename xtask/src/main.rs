@@ -25,7 +25,7 @@ usage: cargo xtask <command>
 
 commands:
   setup   install what a fresh machine needs (rustup targets, system packages, MuJoCo)
-  ci      setup, then fmt check, clippy -D warnings, all tests, embedded builds
+  ci      setup, then fmt check, clippy -D warnings, embedded builds, 60 s of fuzzing, all tests
   bench   run the benchmarks and write target/bench/summary.json
   demo    train HGR on MazeBase task 3 9x9 into target/demo/, replay the blob, evaluate it
   golden  regenerate fixtures/ (random-init blobs, golden traces, harness case index)
@@ -231,6 +231,9 @@ fn ci() -> Result<()> {
         }
     }
     cross_targets()?;
+    // The blob loader under libFuzzer for a bounded time, from the committed seed corpus
+    // (docs/fuzzing.md; `cargo xtask fuzz --seconds N` for longer).
+    fuzz::fuzz(&["--seconds".to_string(), "60".to_string()])?;
     // Tests last, closing with one total over every test binary, so that the log's last
     // line says how many tests ran (cargo's own last line is often a doc-test binary's
     // "0 passed").

@@ -371,7 +371,7 @@ pub fn execute_one(spec: &RunSpec, root: &Path, threads: usize) -> Result<Status
     let done = path.join(DONE);
     let status;
     let (dir, checkpoint) = if path.join(RunDir::CONFIG).is_file() {
-        let dir = RunDir::open(&path)?;
+        let dir = RunDir::resume(&path)?;
         let saved = RunConfig::parse(&dir.read_config()?, true)
             .map_err(|e| anyhow!("{}: {e}", dir.path(RunDir::CONFIG).display()))?;
         if saved != spec.config {

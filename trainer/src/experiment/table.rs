@@ -60,8 +60,8 @@ pub struct RunCurve {
 impl RunCurve {
     /// Reads a run's `metrics.csv`.
     pub fn read(path: &Path, m: &Measure) -> Result<RunCurve> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("could not read {}", path.display()))?;
+        let text =
+            crate::run::read_text_capped(path, crate::run::MAX_METRICS_BYTES, "a metrics.csv")?;
         RunCurve::parse_measure(&text, m).with_context(|| format!("{}", path.display()))
     }
 

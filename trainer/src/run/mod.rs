@@ -19,7 +19,14 @@
 //! - `agent.blob`: the deployed agent's weight blob (runtime format), written at the end by
 //!   algorithms that have a deployable agent.
 //!
-//! # Checkpoint envelope (format 2)
+//! - `.lock`: the writer's lock (an exclusive `flock` and its process id), held from before
+//!   the first write to the end of the run, so a folder has one writer ([`RunDir::create`],
+//!   [`RunDir::resume`]); the kernel drops it when the process dies.
+//!
+//! Every file is read with a size cap ([`MAX_CONFIG_BYTES`], [`MAX_CHECKPOINT_BYTES`],
+//! [`MAX_METRICS_BYTES`]), checked before the read where the file has a size.
+//!
+//! # Checkpoint envelope (format version [`CHECKPOINT_VERSION`])
 //! | offset | size | field |
 //! | --- | --- | --- |
 //! | 0 | 8 | magic `HGR-CKPT` |
@@ -34,6 +41,7 @@ pub mod metrics;
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -105,16 +113,86 @@ pub fn digest(tensors: &[&[f32]]) -> u64 {
     h
 }
 
-/// Refuses to restore a checkpoint whose saved config is not the run's.
+/// Refuses to restore a checkpoint whose saved config is not the run's, naming the fields
+/// that differ (by their path in the config's `Debug` form) and their two values.
 pub fn check_same_run<C: PartialEq + std::fmt::Debug>(saved: &C, cfg: &C) -> Result<(), String> {
     if saved == cfg {
-        Ok(())
-    } else {
-        Err(format!(
-            "checkpoint belongs to another run: it was saved with {saved:?}, the run's config \
-             is {cfg:?}"
-        ))
+        return Ok(());
     }
+    let (old, new) = (debug_fields(saved), debug_fields(cfg));
+    let mut diffs: Vec<String> = Vec::new();
+    for (path, v) in &new {
+        match old.iter().find(|(p, _)| p == path) {
+            Some((_, w)) if w == v => {}
+            Some((_, w)) => diffs.push(format!("{path} is {w} there, {v} in the run's config")),
+            None => diffs.push(format!("{path} ({v} in the run's config) is not there")),
+        }
+    }
+    for (path, w) in &old {
+        if !new.iter().any(|(p, _)| p == path) {
+            diffs.push(format!("{path} ({w} there) is not in the run's config"));
+        }
+    }
+    const SHOWN: usize = 6;
+    let more = diffs.len().saturating_sub(SHOWN);
+    diffs.truncate(SHOWN);
+    let mut msg = format!(
+        "checkpoint belongs to another run: {}",
+        if diffs.is_empty() {
+            "its config differs from the run's".to_string()
+        } else {
+            diffs.join("; ")
+        }
+    );
+    if more > 0 {
+        msg.push_str(&format!(" (and {more} more)"));
+    }
+    Err(msg)
+}
+
+/// The leaves of a value's pretty `Debug` form as `(path, value)`: struct fields by name,
+/// list and tuple items by index (`hgr.game.t_student`, `layers.0.rows`).
+fn debug_fields(value: &impl std::fmt::Debug) -> Vec<(String, String)> {
+    let text = format!("{value:#?}");
+    let mut path: Vec<String> = Vec::new();
+    let mut index: Vec<usize> = Vec::new();
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let t = line.trim();
+        let t = t.strip_suffix(',').unwrap_or(t);
+        if matches!(t, "}" | "]" | ")") {
+            path.pop();
+            index.pop();
+            continue;
+        }
+        let named = t.split_once(": ").filter(|(n, _)| {
+            !n.is_empty() && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        });
+        let (name, v) = match named {
+            Some((n, v)) => (n.to_string(), v),
+            None => match index.last_mut() {
+                Some(i) => {
+                    *i += 1;
+                    ((*i - 1).to_string(), t)
+                }
+                // The value's own opening line (`HgrConfig {`).
+                None => (String::new(), t),
+            },
+        };
+        if v.ends_with(['{', '[', '(']) {
+            path.push(name);
+            index.push(0);
+            continue;
+        }
+        let full: Vec<&str> = path
+            .iter()
+            .map(String::as_str)
+            .chain([name.as_str()])
+            .filter(|s| !s.is_empty())
+            .collect();
+        out.push((full.join("."), v.to_string()));
+    }
+    out
 }
 
 /// Magic bytes at the start of every checkpoint.
@@ -244,24 +322,57 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut tmp_name = name.to_os_string();
     tmp_name.push(".tmp");
     let tmp = dir.join(tmp_name);
-    let mut file =
-        File::create(&tmp).with_context(|| format!("could not create {}", tmp.display()))?;
-    file.write_all(bytes)
-        .and_then(|()| file.sync_all())
-        .with_context(|| format!("could not write {}", tmp.display()))?;
-    drop(file);
-    fs::rename(&tmp, path)
-        .with_context(|| format!("could not rename {} to {}", tmp.display(), path.display()))?;
+    let written = File::create(&tmp)
+        .with_context(|| format!("could not create {}", tmp.display()))
+        .and_then(|mut file| {
+            file.write_all(bytes)
+                .and_then(|()| file.sync_all())
+                .with_context(|| format!("could not write {}", tmp.display()))
+        })
+        .and_then(|()| {
+            fs::rename(&tmp, path).with_context(|| {
+                format!("could not rename {} to {}", tmp.display(), path.display())
+            })
+        });
+    if let Err(e) = written {
+        // A half-written temporary file would keep a full disk full: it goes too.
+        let _ = fs::remove_file(&tmp);
+        return Err(e);
+    }
     // The rename itself is durable only once the folder is synced.
     File::open(dir)
         .and_then(|d| d.sync_all())
         .with_context(|| format!("could not sync the folder {}", dir.display()))
 }
 
-/// A run directory (module doc) and its file names.
+/// The most bytes read from a config file (`--config`, `config.json`): 1 MiB, a thousand
+/// times a full config's size.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+/// The most bytes read from a checkpoint (`checkpoint.bin`, `--student-from`'s): 256 MiB.
+pub const MAX_CHECKPOINT_BYTES: u64 = 1 << 28;
+/// The most bytes read from a `metrics.csv`: 256 MiB (a 50 M-step run writes a few MB).
+pub const MAX_METRICS_BYTES: u64 = 1 << 28;
+
+/// The bytes of a user's file, at most `cap` of them (checked before the read where the file
+/// has a size, so a huge file or `/dev/zero` is refused without reading it); `what` names the
+/// file's kind in the error, which gives the cap.
+pub fn read_capped(path: &Path, cap: u64, what: &str) -> Result<Vec<u8>> {
+    Ok(hgr_runtime::read_capped(path, cap, what)?)
+}
+
+/// [`read_capped`] of a UTF-8 text file.
+pub fn read_text_capped(path: &Path, cap: u64, what: &str) -> Result<String> {
+    String::from_utf8(read_capped(path, cap, what)?)
+        .map_err(|e| anyhow::anyhow!("{}: not UTF-8 text ({e})", path.display()))
+}
+
+/// A run directory (module doc) and its file names. One opened to write ([`RunDir::create`],
+/// [`RunDir::resume`]) holds the folder's lock for as long as it or a clone lives.
 #[derive(Debug, Clone)]
 pub struct RunDir {
     root: PathBuf,
+    /// The writer's lock on `.lock` (none for a folder opened to read).
+    lock: Option<Arc<File>>,
 }
 
 impl RunDir {
@@ -275,14 +386,20 @@ impl RunDir {
     pub const PLOT: &'static str = "curve.svg";
     /// `agent.blob`.
     pub const BLOB: &'static str = "agent.blob";
+    /// `.lock`: the writer's lock file.
+    pub const LOCK: &'static str = ".lock";
 
-    /// Creates the folder for a new run and proves it writable, before any training. A
-    /// folder that already holds a run is refused (it would be overwritten).
+    /// Creates the folder for a new run and takes its lock, before any training. A folder
+    /// that already holds a run is refused (it would be overwritten), and so is one another
+    /// trainer holds.
     pub fn create(root: &Path) -> Result<RunDir> {
         fs::create_dir_all(root)
             .with_context(|| format!("could not create the run folder {}", root.display()))?;
+        // The lock first: of two trainers started at once on one folder, one gets it and
+        // the other is refused, before either has written anything.
         let dir = RunDir {
             root: root.to_path_buf(),
+            lock: Some(Self::lock(root)?),
         };
         for name in [Self::CONFIG, Self::METRICS, Self::CHECKPOINT] {
             if dir.path(name).exists() {
@@ -294,18 +411,92 @@ impl RunDir {
                 );
             }
         }
-        let probe = dir.path(".write-probe");
-        File::create(&probe)
-            .and_then(|mut f| f.write_all(b"ok"))
-            .with_context(|| format!("the run folder {} is not writable", root.display()))?;
-        fs::remove_file(&probe).with_context(|| format!("could not remove {}", probe.display()))?;
         Ok(dir)
     }
 
-    /// An existing run's folder (it must hold `config.json`).
+    /// An existing run's folder opened to continue it: its lock taken (refused while another
+    /// trainer holds it; a lock left by a killed process is free) and the temporary files a
+    /// killed write left behind removed.
+    pub fn resume(root: &Path) -> Result<RunDir> {
+        let mut dir = Self::open(root)?;
+        dir.lock = Some(Self::lock(root)?);
+        let entries =
+            fs::read_dir(root).with_context(|| format!("could not list {}", root.display()))?;
+        for entry in entries {
+            let path = entry
+                .with_context(|| format!("could not list {}", root.display()))?
+                .path();
+            if path.extension().is_some_and(|e| e == "tmp") && path.is_file() {
+                fs::remove_file(&path).with_context(|| {
+                    format!(
+                        "could not remove the stale temporary file {}",
+                        path.display()
+                    )
+                })?;
+            }
+        }
+        Ok(dir)
+    }
+
+    /// Takes the folder's writer lock: `.lock` locked exclusively (without waiting) and our
+    /// process id written into it for the message another trainer gets.
+    fn lock(root: &Path) -> Result<Arc<File>> {
+        use std::io::{Read, Seek};
+        let path = root.join(Self::LOCK);
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| {
+                format!(
+                    "the run folder {} is not writable (could not create {})",
+                    root.display(),
+                    path.display()
+                )
+            })?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(fs::TryLockError::WouldBlock) => {
+                // The holder writes its process id just after it takes the lock: give it a
+                // moment (a process id is a few bytes; a lock file is never read past 64).
+                let mut pid = None;
+                for _ in 0..50 {
+                    let mut text = String::new();
+                    let _ = (&file).seek(std::io::SeekFrom::Start(0));
+                    let _ = (&file).take(64).read_to_string(&mut text);
+                    pid = text.trim().parse::<u32>().ok();
+                    if pid.is_some() {
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                let holder = pid.map_or("another process".to_string(), |pid| {
+                    format!("process {pid}")
+                });
+                bail!(
+                    "{} is in use: {holder} is writing a run there (it holds {}); wait for \
+                     it to end or stop it, or choose another --out",
+                    root.display(),
+                    path.display()
+                );
+            }
+            Err(fs::TryLockError::Error(e)) => {
+                return Err(e).with_context(|| format!("could not lock {}", path.display()));
+            }
+        }
+        file.set_len(0)
+            .and_then(|()| writeln!(file, "{}", std::process::id()))
+            .with_context(|| format!("could not write {}", path.display()))?;
+        Ok(Arc::new(file))
+    }
+
+    /// An existing run's folder (it must hold `config.json`), opened to read.
     pub fn open(root: &Path) -> Result<RunDir> {
         let dir = RunDir {
             root: root.to_path_buf(),
+            lock: None,
         };
         if !dir.path(Self::CONFIG).is_file() {
             bail!(
@@ -327,10 +518,9 @@ impl RunDir {
         self.root.join(name)
     }
 
-    /// The saved config's text.
+    /// The saved config's text (at most [`MAX_CONFIG_BYTES`]).
     pub fn read_config(&self) -> Result<String> {
-        let p = self.path(Self::CONFIG);
-        fs::read_to_string(&p).with_context(|| format!("could not read {}", p.display()))
+        read_text_capped(&self.path(Self::CONFIG), MAX_CONFIG_BYTES, "a config")
     }
 
     /// Saves the config (atomically).
@@ -338,14 +528,13 @@ impl RunDir {
         write_atomic(&self.path(Self::CONFIG), text.as_bytes())
     }
 
-    /// The last checkpoint's bytes, if there is one.
+    /// The last checkpoint's bytes, if there is one (at most [`MAX_CHECKPOINT_BYTES`]).
     pub fn read_checkpoint(&self) -> Result<Option<Vec<u8>>> {
         let p = self.path(Self::CHECKPOINT);
-        match fs::read(&p) {
-            Ok(b) => Ok(Some(b)),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(e).with_context(|| format!("could not read {}", p.display())),
+        if !p.exists() {
+            return Ok(None);
         }
+        read_capped(&p, MAX_CHECKPOINT_BYTES, "a checkpoint").map(Some)
     }
 }
 
@@ -376,10 +565,10 @@ impl MetricsLog {
         keep_until: u64,
         series: [&str; 2],
     ) -> Result<(MetricsLog, Vec<CurvePoint>)> {
-        let text = match fs::read_to_string(path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-            Err(e) => return Err(e).with_context(|| format!("could not read {}", path.display())),
+        let text = if path.exists() {
+            read_text_capped(path, MAX_METRICS_BYTES, "a metrics.csv")?
+        } else {
+            String::new()
         };
         let mut lines = text.split_inclusive('\n');
         let mut kept = String::new();
@@ -391,7 +580,7 @@ impl MetricsLog {
             kept.push_str(header);
             let at = |name: &str| cols.iter().position(|c| c == name);
             let (step_at, success_at, eval_at) = (at("global_step"), at(series[0]), at(series[1]));
-            for line in lines {
+            for (at_line, line) in (2..).zip(lines) {
                 // A row without its newline was cut off by the kill.
                 if !line.ends_with('\n') {
                     break;
@@ -399,10 +588,35 @@ impl MetricsLog {
                 let values: Vec<&str> = line.trim_end().split(',').collect();
                 let num = |i: Option<usize>| i.and_then(|i| values.get(i)?.parse::<f64>().ok());
                 let Some(step) = num(step_at) else {
-                    bail!("{}: a row has no readable global_step", path.display());
+                    bail!(
+                        "{} line {at_line}: the row has no readable global_step; the file is \
+                         damaged",
+                        path.display()
+                    );
                 };
+                // Rows past the checkpoint go, whole or not.
                 if step > keep_until as f64 {
                     break;
+                }
+                // A kept row that is malformed was not a kill's doing: named, not dropped.
+                if values.len() != cols.len() {
+                    bail!(
+                        "{} line {at_line}: {} fields under a header of {}; the file is \
+                         damaged (a row written onto a torn one?), so the run cannot resume \
+                         from it as it is",
+                        path.display(),
+                        values.len(),
+                        cols.len()
+                    );
+                }
+                if let Some((i, v)) =
+                    (values.iter().enumerate()).find(|(_, v)| v.parse::<f64>().is_err())
+                {
+                    bail!(
+                        "{} line {at_line}: {} = `{v}` is not a number; the file is damaged",
+                        path.display(),
+                        cols[i]
+                    );
                 }
                 kept.push_str(line);
                 points.push(CurvePoint {
