@@ -69,6 +69,48 @@ enum Command {
     /// Markdown table of the share of episodes that picked the key, opened the door and
     /// completed the task, and the student's reach rate.
     Diagnose(DiagnoseArgs),
+    /// Evaluate an exported AntGather agent as it is deployed: the blob runs greedily in
+    /// hgr-runtime (MuJoCo from the trainer) on unseen episode seeds, and the mean reward,
+    /// apples, bombs and death rate are printed. (MazeBase blobs: `hgr-run eval`.)
+    Eval(EvalArgs),
+    /// Play one AntGather episode of an exported agent and draw it from above as an SVG:
+    /// the torso's path, apples and bombs (caught ones crossed out), the point of each
+    /// teacher segment nearest its subgoal, the walls. (MazeBase blobs: `hgr-run replay`.)
+    Replay(ReplayArgs),
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    /// The weight blob (a run folder's agent.blob).
+    blob: PathBuf,
+    /// The environment the blob is for (only `ant`; MazeBase blobs are hgr-run's).
+    #[arg(long, value_name = "ENV")]
+    env: String,
+    /// Episodes to play.
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    episodes: u64,
+    /// The first episode seed (training never uses seeds below 2^63, which evaluation
+    /// uses).
+    #[arg(long, value_name = "S", default_value_t = 1_000_000)]
+    seed_offset: u64,
+    /// Worker threads (the figures are the same for any count). [default: the cores]
+    #[arg(long, value_name = "N")]
+    threads: Option<u64>,
+}
+
+#[derive(Debug, Args)]
+struct ReplayArgs {
+    /// The weight blob (a run folder's agent.blob).
+    blob: PathBuf,
+    /// The environment the blob is for (only `ant`; MazeBase blobs are hgr-run's).
+    #[arg(long, value_name = "ENV")]
+    env: String,
+    /// The episode seed.
+    #[arg(long, value_name = "S", default_value_t = 1_000_000)]
+    seed: u64,
+    /// Where to write the picture (SVG).
+    #[arg(long, value_name = "FILE")]
+    svg: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -201,7 +243,106 @@ pub(crate) fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => train(args),
         Command::Experiment(args) => experiment(args),
         Command::Diagnose(args) => diagnose(args),
+        Command::Eval(args) => eval_ant(args),
+        Command::Replay(args) => replay_ant(args),
     }
+}
+
+/// The AntGather agent in `blob` (`--env` must be `ant`).
+#[cfg(feature = "ant")]
+fn load_ant_blob(env: &str, blob: &Path) -> Result<Box<hgr_runtime::AntGatherAgent>> {
+    if env != "ant" {
+        bail!(
+            "--env {env}: `trainer eval` and `trainer replay` play AntGather blobs (--env ant); \
+             MazeBase blobs are evaluated and replayed by `hgr-run eval` and `hgr-run replay`"
+        );
+    }
+    let bytes =
+        hgr_runtime::read_capped(blob, hgr_runtime::MAX_BLOB_BYTES as u64, "a weight blob")?;
+    let mut agent = hgr_runtime::AntGatherAgent::boxed();
+    agent
+        .load(&bytes)
+        .map_err(|e| anyhow!("{}: {e}", blob.display()))?;
+    Ok(agent)
+}
+
+#[cfg(feature = "ant")]
+fn eval_ant(args: EvalArgs) -> Result<()> {
+    use hgr_trainer::env::ant::{deploy, load_model};
+    if args.episodes == 0 {
+        bail!("--episodes 0: must be at least 1");
+    }
+    let agent = load_ant_blob(&args.env, &args.blob)?;
+    let model = load_model()?;
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.threads {
+        if n == 0 || n > 256 {
+            bail!("--threads {n}: must be in 1..=256");
+        }
+        pool = pool.num_threads(n as usize);
+    }
+    let pool = pool.build().context("could not start the worker threads")?;
+    let s = pool
+        .install(|| deploy::evaluate(&agent, &model, args.episodes, args.seed_offset))
+        .map_err(|e| anyhow!("{}: {e}", args.blob.display()))?;
+    println!(
+        "{}: {} episodes (seeds {}..): mean reward {:.3}, apples {:.3}, bombs {:.3}, deaths {:.1} %",
+        args.blob.display(),
+        s.episodes,
+        args.seed_offset,
+        s.reward,
+        s.apples,
+        s.bombs,
+        100.0 * s.death_rate
+    );
+    Ok(())
+}
+
+#[cfg(feature = "ant")]
+fn replay_ant(args: ReplayArgs) -> Result<()> {
+    use hgr_trainer::env::ant::{deploy, load_model};
+    let agent = load_ant_blob(&args.env, &args.blob)?;
+    let model = load_model()?;
+    let mut trace = deploy::Trace::default();
+    let o = deploy::play(&agent, &model, args.seed, Some(&mut trace))
+        .map_err(|e| anyhow!("{}: {e}", args.blob.display()))?;
+    let title = format!(
+        "{} · seed {} · reward {} · apples {} · bombs {}{}",
+        args.blob.display(),
+        args.seed,
+        o.reward,
+        o.apples,
+        o.bombs,
+        if o.died {
+            format!(" · died at step {}", o.steps)
+        } else {
+            String::new()
+        }
+    );
+    std::fs::write(&args.svg, deploy::svg(&trace, &title))
+        .with_context(|| format!("could not write {}", args.svg.display()))?;
+    println!(
+        "seed {}: reward {}, apples {}, bombs {}, {} steps{}; {} teacher decisions; drawn in {}",
+        args.seed,
+        o.reward,
+        o.apples,
+        o.bombs,
+        o.steps,
+        if o.died { ", died" } else { "" },
+        trace.subgoals.len(),
+        args.svg.display()
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "ant"))]
+fn eval_ant(_: EvalArgs) -> Result<()> {
+    bail!("{}", hgr_trainer::config::NO_ANT)
+}
+
+#[cfg(not(feature = "ant"))]
+fn replay_ant(_: ReplayArgs) -> Result<()> {
+    bail!("{}", hgr_trainer::config::NO_ANT)
 }
 
 fn diagnose(args: DiagnoseArgs) -> Result<()> {

@@ -1,10 +1,10 @@
 //! The MuJoCo ant and AntGather: observation size and layout against MuJoCo's own arrays,
 //! sensor bins for hand-placed objects, catching and its rewards, death, reset determinism,
-//! the action mapping and real contact forces.
+//! the action mapping, real contact forces, the end of an episode and exact restores.
 use hgr_core::rng::Pcg32;
 use hgr_trainer::env::ant::gather::{
     AntGather, EPISODE_STEPS, Kind, N_APPLES, N_BOMBS, OBS_APPLES, OBS_BOMBS, OBS_GATHER, Object,
-    place_objects, sensors,
+    StepError, place_objects, sensors,
 };
 use hgr_trainer::env::ant::{
     Action, Ant, BIN_TORQUES, BadBin, DEATH_REWARD, EPSILON, N_BINS, N_CFRC, OBS_ANT, OBS_CFRC,
@@ -261,6 +261,90 @@ fn death_gives_minus_ten_and_ends_the_episode() {
 }
 
 #[test]
+fn a_step_after_the_episode_ended_is_an_error_and_done_stays_latched() {
+    let model = load_model().unwrap();
+    // Ended by death.
+    let mut env = AntGather::new(model.clone(), 3).unwrap();
+    let mut state = env.ant().state();
+    state.qpos[2] = 1.5;
+    env.ant_mut().restore(&state);
+    assert!(env.step(&IDLE).unwrap().done);
+    let before = observation(&env);
+    for _ in 0..3 {
+        assert_eq!(
+            env.step(&IDLE).unwrap_err(),
+            StepError::EpisodeOver { steps: 1 }
+        );
+        assert!(env.done());
+        assert_eq!(env.steps(), 1);
+        assert_eq!(observation(&env), before);
+    }
+    // Ended by the step limit.
+    let mut env = AntGather::new(model, 4).unwrap();
+    env.set_objects(vec![]);
+    for _ in 0..EPISODE_STEPS {
+        env.step(&IDLE).unwrap();
+    }
+    let e = env.step(&IDLE).unwrap_err();
+    assert_eq!(
+        e,
+        StepError::EpisodeOver {
+            steps: EPISODE_STEPS
+        }
+    );
+    assert!(e.to_string().contains("reset"), "{e}");
+    assert!(env.done());
+    // A reset starts a new episode.
+    env.reset(4);
+    assert!(!env.done());
+    env.step(&IDLE).unwrap();
+}
+
+#[test]
+fn a_restored_state_observes_exactly_what_the_stepped_state_observed() {
+    // The plain ant (no episode end), so that random torques can run for 300 steps.
+    let model = load_model().unwrap();
+    let mut ant = Ant::new(model.clone(), 21).unwrap();
+    let mut other = Ant::new(model, 22).unwrap();
+    let mut rng = Pcg32::new(5, 5);
+    let bits = |ant: &Ant| {
+        let mut o = [0.0f32; OBS_ANT];
+        ant.observe(&mut o);
+        o.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
+    };
+    let mut synced = false;
+    let mut contacts = 0;
+    for t in 1..=300 {
+        // Moderate torques (±75 or 0), which keep the ant on its feet and in contact.
+        let action: Action = core::array::from_fn(|_| 1 + rng.below(3) as usize);
+        ant.step(&action).unwrap();
+        // The restored ant, stepped with the same action, reaches the same state.
+        if synced {
+            other.step(&action).unwrap();
+            assert_eq!(bits(&ant), bits(&other), "step {t}");
+            assert_eq!(ant.state(), other.state(), "step {t}");
+            synced = false;
+        }
+        if t % 25 != 0 {
+            continue;
+        }
+        // Another ant restored to this state sees the same 125 values, contact forces
+        // included.
+        other.restore(&ant.state());
+        assert_eq!(bits(&ant), bits(&other), "step {t}");
+        let mut o = [0.0f32; OBS_ANT];
+        ant.observe(&mut o);
+        contacts += usize::from(o[OBS_CFRC..OBS_TORSO_ROT].iter().any(|&c| c != 0.0));
+        synced = true;
+    }
+    // The check means something: restored states with contact forces are among them.
+    assert!(
+        contacts >= 4,
+        "{contacts} of 12 restored states had contact forces"
+    );
+}
+
+#[test]
 fn idle_ant_lives_the_whole_episode_and_stops_at_1000_steps() {
     let model = load_model().unwrap();
     let mut env = AntGather::new(model, 4).unwrap();
@@ -282,6 +366,10 @@ fn reset_is_deterministic_per_seed() {
             let step = env.step(&random_action(&mut rng)).unwrap();
             trace.push(step.reward);
             trace.extend(observation(env));
+            // Random torques flip the ant within a few dozen steps; the episode ends there.
+            if step.done {
+                break;
+            }
         }
         trace.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
     };
@@ -327,7 +415,7 @@ fn action_bin_out_of_range_is_an_error_that_changes_nothing() {
     let mut env = AntGather::new(model, 3).unwrap();
     let before = observation(&env);
     let err = env.step(&[2, 2, 2, 7, 2, 2, 2, 2]).unwrap_err();
-    assert_eq!(err, BadBin { head: 3, bin: 7 });
+    assert_eq!(err, StepError::BadBin(BadBin { head: 3, bin: 7 }));
     assert!(err.to_string().contains("bin 7 of head 3"), "{err}");
     assert_eq!(env.steps(), 0);
     assert_eq!(observation(&env), before);

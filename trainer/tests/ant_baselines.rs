@@ -136,7 +136,9 @@ fn ant_hrac_projection_keeps_codes_inside_the_region_and_a_code_inside_stays() {
                 .fold(0.0, f32::max);
             assert!(moved_again <= 1e-4, "{moved_again}");
         }
-        env.step(&[step % 5; 8]).unwrap();
+        if env.step(&[step % 5; 8]).unwrap().done {
+            env.reset(step as u64);
+        }
     }
     assert!(moved > 100 && kept > 100, "moved {moved}, kept {kept}");
 }

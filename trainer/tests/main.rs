@@ -4,6 +4,8 @@ mod ant;
 #[cfg(feature = "ant")]
 mod ant_baselines;
 #[cfg(feature = "ant")]
+mod ant_deploy;
+#[cfg(feature = "ant")]
 mod ant_hgr;
 mod checkpoint;
 mod cli;

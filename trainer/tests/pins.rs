@@ -171,7 +171,7 @@ fn pin_maze_snn4hrl() {
 fn pin_ant_hgr() {
     check(
         &ant(Variant::Hgr),
-        expect!["steps 4533 epochs 9 digest c34ad8bf29b88883"],
+        expect!["steps 4984 epochs 7 digest c6efc154107af555"],
     );
 }
 

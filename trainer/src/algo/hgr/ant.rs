@@ -477,7 +477,7 @@ impl HgrTrainer<Gather> {
                 .into_par_iter()
                 .map(|i| {
                     let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
-                    evaluate_episode(agent, model, seed)
+                    crate::env::ant::deploy::play(agent, model, seed, None).map(|o| o.reward)
                 })
                 .collect()
         };
@@ -541,31 +541,6 @@ fn evaluate_episode_in_trainer(
             .map_err(|e| e.to_string())?;
         total += f64::from(tr.reward);
         step += 1;
-    }
-    Ok(total)
-}
-
-/// One greedy AntGather episode of a loaded agent through the runtime's controller.
-fn evaluate_episode(
-    agent: &hgr_runtime::AntGatherAgent,
-    model: &AntModel,
-    seed: u64,
-) -> Result<f64, String> {
-    let mut env =
-        AntGather::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
-    let mut controller = hgr_runtime::Controller::new(agent).map_err(|e| e.to_string())?;
-    let mut obs = [0.0f32; OBS_GATHER];
-    let mut bins = [0u8; N_HEADS];
-    let mut total = 0.0f64;
-    while !env.done() {
-        env.observe(&mut obs);
-        controller
-            .act(Obs::Dense(&obs), &mut bins)
-            .map_err(|e| e.to_string())?;
-        let step = env
-            .step(&crate::env::ant::action_of(&bins))
-            .map_err(|e| e.to_string())?;
-        total += f64::from(step.reward);
     }
     Ok(total)
 }

@@ -68,6 +68,38 @@ pub struct GatherStep {
     pub died: bool,
 }
 
+/// Why [`AntGather::step`] did not step; nothing has changed then.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepError {
+    /// An action bin out of range.
+    BadBin(BadBin),
+    /// The episode is over (death or the step limit): [`AntGather::reset`] first.
+    EpisodeOver {
+        /// Steps the episode lasted.
+        steps: u32,
+    },
+}
+
+impl From<BadBin> for StepError {
+    fn from(e: BadBin) -> Self {
+        StepError::BadBin(e)
+    }
+}
+
+impl std::fmt::Display for StepError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StepError::BadBin(e) => write!(f, "{e}"),
+            StepError::EpisodeOver { steps } => write!(
+                f,
+                "the episode ended after {steps} steps: reset the environment before stepping"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for StepError {}
+
 /// The AntGather environment.
 #[derive(Debug)]
 pub struct AntGather {
@@ -158,8 +190,12 @@ impl AntGather {
     }
 
     /// Applies `action` for one step, catches objects and checks for death. A bin out of
-    /// range is an error, and then nothing has changed.
-    pub fn step(&mut self, action: &Action) -> Result<GatherStep, BadBin> {
+    /// range, or a step after the episode ended, is an error, and then nothing has changed
+    /// (`done` stays set until [`AntGather::reset`]).
+    pub fn step(&mut self, action: &Action) -> Result<GatherStep, StepError> {
+        if self.done {
+            return Err(StepError::EpisodeOver { steps: self.steps });
+        }
         let ant_step = self.ant.step(action)?;
         self.steps += 1;
         let [x, y, _] = self.ant.torso_pos();

@@ -14,6 +14,7 @@ use anyhow::{Context, Result};
 use hgr_core::rng::Pcg32;
 use mujoco_rs::prelude::*;
 
+pub mod deploy;
 pub mod gather;
 
 /// The ant and arena, as MJCF.
@@ -108,13 +109,20 @@ pub fn load_model() -> Result<Arc<MjModel>> {
     Ok(Arc::new(model))
 }
 
-/// A saved simulation state (what the relay and the monitor's reset go back to).
+/// A saved simulation state (what the relay and the monitor's reset go back to): what the
+/// physics reads, so that a restored state observes exactly what the saved one did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AntState {
     /// Generalised positions.
     pub qpos: [f64; N_QPOS],
     /// Generalised velocities.
     pub qvel: [f64; N_QVEL],
+    /// The controls of the step that led here (they enter the contact forces the
+    /// observation holds).
+    pub ctrl: [f64; N_HEADS],
+    /// The constraint solver's warm start (its starting accelerations; the contact forces
+    /// it finds depend on it).
+    pub qacc_warmstart: [f64; N_QVEL],
 }
 
 /// The plain ant: physics, reset noise, death and the 125-value observation.
@@ -167,6 +175,8 @@ impl Ant {
         let mut state = AntState {
             qpos: self.init_qpos,
             qvel: [0.0; N_QVEL],
+            ctrl: [0.0; N_HEADS],
+            qacc_warmstart: [0.0; N_QVEL],
         };
         for q in &mut state.qpos {
             *q += QPOS_NOISE * f64::from(self.rng.normal());
@@ -183,17 +193,28 @@ impl Ant {
         let mut state = AntState {
             qpos: [0.0; N_QPOS],
             qvel: [0.0; N_QVEL],
+            ctrl: [0.0; N_HEADS],
+            qacc_warmstart: [0.0; N_QVEL],
         };
         state.qpos.copy_from_slice(self.data.qpos());
         state.qvel.copy_from_slice(self.data.qvel());
+        state.ctrl.copy_from_slice(self.data.ctrl());
+        state
+            .qacc_warmstart
+            .copy_from_slice(self.data.qacc_warmstart());
         state
     }
 
-    /// Goes back to `state` (controls zeroed) and recomputes everything the observation reads.
+    /// Goes back to `state` (positions, velocities, controls and the solver's warm start)
+    /// and recomputes everything the observation reads: the same observation, bit for bit,
+    /// as when the state was saved.
     pub fn restore(&mut self, state: &AntState) {
         self.data.qpos_mut().copy_from_slice(&state.qpos);
         self.data.qvel_mut().copy_from_slice(&state.qvel);
-        self.data.ctrl_mut().fill(0.0);
+        self.data.ctrl_mut().copy_from_slice(&state.ctrl);
+        self.data
+            .qacc_warmstart_mut()
+            .copy_from_slice(&state.qacc_warmstart);
         self.data.forward();
         self.data.rne_post_constraint();
     }
