@@ -345,6 +345,15 @@ fn bench(args: &[String]) -> Result<()> {
         let ratio = raw / env;
         summary.insert("trainer.ant_env_over_raw".to_string(), ratio);
     }
+    // HGR training on AntGather against the physics it needs, in the same run (issue 26's
+    // target is at least 0.80): the training rate over bare MuJoCo's on two threads.
+    if let (Some(train), Some(raw)) = (
+        summary.get("trainer.ant_train_sps"),
+        summary.get("trainer.ant_raw_sps"),
+    ) {
+        let ratio = train / (2.0 * raw);
+        summary.insert("trainer.ant_train_over_physics".to_string(), ratio);
+    }
     let out_dir = target_dir().join("bench");
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("could not create {}", out_dir.display()))?;
