@@ -276,10 +276,7 @@ fn eval_ant(args: EvalArgs) -> Result<()> {
     let model = load_model()?;
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(n) = args.threads {
-        if n == 0 || n > 256 {
-            bail!("--threads {n}: must be in 1..=256");
-        }
-        pool = pool.num_threads(n as usize);
+        pool = pool.num_threads(thread_count("--threads", n)?);
     }
     let pool = pool.build().context("could not start the worker threads")?;
     let s = pool

@@ -2,7 +2,6 @@
 //! greedily through hgr-runtime, with the same figures whatever the thread count, the same
 //! reward as the trainer's own evaluation of the blob, and bad input refused by name.
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
 
 use hgr_trainer::env::ant::deploy;
 use hgr_trainer::env::ant::gather::{N_APPLES, N_BOMBS};
@@ -12,12 +11,8 @@ fn blob() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/antgather-random/agent.hgrb")
 }
 
-fn trainer(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("run the trainer binary")
+fn trainer(args: &[&str]) -> std::process::Output {
+    crate::util::trainer(Path::new("."), args)
 }
 
 fn agent() -> Box<hgr_runtime::AntGatherAgent> {

@@ -4,7 +4,7 @@
 //! for flat PPO and for HGR.
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hgr_trainer::algo::flat::FlatTrainer;
@@ -12,18 +12,7 @@ use hgr_trainer::algo::hgr::MazeHgr;
 use hgr_trainer::config::RunConfig;
 use hgr_trainer::run::{Algorithm, RunDir};
 
-fn trainer(cwd: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .current_dir(cwd)
-        .stdin(Stdio::null())
-        .output()
-        .expect("run the trainer binary")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
+use crate::util::{stderr, trainer};
 
 /// Runs `args` expecting failure whose message contains every one of `needles`, and checks
 /// that no run folder was made.

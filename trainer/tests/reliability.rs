@@ -7,36 +7,14 @@
 //! `metrics.csv`, F8 messages and leftover temporary files.
 use std::fs;
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Output};
 use std::time::{Duration, Instant};
 
 use hgr_trainer::algo::flat::FlatTrainer;
 use hgr_trainer::config::RunConfig;
 use hgr_trainer::run::{self, Algorithm, RunDir};
 
-fn trainer(cwd: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .current_dir(cwd)
-        .stdin(Stdio::null())
-        .output()
-        .expect("run the trainer binary")
-}
-
-fn spawn(cwd: &Path, args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_trainer"))
-        .args(args)
-        .current_dir(cwd)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start the trainer binary")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
+use crate::util::{spawn_trainer as spawn, stderr, trainer};
 
 /// `train --config c.toml ARGS --out run` with `config` as c.toml must fail with every one of
 /// `needles` in its message and leave no run folder, twice (a rerun meets the same check,

@@ -1,6 +1,36 @@
 //! Shared helpers for the trainer's tests.
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+
 use hgr_core::rng::Pcg32;
 use hgr_trainer::engine::grad::Tensors;
+
+/// Runs the `trainer` binary with `args` in `cwd`, stdin closed, and waits for it.
+pub(crate) fn trainer(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run the trainer binary")
+}
+
+/// Starts the `trainer` binary with `args` in `cwd` (stdout discarded, stderr piped).
+pub(crate) fn spawn_trainer(cwd: &Path, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_trainer"))
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the trainer binary")
+}
+
+/// A finished process's stderr as text.
+pub(crate) fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
 
 /// Fills every parameter with uniform values in `[-scale, scale)`.
 pub(crate) fn randomise<T: Tensors>(net: &mut T, rng: &mut Pcg32, scale: f32) {
