@@ -120,9 +120,10 @@ struct DiagnoseArgs {
     /// The task to play (the student's skills may transfer). [default: the run's]
     #[arg(long, value_name = "N")]
     task: Option<u8>,
-    /// Episodes per row.
-    #[arg(long, value_name = "N", default_value_t = 1000)]
-    episodes: u64,
+    /// Episodes per row (on AntGather also the reach targets: twice as many). [default:
+    /// 1000 on MazeBase, 100 on AntGather]
+    #[arg(long, value_name = "N")]
+    episodes: Option<u64>,
     /// First seed (seeds stay below 2^63, which training never uses).
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed_offset: u64,
@@ -342,23 +343,93 @@ fn replay_ant(_: ReplayArgs) -> Result<()> {
     bail!("{}", hgr_trainer::config::NO_ANT)
 }
 
+/// `trainer diagnose` on an AntGather HGR run: the deployed agent against random codes and
+/// scripted subgoals, and the student's reach rate (`hgr_trainer::algo::ant_oracle`).
+#[cfg(feature = "ant")]
+fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()> {
+    use hgr_trainer::algo::hgr::ant::AntHgrTrainer;
+    if let Some(task) = args.task {
+        bail!("--task {task}: AntGather has no tasks (the option is MazeBase's)");
+    }
+    let episodes = args.episodes.unwrap_or(100);
+    let path = dir.path(RunDir::CONFIG);
+    let hgr = cfg
+        .ant_config()
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let bytes = dir
+        .read_checkpoint()?
+        .ok_or_else(|| anyhow!("{}: no checkpoint yet", args.dir.display()))?;
+    let t = AntHgrTrainer::restore(hgr.clone(), &bytes)
+        .map_err(|e| anyhow!("{}: {e}", dir.path(RunDir::CHECKPOINT).display()))?;
+    let blob = t
+        .export_blob()
+        .map_err(|e| anyhow!("could not export the agent: {e}"))?;
+    let deployed = t
+        .evaluate_summary(&blob, episodes, args.seed_offset)
+        .map_err(|e| anyhow!("{}: {e}", args.dir.display()))?;
+    let d = t
+        .diagnostics(2 * episodes, episodes, args.seed_offset)
+        .map_err(|e| anyhow!("{}: {e}", args.dir.display()))?;
+    println!(
+        "{}: AntGather, step {} of the run, {episodes} unseen episodes (seeds from {}), the \
+         student greedy\n",
+        args.dir.display(),
+        Algorithm::global_step(&t),
+        args.seed_offset
+    );
+    println!("| codes from | mean reward | apples | bombs | deaths |");
+    println!("|---|---|---|---|---|");
+    for (name, s) in [
+        ("the teacher (deployed agent)", deployed),
+        ("uniformly random codes", d.random),
+        ("scripted subgoals (nearest clear apple)", d.oracle),
+    ] {
+        println!(
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.1} % |",
+            s.reward,
+            s.apples,
+            s.bombs,
+            100.0 * s.death_rate
+        );
+    }
+    println!(
+        "\nreach rate (monitor targets after {} moves, mean {:.2} m away; {} student steps, \
+         within {} m): {:.1} %",
+        hgr.game.t_monitor,
+        d.target_distance,
+        hgr.game.t_student,
+        hgr_trainer::env::ant::EPSILON,
+        100.0 * d.reach_rate
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "ant"))]
+fn diagnose_ant(_: &DiagnoseArgs, _: &RunDir, _: &RunConfig) -> Result<()> {
+    bail!("{}", hgr_trainer::config::NO_ANT)
+}
+
 fn diagnose(args: DiagnoseArgs) -> Result<()> {
     use hgr_trainer::algo::oracle::{self, Proposer};
-    if args.episodes == 0 {
+    if args.episodes == Some(0) {
         bail!("--episodes 0: must be at least 1");
     }
     let dir = RunDir::open(&args.dir)?;
     let path = dir.path(RunDir::CONFIG);
     let cfg = RunConfig::parse(&dir.read_config()?, true)
         .map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    if cfg.algo != Algo::Hgr || cfg.env.name != EnvName::Maze {
+    if cfg.algo != Algo::Hgr {
         bail!(
-            "{}: diagnose needs an HGR run on MazeBase (this is {} on {:?})",
+            "{}: diagnose needs an HGR run (this is {} on {:?})",
             args.dir.display(),
             cfg.algo.name(),
             cfg.env.name
         );
     }
+    if cfg.env.name == EnvName::Ant {
+        return diagnose_ant(&args, &dir, &cfg);
+    }
+    let episodes = args.episodes.unwrap_or(1000);
     let hgr = cfg
         .hgr_config()
         .map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -371,7 +442,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
     let maze = hgr_core::maze::Config::new(cfg.env.width, cfg.env.height, task)
         .map_err(|e| anyhow!("--task {task}: {e}"))?;
     let seeds = || {
-        (0..args.episodes)
+        (0..episodes)
             .map(|i| args.seed_offset.wrapping_add(i) & !hgr_trainer::algo::hgr::TRAINING_SEED_BIT)
     };
     let report = oracle::diagnose(
@@ -391,7 +462,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
         cfg.env.width,
         cfg.env.height,
         Algorithm::global_step(&t),
-        args.episodes,
+        episodes,
         args.seed_offset
     );
     println!(

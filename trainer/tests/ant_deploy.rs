@@ -3,12 +3,20 @@
 //! reward as the trainer's own evaluation of the blob, and bad input refused by name.
 use std::path::{Path, PathBuf};
 
+use expect_test::expect;
+
 use hgr_trainer::env::ant::deploy;
 use hgr_trainer::env::ant::gather::{N_APPLES, N_BOMBS};
 use hgr_trainer::env::ant::load_model;
 
 fn blob() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/antgather-random/agent.hgrb")
+}
+
+/// An AntGather HGR agent trained for 8 M steps (seed 1, the teacher without an entropy
+/// bonus; docs/results/ant-finetune).
+fn trained() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/antgather-hgr/agent.hgrb")
 }
 
 fn trainer(args: &[&str]) -> std::process::Output {
@@ -144,5 +152,125 @@ fn replay_draws_the_episode_and_bad_input_is_refused_by_name() {
         assert!(!out.status.success(), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.to_lowercase().contains(needle), "{args:?}: {err}");
+    }
+}
+
+/// The trained fixture's figures, golden: MuJoCo, the runtime's inference and the episode
+/// rules together. A change that moves them changes what a deployed ant does.
+#[test]
+fn the_trained_fixture_gives_its_golden_figures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fixture = trained();
+    let dir = fixture.parent().unwrap();
+    let out = crate::util::trainer(
+        dir,
+        &[
+            "eval",
+            "--env",
+            "ant",
+            "agent.hgrb",
+            "--episodes",
+            "8",
+            "--seed-offset",
+            "1000000",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    expect![[r#"
+        agent.hgrb: 8 episodes (seeds 1000000..): mean reward 0.125, apples 0.125, bombs 0.000, deaths 0.0 %
+    "#]]
+    .assert_eq(&String::from_utf8(out.stdout).unwrap());
+
+    let svg = tmp.path().join("ep.svg");
+    let out = crate::util::trainer(
+        dir,
+        &[
+            "replay",
+            "--env",
+            "ant",
+            "agent.hgrb",
+            "--seed",
+            "1000004",
+            "--svg",
+            svg.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let (figures, _) = stdout.split_once("; drawn in").unwrap();
+    expect!["seed 1000004: reward 1, apples 1, bombs 0, 1000 steps; 20 teacher decisions"]
+        .assert_eq(figures);
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("reward 1 · apples 1 · bombs 0"), "{text}");
+}
+
+#[test]
+fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let out = crate::util::trainer(
+        tmp.path(),
+        &[
+            "train",
+            "--env",
+            "ant",
+            "--steps",
+            "3000",
+            "--threads",
+            "1",
+            "--out",
+            run_s,
+        ],
+    );
+    assert!(out.status.success(), "{}", crate::util::stderr(&out));
+    // The evaluation's row has the diagnostics as columns.
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let first: Vec<f64> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for name in [
+        "eval/death_rate",
+        "diag/reach_rate",
+        "diag/target_distance",
+        "diag/random_code_reward",
+        "diag/oracle_reward",
+    ] {
+        let at = header.iter().position(|h| *h == name).expect(name);
+        assert!(first[at].is_finite(), "{name}: {}", first[at]);
+    }
+
+    let out = crate::util::trainer(tmp.path(), &["diagnose", run_s, "--episodes", "2"]);
+    assert!(out.status.success(), "{}", crate::util::stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    for needle in [
+        "2 unseen episodes",
+        "| the teacher (deployed agent) |",
+        "| uniformly random codes |",
+        "| scripted subgoals (nearest clear apple) |",
+        "reach rate (monitor targets after 50 moves",
+    ] {
+        assert!(text.contains(needle), "{needle}: {text}");
+    }
+    for (args, needle) in [
+        (vec!["diagnose", run_s, "--task", "2"], "--task 2"),
+        (vec!["diagnose", run_s, "--episodes", "0"], "--episodes 0"),
+    ] {
+        let out = crate::util::trainer(tmp.path(), &args);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(crate::util::stderr(&out).contains(needle), "{args:?}");
     }
 }

@@ -42,10 +42,24 @@ fn two_iterations_on(cfg: AntHgrConfig, pool: rayon::ThreadPool) -> AntHgrTraine
         assert_eq!(t.stage(), Stage::Pretrain);
         let s = t.iterate().unwrap();
         assert!(s.success_rate.is_finite() && s.episode_reward.is_nan());
+        // The first iteration evaluates, and its row has the diagnostics.
+        let d = s.diag;
+        for rate in [d.death_rate, d.reach_rate] {
+            assert!((0.0..=1.0).contains(&rate), "{d:?}");
+        }
+        assert!(
+            d.target_distance > 0.0 && d.apples >= 0.0 && d.bombs >= 0.0,
+            "{d:?}"
+        );
+        for r in [d.random_code_reward, d.oracle_reward] {
+            assert!((-18.0..=8.0).contains(&r), "{d:?}");
+        }
         assert_eq!(t.stage(), Stage::Finetune);
         let s = t.iterate().unwrap();
         assert!(s.episode_reward.is_finite() && s.success_rate.is_nan());
         assert!(s.eval_episode_reward.is_finite());
+        // The second does not: its row carries the reward forward, not the diagnostics.
+        assert!(s.diag.reach_rate.is_nan() && s.diag.oracle_reward.is_nan());
     });
     t
 }
@@ -266,4 +280,21 @@ fn round_book_keeps_the_penalty_and_relay_rules() {
     let mut book = RoundBook::new(3);
     assert_eq!(book.close_round(&off, false), (1.0, false, false));
     assert_eq!(book.close_round(&off, true), (0.0, false, false));
+}
+
+#[test]
+fn ant_diagnostics_do_not_depend_on_the_thread_count() {
+    let t = AntHgrTrainer::new(small(5)).unwrap();
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| t.diagnostics(6, 3, 1_000_000).unwrap())
+    };
+    let one = on(1);
+    assert_eq!(one, on(2));
+    // Seeds are evaluation seeds: another offset is another measurement.
+    assert_eq!(one.random.episodes, 3);
+    assert!((0.0..=1.0).contains(&one.reach_rate), "{one:?}");
 }

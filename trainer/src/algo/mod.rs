@@ -6,7 +6,11 @@
 //! - [`snn4hrl`]: SNN4HRL, skills with a mutual-information bonus and a manager.
 //! - [`flat`]: flat PPO on MazeBase, the no-hierarchy reference.
 //! - [`oracle`]: the planner's codes and the diagnostics built on them.
+//! - [`ant_oracle`]: the same questions on AntGather (reach rate, random-code and scripted
+//!   subgoal rewards).
 //! - [`variants`]: the paper's algorithms and ablations by name (`hsp`, `hgr-relay-only`, ...).
+#[cfg(feature = "ant")]
+pub mod ant_oracle;
 pub mod flat;
 pub mod game;
 pub mod hgr;

@@ -40,7 +40,7 @@ pub use crate::algo::hgr::Stage;
 use crate::algo::hgr::settings::HgrSettings;
 use crate::algo::hgr::{
     CodeMap, EpisodeSamples, GameSamples, HgrConfig, HgrEnv, HgrStats, HgrTrainer, MonitorSample,
-    Nets, Sample, TRAINING_SEED_BIT,
+    Nets, Sample, TRAINING_SEED_BIT, TaskDiagnostics,
 };
 use crate::engine::loss;
 use crate::engine::ppo::TrainError;
@@ -142,6 +142,7 @@ impl HgrEnv for Gather {
     type SlotFile = SlotCheckpoint;
     type Shared = AntModel;
     type Eval = f64;
+    type Diag = TaskDiagnostics;
 
     fn validate(cfg: &HgrConfig<GatherConfig>) -> Result<(), String> {
         if cfg.num_envs > 4096 {
@@ -319,10 +320,27 @@ impl HgrEnv for Gather {
         )
     }
 
-    fn evaluate(t: &HgrTrainer<Gather>, blob: &[u8]) -> Result<f64, TrainError> {
+    fn evaluate(t: &HgrTrainer<Gather>, blob: &[u8]) -> Result<(f64, TaskDiagnostics), TrainError> {
         let cfg = t.config();
-        t.evaluate_blob(blob, cfg.eval_episodes, cfg.eval_seed_offset)
-            .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))
+        let summary = t
+            .evaluate_blob(blob, cfg.eval_episodes, cfg.eval_seed_offset)
+            .map_err(|e| TrainError::Game(format!("evaluation failed: {e}")))?;
+        let diag = t
+            .diagnose(
+                2 * cfg.eval_episodes,
+                cfg.eval_episodes,
+                cfg.eval_seed_offset,
+            )
+            .map_err(|e| TrainError::Game(format!("diagnostics failed: {e}")))?;
+        Ok((
+            summary.reward,
+            TaskDiagnostics {
+                death_rate: summary.death_rate,
+                apples: summary.apples,
+                bombs: summary.bombs,
+                ..diag
+            },
+        ))
     }
 
     fn score(reward: &f64) -> f64 {
@@ -344,8 +362,9 @@ impl HgrEnv for Gather {
             .map_err(|e| e.to_string())
     }
 
-    fn report(last: Option<&f64>, stats: &mut HgrStats) {
+    fn report(last: Option<&f64>, fresh: Option<&TaskDiagnostics>, stats: &mut HgrStats) {
         stats.eval_episode_reward = last.copied().unwrap_or(f64::NAN);
+        stats.diag = fresh.copied().unwrap_or(TaskDiagnostics::NONE);
         match stats.stage {
             // No task episodes in pretraining.
             Stage::Pretrain => stats.episode_reward = f64::NAN,
@@ -365,6 +384,13 @@ impl HgrEnv for Gather {
             ("game/penalty_rate", s.penalty_rate),
             ("game/relay_rate", s.relay_rate),
             ("eval/episode_reward", s.eval_episode_reward),
+            ("eval/death_rate", s.diag.death_rate),
+            ("eval/apples", s.diag.apples),
+            ("eval/bombs", s.diag.bombs),
+            ("diag/reach_rate", s.diag.reach_rate),
+            ("diag/target_distance", s.diag.target_distance),
+            ("diag/random_code_reward", s.diag.random_code_reward),
+            ("diag/oracle_reward", s.diag.oracle_reward),
         ]);
         row
     }
@@ -454,38 +480,83 @@ impl HgrTrainer<Gather> {
     /// [`HgrTrainer::greedy_action`] instead, map included.
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, String> {
         let blob = self.export_blob().map_err(|e| e.to_string())?;
-        self.evaluate_blob(&blob, episodes, seed_offset)
+        Ok(self.evaluate_blob(&blob, episodes, seed_offset)?.reward)
     }
 
-    /// [`HgrTrainer::evaluate`] of `blob`, this trainer's export.
-    fn evaluate_blob(&self, blob: &[u8], episodes: u64, seed_offset: u64) -> Result<f64, String> {
+    /// [`HgrTrainer::evaluate`] of `blob`, this trainer's export, with the episodes' means
+    /// (reward, apples, bombs, deaths).
+    fn evaluate_blob(
+        &self,
+        blob: &[u8],
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<crate::env::ant::deploy::Summary, String> {
         let model = self.model();
-        let rewards: Vec<Result<f64, String>> = if self.code_map().is_some() {
-            let parts = self.greedy_parts();
-            (0..episodes)
-                .into_par_iter()
-                .map(|i| {
-                    let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
-                    evaluate_episode_in_trainer(&parts, model, seed)
-                })
-                .collect()
-        } else {
+        if self.code_map().is_none() {
             let mut agent = hgr_runtime::AntGatherAgent::boxed();
             agent.load(blob).map_err(|e| e.to_string())?;
-            let agent = &*agent;
-            (0..episodes)
-                .into_par_iter()
-                .map(|i| {
-                    let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
-                    crate::env::ant::deploy::play(agent, model, seed, None).map(|o| o.reward)
-                })
-                .collect()
-        };
-        let mut total = 0.0;
-        for r in rewards {
-            total += r?;
+            return crate::env::ant::deploy::evaluate(&agent, model, episodes, seed_offset);
         }
-        Ok(total / episodes.max(1) as f64)
+        let parts = self.greedy_parts();
+        let outcomes: Vec<Result<crate::env::ant::deploy::Outcome, String>> = (0..episodes)
+            .into_par_iter()
+            .map(|i| {
+                let seed = seed_offset.wrapping_add(i) & !TRAINING_SEED_BIT;
+                evaluate_episode_in_trainer(&parts, model, seed)
+            })
+            .collect();
+        crate::env::ant::deploy::Summary::of(outcomes)
+    }
+
+    /// The student's diagnostics ([`crate::algo::ant_oracle`]) as a metrics row has them.
+    fn diagnose(
+        &self,
+        targets: u64,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<TaskDiagnostics, String> {
+        let d = self.diagnostics(targets, episodes, seed_offset)?;
+        Ok(TaskDiagnostics {
+            reach_rate: d.reach_rate,
+            target_distance: d.target_distance,
+            random_code_reward: d.random.reward,
+            oracle_reward: d.oracle.reward,
+            ..TaskDiagnostics::NONE
+        })
+    }
+
+    /// The student's diagnostics ([`crate::algo::ant_oracle`]): `targets` reach targets and
+    /// `episodes` task episodes of each kind, seeds from `seed_offset` (`trainer diagnose`).
+    pub fn diagnostics(
+        &self,
+        targets: u64,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<crate::algo::ant_oracle::AntDiagnostics, String> {
+        let cfg = self.config();
+        crate::algo::ant_oracle::diagnose(
+            self.student(),
+            self.monitor(),
+            self.model(),
+            crate::algo::ant_oracle::AntDiagSettings {
+                t_monitor: cfg.game.t_monitor,
+                t_student: cfg.game.t_student,
+                t_teacher: cfg.t_teacher,
+                targets,
+                episodes,
+                seed_offset,
+            },
+        )
+    }
+
+    /// The deployed agent's evaluation (`blob`, this trainer's export), with its means.
+    pub fn evaluate_summary(
+        &self,
+        blob: &[u8],
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<crate::env::ant::deploy::Summary, String> {
+        self.evaluate_blob(blob, episodes, seed_offset)
     }
 }
 
@@ -521,17 +592,17 @@ fn greedy_bins(
     Ok(bins)
 }
 
-/// One greedy episode of the trainer's rule on seed `seed`: its reward.
+/// One greedy episode of the trainer's rule on seed `seed`.
 fn evaluate_episode_in_trainer(
     p: &GreedyParts<'_>,
     model: &AntModel,
     seed: u64,
-) -> Result<f64, String> {
+) -> Result<crate::env::ant::deploy::Outcome, String> {
     let mut env =
         AntGather::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
     let mut obs = [0.0f32; OBS_GATHER];
     let mut z = [0.0f32; CODE];
-    let mut total = 0.0f64;
+    let mut out = crate::env::ant::deploy::Outcome::default();
     let mut step = 0usize;
     while !env.done() {
         env.observe(&mut obs);
@@ -539,10 +610,13 @@ fn evaluate_episode_in_trainer(
         let tr = env
             .step(&crate::env::ant::action_of(&bins))
             .map_err(|e| e.to_string())?;
-        total += f64::from(tr.reward);
+        out.reward += f64::from(tr.reward);
+        out.died |= tr.died;
+        out.steps += 1;
         step += 1;
     }
-    Ok(total)
+    crate::env::ant::deploy::count_caught(&env, &mut out, None);
+    Ok(out)
 }
 
 /// The networks as the game's players on the ant, sampling with one environment's stream.

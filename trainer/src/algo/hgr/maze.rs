@@ -126,6 +126,7 @@ impl HgrEnv for Maze {
     type SlotFile = SlotCheckpoint;
     type Shared = ();
     type Eval = EvalFigures;
+    type Diag = ();
 
     fn validate(cfg: &HgrConfig<maze::Config>) -> Result<(), String> {
         if cfg.episode_steps() > usize::from(u16::MAX) {
@@ -315,7 +316,7 @@ impl HgrEnv for Maze {
         )
     }
 
-    fn evaluate(t: &HgrTrainer<Maze>, blob: &[u8]) -> Result<EvalFigures, TrainError> {
+    fn evaluate(t: &HgrTrainer<Maze>, blob: &[u8]) -> Result<(EvalFigures, ()), TrainError> {
         let cfg = t.config();
         let (episodes, offset) = (cfg.eval_episodes, cfg.eval_seed_offset);
         let eval = |decoding| {
@@ -327,12 +328,13 @@ impl HgrEnv for Maze {
         let oracle = t
             .diagnose(cfg.eval_episodes, cfg.eval_seed_offset)
             .map_err(|e| TrainError::Game(format!("oracle diagnostics failed: {e}")))?;
-        Ok(EvalFigures {
+        let figures = EvalFigures {
             success_rate: rate,
             greedy_success_rate: greedy_rate,
             reach_rate: oracle.reach_rate,
             oracle_success_rate: oracle.oracle_success_rate,
-        })
+        };
+        Ok((figures, ()))
     }
 
     fn score(eval: &EvalFigures) -> f64 {
@@ -363,7 +365,7 @@ impl HgrEnv for Maze {
             .map_err(|e| e.to_string())
     }
 
-    fn report(last: Option<&EvalFigures>, stats: &mut HgrStats) {
+    fn report(last: Option<&EvalFigures>, _: Option<&()>, stats: &mut HgrStats) {
         // MazeBase's stats have no NaN where the row has no column: the agent never dies,
         // pretraining has no task episodes, and AntGather's reward evaluation does not run.
         stats.death_rate = 0.0;

@@ -443,6 +443,42 @@ pub struct HgrStats {
     /// reward on unseen seeds, carried forward between evaluations (0 on MazeBase, which
     /// evaluates success rates instead).
     pub eval_episode_reward: f64,
+    /// AntGather's diagnostics of an evaluation made in this iteration (NaN on other rows):
+    /// the deployed agent's deaths, apples and bombs, and [`TaskDiagnostics`]' figures.
+    pub diag: TaskDiagnostics,
+}
+
+/// What an AntGather evaluation measures besides its reward, on the evaluation's own row
+/// (`crate::algo::ant_oracle` says how each is measured). NaN: not measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskDiagnostics {
+    /// `eval/death_rate`: share of the evaluation's episodes in which the deployed ant died.
+    pub death_rate: f64,
+    /// `eval/apples`: apples the deployed agent caught, mean per episode.
+    pub apples: f64,
+    /// `eval/bombs`: bombs the deployed agent caught, mean per episode.
+    pub bombs: f64,
+    /// `diag/reach_rate`: share of the monitor's targets the greedy student reached.
+    pub reach_rate: f64,
+    /// `diag/target_distance`: the monitor targets' mean x-y distance from their start (m).
+    pub target_distance: f64,
+    /// `diag/random_code_reward`: mean episode reward of the student on random codes.
+    pub random_code_reward: f64,
+    /// `diag/oracle_reward`: mean episode reward of the student on scripted subgoals.
+    pub oracle_reward: f64,
+}
+
+impl TaskDiagnostics {
+    /// Nothing measured.
+    pub const NONE: TaskDiagnostics = TaskDiagnostics {
+        death_rate: f64::NAN,
+        apples: f64::NAN,
+        bombs: f64::NAN,
+        reach_rate: f64::NAN,
+        target_distance: f64::NAN,
+        random_code_reward: f64::NAN,
+        oracle_reward: f64::NAN,
+    };
 }
 
 impl HgrStats {
@@ -464,6 +500,7 @@ impl HgrStats {
             eval_greedy_success_rate: f64::NAN,
             oracle: crate::algo::oracle::OracleReport::NONE,
             eval_episode_reward: f64::NAN,
+            diag: TaskDiagnostics::NONE,
         }
     }
 
@@ -643,8 +680,11 @@ pub trait HgrEnv: Sized + 'static {
     type SlotFile: Serialize + DeserializeOwned + std::fmt::Debug;
     /// What every slot shares (the ant's compiled model).
     type Shared: Send + Sync + std::fmt::Debug;
-    /// The figures of one evaluation.
+    /// The figures of one evaluation (kept in the checkpoint and reported until the next).
     type Eval: Copy + PartialEq + std::fmt::Debug + Serialize + DeserializeOwned + Send + Sync;
+    /// Diagnostics measured with an evaluation, reported on that evaluation's row only (not
+    /// checkpointed, so a resumed run's rows are the uninterrupted run's).
+    type Diag: Copy + std::fmt::Debug;
 
     /// The environment's own checks of a config (field paths as in
     /// [`HgrConfig::validate_for`]).
@@ -685,8 +725,8 @@ pub trait HgrEnv: Sized + 'static {
     fn spec(cfg: &HgrConfig<Self::Config>) -> Result<hgr_runtime::Spec, hgr_runtime::Error>;
     /// The deployed agent's weight blob.
     fn export_blob(t: &HgrTrainer<Self>) -> Result<Vec<u8>, hgr_runtime::Error>;
-    /// One evaluation of the current agent (`blob` is its export).
-    fn evaluate(t: &HgrTrainer<Self>, blob: &[u8]) -> Result<Self::Eval, TrainError>;
+    /// One evaluation of the current agent (`blob` is its export), with its diagnostics.
+    fn evaluate(t: &HgrTrainer<Self>, blob: &[u8]) -> Result<(Self::Eval, Self::Diag), TrainError>;
     /// The figure `deploy_best` ranks evaluations by (higher is better).
     fn score(eval: &Self::Eval) -> f64;
     /// The metric name of [`HgrEnv::score`].
@@ -695,8 +735,9 @@ pub trait HgrEnv: Sized + 'static {
     fn check_blob(blob: &[u8]) -> Result<(), String>;
     /// A checkpoint's evaluation is one a run can have produced.
     fn check_eval(eval: &Self::Eval) -> Result<(), String>;
-    /// The latest evaluation's figures into the iteration's stats.
-    fn report(eval: Option<&Self::Eval>, stats: &mut HgrStats);
+    /// The latest evaluation's figures into the iteration's stats, and the diagnostics of
+    /// an evaluation made in this iteration (`None` on other iterations).
+    fn report(eval: Option<&Self::Eval>, fresh: Option<&Self::Diag>, stats: &mut HgrStats);
     /// The metrics row of an iteration.
     fn row(stats: &HgrStats) -> Row;
     /// The checkpoint's record of the environment.
@@ -915,6 +956,7 @@ impl<E: HgrEnv> HgrTrainer<E> {
         stats.sps /= start.elapsed().as_secs_f64().max(1e-9);
         // Evaluating after the first iteration means every row has a real value (no NaN
         // in the CSV or the plot); the last iteration's is the run's final figure.
+        let mut fresh = None;
         if self.iteration == 1
             || self.iteration.is_multiple_of(self.cfg.eval_every)
             || self.finished()
@@ -922,7 +964,8 @@ impl<E: HgrEnv> HgrTrainer<E> {
             let blob = self
                 .export_blob()
                 .map_err(|e| TrainError::Game(format!("could not export the agent: {e}")))?;
-            let eval = E::evaluate(self, &blob)?;
+            let (eval, diag) = E::evaluate(self, &blob)?;
+            fresh = Some(diag);
             let score = E::score(&eval);
             self.last_eval = Some(eval);
             if self.cfg.deploy_best && self.best.as_ref().is_none_or(|b| score >= b.score) {
@@ -933,7 +976,7 @@ impl<E: HgrEnv> HgrTrainer<E> {
                 });
             }
         }
-        E::report(self.last_eval.as_ref(), &mut stats);
+        E::report(self.last_eval.as_ref(), fresh.as_ref(), &mut stats);
         Ok(stats)
     }
 

@@ -120,7 +120,7 @@ pub fn play(
 
 /// Counts the objects the last step caught (the ones no longer on the floor) into `out`, and
 /// marks them in the trace.
-fn count_caught(env: &AntGather, out: &mut Outcome, trace: Option<&mut Trace>) {
+pub(crate) fn count_caught(env: &AntGather, out: &mut Outcome, trace: Option<&mut Trace>) {
     let floor = env.objects();
     let (apples, bombs) = floor.iter().fold((0u32, 0u32), |(a, b), o| match o.kind {
         Kind::Apple => (a + 1, b),
@@ -153,23 +153,30 @@ pub fn evaluate(
             play(agent, model, seed, None)
         })
         .collect();
-    let mut s = Summary {
-        episodes,
-        ..Summary::default()
-    };
-    for o in outcomes {
-        let o = o?;
-        s.reward += o.reward;
-        s.apples += f64::from(o.apples);
-        s.bombs += f64::from(o.bombs);
-        s.death_rate += f64::from(u8::from(o.died));
+    Summary::of(outcomes)
+}
+
+impl Summary {
+    /// The means of `outcomes`, summed in their order; the first error is returned.
+    pub fn of(outcomes: Vec<Result<Outcome, String>>) -> Result<Summary, String> {
+        let mut s = Summary {
+            episodes: outcomes.len() as u64,
+            ..Summary::default()
+        };
+        for o in outcomes {
+            let o = o?;
+            s.reward += o.reward;
+            s.apples += f64::from(o.apples);
+            s.bombs += f64::from(o.bombs);
+            s.death_rate += f64::from(u8::from(o.died));
+        }
+        let n = s.episodes.max(1) as f64;
+        s.reward /= n;
+        s.apples /= n;
+        s.bombs /= n;
+        s.death_rate /= n;
+        Ok(s)
     }
-    let n = episodes.max(1) as f64;
-    s.reward /= n;
-    s.apples /= n;
-    s.bombs /= n;
-    s.death_rate /= n;
-    Ok(s)
 }
 
 /// The episode from above as a self-contained SVG: the walls, the torso's path (start

@@ -1,0 +1,317 @@
+//! Diagnostics on AntGather: is the student or the teacher the weak part?
+//!
+//! The ant's counterpart of [`crate::algo::oracle`]. Every figure runs the student greedily
+//! (the deployment rule: `g = z − φ(s)`, each head's most likely bin) on evaluation seeds,
+//! which training never uses; nothing here trains or touches a training stream.
+//!
+//! - **Reach rate**: from a fresh ant, the monitor samples T_M moves (as in the game); the
+//!   torso's end position is the target. The ant goes back to the start and the greedy
+//!   student, on `g = φ(s*) − φ(s)`, has T_S steps to bring its torso within ε of the
+//!   target's in x-y (checked before its first step and after each; death fails). Targets
+//!   the monitor died on are dropped. This is the game's skill, greedy.
+//! - **Random-code reward**: task episodes in which the student gets a uniformly random code
+//!   in [−5, 5]^K every T_Tea steps (the floor a teacher must beat).
+//! - **Oracle reward**: task episodes in which, every T_Tea steps, a scripted subgoal
+//!   replaces the teacher: the nearest apple on the floor whose straight path from the torso
+//!   keeps a catch range from every bomb (the nearest apple if none does), at most
+//!   [`AntDiagnostics::target_distance`] away (the monitor's mean reach, so the subgoal is
+//!   the kind the student trained on). Its code is φ of the current observation with the
+//!   torso's x-y (in `qpos` and in the torso position) moved there. This is what a subgoal
+//!   teacher could get out of this student.
+//!
+//! With the deployed agent's own reward between the two task rewards, a low oracle reward
+//! says the student cannot be steered (pretraining is the weak part); an oracle reward well
+//! above the teacher's says the teacher is.
+use hgr_core::policy::{MonitorActs, Obs, StudentActs};
+use hgr_core::rng::Pcg32;
+use rayon::prelude::*;
+
+use crate::env::ant::deploy::{Outcome, Summary, count_caught};
+use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object};
+use crate::env::ant::{Ant, AntModel, EPSILON, OBS_QPOS, OBS_TORSO_POS, action_of, distance};
+use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntObs, AntStudentModel, Bins, CODE};
+
+/// The PRNG stream of a seed's monitor moves (reach targets).
+const MONITOR_STREAM: u64 = 0xd1a6_0001;
+/// The PRNG stream of a seed's random codes.
+const CODE_STREAM: u64 = 0xd1a6_0002;
+
+/// What [`diagnose`] measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntDiagnostics {
+    /// `diag/reach_rate`: fraction of the monitor's targets the greedy student reached.
+    pub reach_rate: f64,
+    /// `diag/target_distance`: mean x-y distance of those targets from their start (m).
+    pub target_distance: f64,
+    /// Task episodes with uniformly random codes (`diag/random_code_reward` is the mean
+    /// reward).
+    pub random: Summary,
+    /// Task episodes with the scripted subgoals (`diag/oracle_reward`).
+    pub oracle: Summary,
+}
+
+/// The settings of [`diagnose`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AntDiagSettings {
+    /// The monitor's moves per target (T_M).
+    pub t_monitor: usize,
+    /// The student's steps per target (T_S).
+    pub t_student: usize,
+    /// Steps per code in task episodes (T_Tea).
+    pub t_teacher: usize,
+    /// Reach targets, one per seed.
+    pub targets: u64,
+    /// Task episodes of each kind (random codes, oracle), one per seed.
+    pub episodes: u64,
+    /// The first seed (the top bit is cleared, as for every evaluation seed).
+    pub seed_offset: u64,
+}
+
+/// Runs the three diagnostics. Seeds run in parallel and are summed in seed order, so the
+/// figures do not depend on the thread count. An error names what failed (a non-finite
+/// weight, MuJoCo).
+pub fn diagnose(
+    student: &AntStudentModel,
+    monitor: &AntMonitor,
+    model: &AntModel,
+    s: AntDiagSettings,
+) -> Result<AntDiagnostics, String> {
+    let seed = |i: u64| s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT;
+    let reaches: Vec<Result<Option<(bool, f32)>, String>> = (0..s.targets)
+        .into_par_iter()
+        .map(|i| reach(student, monitor, model, s, seed(i)))
+        .collect();
+    let (mut targets, mut reached, mut dist) = (0u64, 0u64, 0.0f64);
+    for r in reaches {
+        if let Some((ok, d)) = r? {
+            targets += 1;
+            reached += u64::from(ok);
+            dist += f64::from(d);
+        }
+    }
+    let target_distance = if targets == 0 {
+        f64::from(EPSILON)
+    } else {
+        dist / targets as f64
+    };
+    let step_limit = target_distance.max(f64::from(EPSILON));
+    let summary = |goals: Goals| -> Result<Summary, String> {
+        Summary::of(
+            (0..s.episodes)
+                .into_par_iter()
+                .map(|i| episode(student, model, s.t_teacher, goals, seed(i)))
+                .collect(),
+        )
+    };
+    Ok(AntDiagnostics {
+        reach_rate: if targets == 0 {
+            0.0
+        } else {
+            reached as f64 / targets as f64
+        },
+        target_distance,
+        random: summary(Goals::Random)?,
+        oracle: summary(Goals::Oracle { step_limit })?,
+    })
+}
+
+/// The student's greedy bins on `obs` toward `goal`.
+#[inline(always)]
+fn greedy(
+    student: &AntStudentModel,
+    obs: &AntObs,
+    goal: &AntGoal,
+    acts: &mut StudentActs<{ nets::HIDDEN }, { nets::LOGITS }>,
+) -> Result<Bins, String> {
+    let g = student.code(obs, goal).map_err(|e| e.to_string())?;
+    student
+        .student
+        .forward(Obs::Dense(obs), &g, acts)
+        .map_err(|e| e.to_string())?;
+    let mut bins = [0u8; crate::env::ant::N_HEADS];
+    nets::action_layout()
+        .greedy(&acts.logits, &mut bins)
+        .map_err(|e| e.to_string())?;
+    Ok(bins)
+}
+
+/// One reach target on seed `seed`: `None` if the monitor's moves killed the ant, else
+/// whether the student reached it and the target's distance from the start.
+fn reach(
+    student: &AntStudentModel,
+    monitor: &AntMonitor,
+    model: &AntModel,
+    s: AntDiagSettings,
+    seed: u64,
+) -> Result<Option<(bool, f32)>, String> {
+    let mut ant = Ant::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
+    let start = ant.state();
+    let mut start_obs = [0.0f32; crate::env::ant::OBS_ANT];
+    ant.observe(&mut start_obs);
+    let mut rng = Pcg32::for_stream(seed, MONITOR_STREAM);
+    let mut m_acts = MonitorActs::ZERO;
+    let mut obs = start_obs;
+    for t in 0..s.t_monitor {
+        let time = t as f32 / s.t_monitor as f32;
+        monitor
+            .forward(Obs::Dense(&obs), time, &mut m_acts)
+            .map_err(|e| e.to_string())?;
+        let mut bins = [0u8; crate::env::ant::N_HEADS];
+        nets::action_layout()
+            .sample(&m_acts.logits, &mut rng, &mut bins)
+            .map_err(|e| e.to_string())?;
+        if ant.step(&action_of(&bins)).map_err(|e| e.to_string())?.died {
+            return Ok(None);
+        }
+        ant.observe(&mut obs);
+    }
+    let target = obs;
+    let far = distance(&start_obs, &target);
+    ant.restore(&start);
+    let goal = AntGoal::Target(target);
+    let mut acts = StudentActs::ZERO;
+    let mut obs = start_obs;
+    if distance(&obs, &target) <= EPSILON {
+        return Ok(Some((true, far)));
+    }
+    for _ in 0..s.t_student {
+        let bins = greedy(student, &obs, &goal, &mut acts)?;
+        if ant.step(&action_of(&bins)).map_err(|e| e.to_string())?.died {
+            return Ok(Some((false, far)));
+        }
+        ant.observe(&mut obs);
+        if distance(&obs, &target) <= EPSILON {
+            return Ok(Some((true, far)));
+        }
+    }
+    Ok(Some((false, far)))
+}
+
+/// Who gives the student its codes in a task episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Goals {
+    /// Uniform in [−5, 5]^K.
+    Random,
+    /// The scripted subgoal at most `step_limit` away.
+    Oracle { step_limit: f64 },
+}
+
+/// The scripted subgoal's position from torso `(x, y)`: toward the nearest apple whose path
+/// stays clear of the bombs (else the nearest apple), at most `step_limit` away; the torso's
+/// own position when no apple is left.
+#[must_use]
+pub fn oracle_subgoal(x: f64, y: f64, objects: &[Object], step_limit: f64) -> [f64; 2] {
+    let clear = |a: &Object| {
+        objects
+            .iter()
+            .filter(|o| o.kind == Kind::Bomb)
+            .all(|b| segment_distance([x, y], [a.x, a.y], [b.x, b.y]) >= CATCH_RANGE)
+    };
+    let dist = |o: &Object| (o.x - x).hypot(o.y - y);
+    let nearest = |only_clear: bool| {
+        objects
+            .iter()
+            .filter(|o| o.kind == Kind::Apple && (!only_clear || clear(o)))
+            .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+    };
+    let Some(apple) = nearest(true).or_else(|| nearest(false)) else {
+        return [x, y];
+    };
+    let d = dist(apple);
+    let k = if d > step_limit { step_limit / d } else { 1.0 };
+    [x + k * (apple.x - x), y + k * (apple.y - y)]
+}
+
+/// The distance from `p` to the segment `a`–`b`.
+fn segment_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 == 0.0 {
+        0.0
+    } else {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    };
+    (a[0] + t * dx - p[0]).hypot(a[1] + t * dy - p[1])
+}
+
+/// One greedy task episode on seed `seed` with codes from `goals`.
+fn episode(
+    student: &AntStudentModel,
+    model: &AntModel,
+    t_teacher: usize,
+    goals: Goals,
+    seed: u64,
+) -> Result<Outcome, String> {
+    let mut env =
+        AntGather::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
+    let mut rng = Pcg32::for_stream(seed, CODE_STREAM);
+    let mut full = [0.0f32; OBS_GATHER];
+    let mut obs = [0.0f32; crate::env::ant::OBS_ANT];
+    let mut acts = StudentActs::ZERO;
+    let mut z = [0.0f32; CODE];
+    let mut out = Outcome::default();
+    let mut step = 0usize;
+    while !env.done() {
+        env.observe(&mut full);
+        obs.copy_from_slice(&full[..crate::env::ant::OBS_ANT]);
+        if step.is_multiple_of(t_teacher.max(1)) {
+            z = match goals {
+                Goals::Random => core::array::from_fn(|_| rng.next_f32() * 10.0 - 5.0),
+                Goals::Oracle { step_limit } => {
+                    let [x, y, _] = env.ant().torso_pos();
+                    let [gx, gy] = oracle_subgoal(x, y, env.objects(), step_limit);
+                    let mut target = obs;
+                    for at in [OBS_QPOS, OBS_TORSO_POS] {
+                        target[at] = gx as f32;
+                        target[at + 1] = gy as f32;
+                    }
+                    student
+                        .phi
+                        .embed(Obs::Dense(&target))
+                        .map_err(|e| e.to_string())?
+                }
+            };
+        }
+        let bins = greedy(student, &obs, &AntGoal::Code(z), &mut acts)?;
+        let tr = env.step(&action_of(&bins)).map_err(|e| e.to_string())?;
+        out.reward += f64::from(tr.reward);
+        out.died |= tr.died;
+        out.steps += 1;
+        step += 1;
+    }
+    count_caught(&env, &mut out, None);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64, kind: Kind) -> Object {
+        Object { x, y, kind }
+    }
+
+    #[test]
+    fn the_oracle_heads_for_the_nearest_clear_apple_within_its_step() {
+        // The nearest apple (2, 0) has a bomb on its path; the next (0, 4) is clear.
+        let objects = [
+            at(2.0, 0.0, Kind::Apple),
+            at(1.0, 0.0, Kind::Bomb),
+            at(0.0, 4.0, Kind::Apple),
+        ];
+        assert_eq!(oracle_subgoal(0.0, 0.0, &objects, 10.0), [0.0, 4.0]);
+        assert_eq!(oracle_subgoal(0.0, 0.0, &objects, 1.0), [0.0, 1.0]);
+        // Every path blocked: the nearest apple anyway.
+        let blocked = [at(2.0, 0.0, Kind::Apple), at(1.0, 0.0, Kind::Bomb)];
+        assert_eq!(oracle_subgoal(0.0, 0.0, &blocked, 10.0), [2.0, 0.0]);
+        // No apple left: stay.
+        assert_eq!(oracle_subgoal(3.0, -1.0, &blocked[1..], 1.0), [3.0, -1.0]);
+    }
+
+    #[test]
+    fn segment_distance_measures_to_the_nearest_point() {
+        assert_eq!(segment_distance([0.0, 0.0], [4.0, 0.0], [2.0, 3.0]), 3.0);
+        assert_eq!(segment_distance([0.0, 0.0], [4.0, 0.0], [7.0, 4.0]), 5.0);
+        assert_eq!(segment_distance([1.0, 1.0], [1.0, 1.0], [4.0, 5.0]), 5.0);
+    }
+}
