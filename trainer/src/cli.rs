@@ -380,7 +380,7 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
     println!("| codes from | mean reward | apples | bombs | deaths |");
     println!("|---|---|---|---|---|");
     for (name, s) in [
-        ("the teacher (deployed agent)", deployed),
+        ("the trained teacher (greedy)", deployed),
         ("uniformly random codes", d.random),
         ("scripted subgoals (nearest clear apple)", d.oracle),
     ] {

@@ -258,7 +258,7 @@ fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes()
     let text = String::from_utf8(out.stdout).unwrap();
     for needle in [
         "2 unseen episodes",
-        "| the teacher (deployed agent) |",
+        "| the trained teacher (greedy) |",
         "| uniformly random codes |",
         "| scripted subgoals (nearest clear apple) |",
         "reach rate (monitor targets after 50 moves",
