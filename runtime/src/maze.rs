@@ -368,3 +368,101 @@ pub fn maze_trace<const OBS: usize, const H: usize, const K: usize, const A: usi
     writeln!(out, "return={:08x}", total.to_bits())?;
     Ok(())
 }
+
+/// The episode of `seed` for people (`hgr-run replay`): a header naming the maze and task,
+/// one line per step with the action, the agent's cell, the key and the door and the reward
+/// as a number, the teacher's decisions marked, the maze drawn after every step if `frames`
+/// is set, and the outcome in words ("solved in 23 steps" / "failed: never picked the
+/// key"). The golden traces are [`maze_trace`]'s, which keeps the exact bits.
+pub fn maze_story<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    seed: u64,
+    task: Option<u8>,
+    decoding: Decoding,
+    frames: bool,
+    out: &mut dyn Write,
+) -> Result<(), Error> {
+    let spec = *agent.spec()?;
+    let (mut task_number, mut step_limit) = (0u8, 0u16);
+    let (mut ever_held, mut ever_open, mut steps, mut solved) = (false, false, 0u32, false);
+    let mut last_action = None;
+    maze_rollout_decoded(agent, seed, task, decoding, &mut |event| {
+        match event {
+            MazeEvent::Start(state) => {
+                task_number = state.task().number();
+                step_limit = state.step_limit();
+                let goal = match task_number {
+                    1 => "reach the goal",
+                    2 => "pick the key and open the door",
+                    _ => "pick the key, open the door, reach the goal behind it",
+                };
+                writeln!(
+                    out,
+                    "maze {}x{}, task {task_number} ({goal}), seed {seed}; the teacher picks a \
+                     subgoal every {} steps, at most {step_limit} steps; decoding {}",
+                    state.width(),
+                    state.height(),
+                    spec.t_teacher(),
+                    decoding.name()
+                )?;
+                if frames {
+                    state.render(out)?;
+                }
+            }
+            MazeEvent::Teacher { step, .. } => {
+                writeln!(out, "-- teacher: new subgoal before step {}", step + 1)?;
+            }
+            MazeEvent::Step { record: r, state } => {
+                steps = r.step + 1;
+                ever_held |= r.key == KeyState::Held;
+                ever_open |= r.door == DoorState::Open;
+                solved |= r.reward > 0.0;
+                last_action = Some(r.action);
+                write!(
+                    out,
+                    "step {:>3}: {:<5} -> ({}, {})",
+                    r.step + 1,
+                    r.action.name(),
+                    r.agent.0,
+                    r.agent.1
+                )?;
+                match r.key {
+                    KeyState::None => {}
+                    KeyState::Held => out.write_str("  key held")?,
+                    KeyState::OnMap(x, y) => write!(out, "  key at ({x}, {y})")?,
+                }
+                match r.door {
+                    DoorState::None => {}
+                    DoorState::Closed => out.write_str("  door closed")?,
+                    DoorState::Open => out.write_str("  door open")?,
+                }
+                writeln!(out, "  reward {}", r.reward)?;
+                if frames {
+                    state.render(out)?;
+                }
+            }
+        }
+        Ok(())
+    })?;
+    if solved {
+        writeln!(out, "solved in {steps} steps")?;
+    } else {
+        let why = if task_number >= 2 && !ever_held {
+            "never picked the key"
+        } else if task_number >= 2 && !ever_open {
+            "picked the key, never opened the door"
+        } else if task_number >= 3 || task_number == 1 {
+            "never reached the goal"
+        } else {
+            "did not finish"
+        };
+        write!(out, "failed: {why} (")?;
+        if last_action == Some(Action::Stop) {
+            write!(out, "stopped after {steps} steps")?;
+        } else {
+            write!(out, "the step limit of {step_limit}")?;
+        }
+        writeln!(out, ")")?;
+    }
+    Ok(())
+}

@@ -419,6 +419,7 @@ fn a_fixture_blob_still_replays_its_golden_trace() {
         case.join("agent.hgrb").to_str().unwrap(),
         "--seed",
         "1",
+        "--trace",
     ]);
     assert!(
         out.status.success(),
@@ -490,4 +491,63 @@ fn loading_a_blob_allocates_nothing() {
     bad[4] = 0x81;
     bad.insert(5, 0);
     assert_eq!(allocations(|| assert!(agent.load(&bad).is_err())), 0);
+}
+
+#[test]
+fn replay_tells_the_episode_in_words_and_agrees_with_eval() {
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/maze9-task3-hgr");
+    let blob = case.join("agent.hgrb");
+    let blob = blob.to_str().unwrap();
+    for seed in 1_000_000u64..1_000_004 {
+        let s = seed.to_string();
+        let out = hgr_run(&["replay", blob, "--seed", &s]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert!(
+            lines[0].starts_with(&format!("maze 9x9, task 3 (pick the key, open the door, reach the goal behind it), seed {seed}")),
+            "{text}"
+        );
+        assert_eq!(lines[1], "-- teacher: new subgoal before step 1", "{text}");
+        let steps = lines.iter().filter(|l| l.starts_with("step ")).count();
+        assert!(
+            lines
+                .iter()
+                .filter(|l| l.starts_with("step "))
+                .all(|l| l.contains("  reward "))
+        );
+        let last = *lines.last().unwrap();
+        // The words agree with the runtime's evaluation of the same seed.
+        let eval = hgr_run(&[
+            "eval",
+            blob,
+            "--task",
+            "3",
+            "--size",
+            "9",
+            "--episodes",
+            "1",
+            "--seed-offset",
+            &s,
+        ]);
+        let eval = String::from_utf8(eval.stdout).unwrap();
+        if last.starts_with("solved") {
+            assert_eq!(last, format!("solved in {steps} steps"));
+            assert!(eval.contains("success_rate 1.0000"), "{eval}");
+        } else {
+            assert!(last.starts_with("failed: "), "{text}");
+            assert!(eval.contains("success_rate 0.0000"), "{eval}");
+        }
+    }
+    // The random-init fixture fails, and says where.
+    let random =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/maze7-task3-random/agent.hgrb");
+    let out = hgr_run(&["replay", random.to_str().unwrap(), "--seed", "1"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let last = text.lines().last().unwrap();
+    assert!(last.starts_with("failed: never picked the key ("), "{text}");
 }

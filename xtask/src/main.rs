@@ -27,7 +27,8 @@ commands:
   setup   install what a fresh machine needs (rustup targets, system packages, MuJoCo)
   ci      setup, then fmt check, clippy -D warnings, embedded builds, 60 s of fuzzing, all tests
   bench   run the benchmarks and write target/bench/summary.json
-  demo    train HGR on MazeBase task 3 9x9 into target/demo/, replay the blob, evaluate it
+  demo    train HGR on MazeBase task 3 9x9 (50 M steps; --quick: 3 M) into target/demo/,
+          replay the blob on an unseen maze, evaluate it on 1000 unseen mazes
   golden  regenerate fixtures/ (random-init blobs, golden traces, harness case index)
   cross   replay the golden traces on wasm32 (node) and thumbv7em (qemu-system-arm)
   fuzz    libFuzzer (stable) on a fuzz target: [--seconds N] [--target load]; docs/fuzzing.md";
@@ -38,7 +39,7 @@ fn main() -> Result<()> {
         Some("setup") => setup(),
         Some("ci") => ci(),
         Some("bench") => bench(&args[1..]),
-        Some("demo") => demo(),
+        Some("demo") => demo(&args[1..]),
         Some("golden") => golden(),
         Some("cross") => cross_targets(),
         Some("fuzz") => fuzz::fuzz(&args[1..]),
@@ -406,15 +407,29 @@ fn collect_criterion(dir: &Path, summary: &mut BTreeMap<String, f64>) -> Result<
     Ok(())
 }
 
-/// The demo's training budget in environment steps: a few minutes on the project's 2-core
-/// machine (HGR trains roughly 40k steps per second there, evaluations included).
-const DEMO_STEPS: &str = "3000000";
+/// The demo's training budget in environment steps: HGR's default for Task 3 9×9 (20 M
+/// steps of the pretraining game, then 30 M of fine-tuning), where the deployed agent
+/// solves ≥ 90 % of unseen layouts (docs/results/demo.md).
+const DEMO_STEPS: &str = "50000000";
+/// `--quick`: a pipeline check (the agent it deploys still fails most layouts).
+const QUICK_STEPS: &str = "3000000";
 
-/// The README's main job: HGR on MazeBase Task 3 9×9 with the default settings, then the
-/// exported blob replayed (with the maze drawn) and evaluated (the deployed agent's
-/// decoding, greedy among the actions that change the state) on 1000 seeds
-/// training never used. The run folder is removed first, so the demo can be rerun.
-fn demo() -> Result<()> {
+/// The README's main job: HGR on MazeBase Task 3 9×9 with the default settings on every
+/// core, then the exported blob replayed on an unseen layout (the maze drawn after every
+/// step) and evaluated (the deployed agent's decoding, greedy among the actions that change
+/// the state) on 1000 seeds that neither training nor the choice of the deployed agent used.
+/// The binaries are built first, so the training time is training alone. The run folder is
+/// removed first, so the demo can be rerun.
+fn demo(args: &[String]) -> Result<()> {
+    let quick = match args {
+        [] => false,
+        [flag] if flag == "--quick" => true,
+        _ => bail!(
+            "usage: cargo xtask demo [--quick]  (got {})",
+            args.join(" ")
+        ),
+    };
+    let steps = if quick { QUICK_STEPS } else { DEMO_STEPS };
     let name = "hgr-maze-task3-9x9-seed1";
     let dir = target_dir().join("demo").join(name);
     if dir.exists() {
@@ -428,87 +443,86 @@ fn demo() -> Result<()> {
     run(
         "cargo",
         &[
-            "run",
+            "build",
             "--release",
             "-p",
             "hgr-trainer",
             "--bin",
             "trainer",
-            "--",
-            "train",
-            "--algo",
-            "hgr",
-            "--env",
-            "maze",
+        ],
+    )?;
+    run(
+        "cargo",
+        &[
+            "build",
+            "--release",
+            "-p",
+            "hgr-runtime",
+            "--features",
+            "std",
+            "--bin",
+            "hgr-run",
+        ],
+    )?;
+    let built = t0.elapsed();
+    let release = target_dir().join("release");
+    let trainer = release.join("trainer");
+    let hgr_run = release.join("hgr-run");
+    let (trainer, hgr_run) = (
+        trainer.to_str().context("target folder is not UTF-8")?,
+        hgr_run.to_str().context("target folder is not UTF-8")?,
+    );
+    let t1 = std::time::Instant::now();
+    run(
+        trainer,
+        &[
+            "train", "--algo", "hgr", "--env", "maze", "--task", "3", "--size", "9", "--seed", "1",
+            "--steps", steps, "--out", out,
+        ],
+    )?;
+    let trained = t1.elapsed();
+    let blob = dir.join("agent.blob");
+    let blob = blob.to_str().context("target folder is not UTF-8")?;
+    // One layout neither training nor the choice of the deployed agent saw.
+    run(
+        hgr_run,
+        &[
+            "replay",
+            blob,
+            "--seed",
+            "1000000",
+            "--frames",
+            "--decoding",
+            "effective",
+        ],
+    )?;
+    run(
+        hgr_run,
+        &[
+            "eval",
+            blob,
             "--task",
             "3",
             "--size",
             "9",
-            "--seed",
-            "1",
-            "--steps",
-            DEMO_STEPS,
-            "--out",
-            out,
+            "--episodes",
+            "1000",
+            // Not the trainer's evaluation seeds (0 ..), which chose the deployed agent.
+            "--seed-offset",
+            "1000000",
         ],
     )?;
-    let trained = t0.elapsed();
-    let blob = dir.join("agent.blob");
-    let blob = blob.to_str().context("target folder is not UTF-8")?;
-    let hgr_run = [
-        "run",
-        "--release",
-        "--quiet",
-        "-p",
-        "hgr-runtime",
-        "--features",
-        "std",
-        "--bin",
-        "hgr-run",
-        "--",
-    ];
-    run(
-        "cargo",
-        &[
-            &hgr_run[..],
-            &[
-                "replay",
-                blob,
-                "--seed",
-                "1",
-                "--frames",
-                // The deployed agent, as `eval` runs it.
-                "--decoding",
-                "effective",
-            ],
-        ]
-        .concat(),
-    )?;
-    run(
-        "cargo",
-        &[
-            &hgr_run[..],
-            &[
-                "eval",
-                blob,
-                "--task",
-                "3",
-                "--size",
-                "9",
-                "--episodes",
-                "1000",
-                "--seed-offset",
-                // Not the trainer's evaluation seeds (0 ..), which chose the deployed agent.
-                "1000000",
-            ],
-        ]
-        .concat(),
-    )?;
     eprintln!(
-        "demo: trained for {DEMO_STEPS} steps in {:.0} s (build included); run folder {} \
-         (config.json, metrics.csv, curve.svg, checkpoint.bin, agent.blob)",
+        "demo: trained HGR for {steps} steps in {:.0} s (the build before it: {:.0} s); run \
+         folder {} (config.json, metrics.csv, curve.svg, checkpoint.bin, agent.blob){}",
         trained.as_secs_f64(),
-        dir.display()
+        built.as_secs_f64(),
+        dir.display(),
+        if quick {
+            "; --quick is a pipeline check: expect the agent to fail most layouts"
+        } else {
+            ""
+        }
     );
     Ok(())
 }

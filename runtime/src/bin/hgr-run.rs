@@ -40,7 +40,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Replay a blob for a seed and print its trace (floats as to_bits hex).
+    /// Replay a blob for a seed: the episode step by step with its outcome in words, or with
+    /// `--trace` the golden trace (floats as to_bits hex).
     Replay {
         /// The weight blob.
         blob: PathBuf,
@@ -50,11 +51,15 @@ enum Command {
         /// Print the maze after every step (MazeBase).
         #[arg(long)]
         frames: bool,
-        /// How a MazeBase student's action is picked: `greedy`, its largest logit (the
-        /// golden traces), or `effective`, its largest among the actions that can change
-        /// the state (the deployed agent, as `eval` runs it).
-        #[arg(long, value_enum, default_value_t = DecodingArg::Greedy)]
-        decoding: DecodingArg,
+        /// How a MazeBase student's action is picked: `effective`, its largest logit among
+        /// the actions that can change the state (the deployed agent, as `eval` runs it), or
+        /// `greedy`, its largest logit (the golden traces). [default: effective, with
+        /// --trace greedy]
+        #[arg(long, value_enum)]
+        decoding: Option<DecodingArg>,
+        /// Print the golden trace format (exact bits; what `fixtures/` holds) instead.
+        #[arg(long)]
+        trace: bool,
     },
     /// Run a MazeBase blob on seeds SEED_OFFSET .. SEED_OFFSET + EPISODES and print its
     /// success rate and mean reward.
@@ -117,19 +122,31 @@ fn load(path: &Path) -> Result<Box<CliAgent>> {
     Ok(agent)
 }
 
-fn replay(path: &Path, seed: u64, frames: bool, decoding: Decoding) -> Result<()> {
+fn replay(path: &Path, seed: u64, frames: bool, decoding: Decoding, trace: bool) -> Result<()> {
     let agent = load(path)?;
     let spec = *agent.spec()?;
     let mut out = String::new();
-    hgr_runtime::rollout::replay_decoded(&agent, seed, decoding, frames, &mut out).with_context(
-        || {
-            format!(
-                "could not replay {} (env {})",
-                path.display(),
-                spec.env().name()
-            )
-        },
-    )?;
+    let story = !trace && matches!(spec.env(), Env::MazeBase { .. });
+    if !trace && !story {
+        bail!(
+            "{} is an {} agent: hgr-run replays it with --trace (synthetic observations; \
+             `trainer replay --env ant` plays it in MuJoCo)",
+            path.display(),
+            spec.env().name()
+        );
+    }
+    let replayed = if story {
+        hgr_runtime::maze::maze_story(&agent, seed, None, decoding, frames, &mut out)
+    } else {
+        hgr_runtime::rollout::replay_decoded(&agent, seed, decoding, frames, &mut out)
+    };
+    replayed.with_context(|| {
+        format!(
+            "could not replay {} (env {})",
+            path.display(),
+            spec.env().name()
+        )
+    })?;
     print!("{out}");
     Ok(())
 }
@@ -256,7 +273,21 @@ fn main() -> ExitCode {
             seed,
             frames,
             decoding,
-        } => replay(blob, *seed, *frames, (*decoding).into()),
+            trace,
+        } => {
+            let default = if *trace {
+                DecodingArg::Greedy
+            } else {
+                DecodingArg::Effective
+            };
+            replay(
+                blob,
+                *seed,
+                *frames,
+                decoding.unwrap_or(default).into(),
+                *trace,
+            )
+        }
         Command::Eval {
             blob,
             task,

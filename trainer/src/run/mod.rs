@@ -554,6 +554,31 @@ struct CurvePoint {
     step: f64,
     success: Option<f64>,
     eval: Option<f64>,
+    /// The row's `stage` (0 pretraining, 1 fine-tuning); `None` for algorithms without one.
+    stage: Option<f64>,
+    /// `charts/success_rate` of a pretraining row: the game's success, not the task's.
+    game: Option<f64>,
+}
+
+impl CurvePoint {
+    fn of(step: f64, num: impl Fn(&str) -> Option<f64>, series: [&str; 2]) -> CurvePoint {
+        let stage = num("stage");
+        CurvePoint {
+            step,
+            success: num(series[0]),
+            eval: num(series[1]),
+            stage,
+            game: if stage == Some(0.0) {
+                num("charts/success_rate")
+            } else {
+                None
+            },
+        }
+    }
+
+    fn pretraining(&self) -> bool {
+        self.stage == Some(0.0)
+    }
 }
 
 impl MetricsLog {
@@ -579,7 +604,7 @@ impl MetricsLog {
             let cols: Vec<String> = header.trim_end().split(',').map(str::to_owned).collect();
             kept.push_str(header);
             let at = |name: &str| cols.iter().position(|c| c == name);
-            let (step_at, success_at, eval_at) = (at("global_step"), at(series[0]), at(series[1]));
+            let step_at = at("global_step");
             for (at_line, line) in (2..).zip(lines) {
                 // A row without its newline was cut off by the kill.
                 if !line.ends_with('\n') {
@@ -619,11 +644,7 @@ impl MetricsLog {
                     );
                 }
                 kept.push_str(line);
-                points.push(CurvePoint {
-                    step,
-                    success: num(success_at),
-                    eval: num(eval_at),
-                });
+                points.push(CurvePoint::of(step, |name| num(at(name)), series));
             }
             columns = Some(cols);
         }
@@ -670,12 +691,27 @@ impl MetricsLog {
     }
 }
 
+/// What the progress line says of an epoch: the stage and the figure that matters in it
+/// (the game's success in pretraining, the curve's training metric otherwise); `-` where the
+/// epoch has no value.
+fn progress_status(p: &CurvePoint, curve: &Curve) -> String {
+    let num = |v: Option<f64>| {
+        v.filter(|v| v.is_finite())
+            .map_or_else(|| "-".to_owned(), |v| format!("{v:.3}"))
+    };
+    match p.stage {
+        Some(0.0) => format!("pretraining game, game success {}", num(p.game)),
+        Some(_) => format!("fine-tuning, {} {}", curve.task_label, num(p.success)),
+        None => format!("{} {}", curve.y_label, num(p.success)),
+    }
+}
+
 fn value(row: &Row, name: &str) -> Option<f64> {
     row.iter().find(|(n, _)| *n == name).map(|&(_, v)| v)
 }
 
 /// A plotted metric: its name, its colour and how to read it from a point.
-type Series = (&'static str, &'static str, fn(&CurvePoint) -> Option<f64>);
+type Series = fn(&CurvePoint) -> Option<f64>;
 
 /// What `curve.svg` draws: a training and an evaluation metric against environment steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -686,6 +722,8 @@ pub struct Curve {
     pub series: [&'static str; 2],
     /// The y axis is [0, 1] (rates); otherwise it spans the values drawn.
     pub unit_range: bool,
+    /// The training metric's name once the task is trained (after a pretraining game).
+    pub task_label: &'static str,
 }
 
 impl Curve {
@@ -694,12 +732,14 @@ impl Curve {
         y_label: "success rate",
         series: ["charts/success_rate", "eval/success_rate"],
         unit_range: true,
+        task_label: "task success",
     };
     /// AntGather: `charts/episode_reward` and `eval/episode_reward`.
     pub const REWARD: Curve = Curve {
         y_label: "episode reward",
         series: ["charts/episode_reward", "eval/episode_reward"],
         unit_range: false,
+        task_label: "episode reward",
     };
 }
 
@@ -767,10 +807,42 @@ fn plot_svg(title: &str, curve: &Curve, points: &[CurvePoint]) -> String {
         (T + H - B) / 2.0,
         curve.y_label
     );
-    let series: [Series; 2] = [
-        (curve.series[0], "#1f77b4", |p| p.success),
-        (curve.series[1], "#d62728", |p| p.eval),
-    ];
+    // A run with a pretraining game: the game's success (a rate; drawn on rate plots) apart
+    // from the task's training metric, and a line where fine-tuning starts.
+    let staged = points.iter().any(CurvePoint::pretraining);
+    let switch = points
+        .iter()
+        .position(|p| p.stage.is_some_and(|s| s != 0.0))
+        .filter(|_| staged)
+        .map(|i| points[i.saturating_sub(1)].step);
+    if let Some(at) = switch {
+        svg += &format!(
+            "<line x1=\"{x:.1}\" x2=\"{x:.1}\" y1=\"{T}\" y2=\"{}\" stroke=\"#888\" \
+             stroke-dasharray=\"4 3\"/><text x=\"{:.1}\" y=\"{}\" fill=\"#555\">\
+             fine-tuning starts</text>\n",
+            H - B,
+            x(at) + 4.0,
+            H - B - 6.0,
+            x = x(at)
+        );
+    }
+    let train_label = if staged {
+        format!("{} (task, fine-tuning)", curve.series[0])
+    } else {
+        curve.series[0].to_owned()
+    };
+    let mut series: Vec<(String, &str, Series)> = Vec::new();
+    if staged && curve.unit_range {
+        series.push((
+            "charts/success_rate (pretraining game)".into(),
+            "#2ca02c",
+            |p| p.game,
+        ));
+    }
+    series.push((train_label, "#1f77b4", |p| {
+        p.success.filter(|_| !p.pretraining())
+    }));
+    series.push((curve.series[1].into(), "#d62728", |p| p.eval));
     let mut legend_y = T + 8.0;
     for (name, colour, get) in series {
         let pts: Vec<String> = points
@@ -787,12 +859,13 @@ fn plot_svg(title: &str, curve: &Curve, points: &[CurvePoint]) -> String {
         svg += &format!(
             "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.5\" points=\"{}\"/>\n\
              <line x1=\"{}\" x2=\"{}\" y1=\"{legend_y}\" y2=\"{legend_y}\" stroke=\"{colour}\" \
-             stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{name}</text>\n",
+             stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
             pts.join(" "),
             L + 12.0,
             L + 36.0,
             L + 42.0,
-            legend_y + 4.0
+            legend_y + 4.0,
+            escape(&name)
         );
         legend_y += 16.0;
     }
@@ -897,23 +970,21 @@ pub fn train<A: Algorithm + ?Sized>(
         log.write(&row)?;
         let success = value(&row, "charts/success_rate");
         summary.last_success_rate = success;
-        let [train_name, eval_name] = opts.curve.series;
-        let shown = value(&row, train_name);
-        points.push(CurvePoint {
-            step: alg.global_step() as f64,
-            success: shown,
-            eval: value(&row, eval_name),
-        });
+        let [_, eval_name] = opts.curve.series;
+        let point = CurvePoint::of(
+            alg.global_step() as f64,
+            |n| value(&row, n),
+            opts.curve.series,
+        );
+        let status = progress_status(&point, &opts.curve);
+        points.push(point);
         let sps = value(&row, "charts/SPS").unwrap_or(0.0);
         bar.set_position(alg.global_step().min(opts.total_steps));
         let eval = value(&row, eval_name)
+            .filter(|e| e.is_finite())
             .map(|e| format!("  eval {e:.3}"))
             .unwrap_or_default();
-        bar.set_message(format!(
-            "SPS {sps:.0}  {} {:.3}{eval}",
-            opts.curve.y_label,
-            shown.unwrap_or(0.0)
-        ));
+        bar.set_message(format!("{status}  SPS {sps:.0}{eval}"));
         let finished = alg.global_step() >= opts.total_steps;
         if epoch.is_multiple_of(opts.plot_every) || finished {
             write_atomic(
@@ -925,11 +996,9 @@ pub fn train<A: Algorithm + ?Sized>(
             write_atomic(&dir.path(RunDir::CHECKPOINT), &alg.checkpoint()?)?;
             if bar.is_hidden() {
                 say(format!(
-                    "epoch {epoch}: step {} of {}, {} {:.3}{eval}, checkpoint written",
+                    "epoch {epoch}: step {} of {}, {status}{eval}, checkpoint written",
                     alg.global_step(),
                     opts.total_steps,
-                    opts.curve.y_label,
-                    shown.unwrap_or(0.0)
                 ));
             }
         }
@@ -1010,16 +1079,69 @@ mod tests {
                 step: 10.0,
                 success: Some(0.5),
                 eval: None,
+                stage: None,
+                game: None,
             },
             CurvePoint {
                 step: 20.0,
                 success: Some(0.7),
                 eval: None,
+                stage: None,
+                game: None,
             },
         ];
         let svg = plot_svg("t", &Curve::SUCCESS, &pts);
         assert!(svg.contains("charts/success_rate"));
         assert!(!svg.contains("eval/success_rate"));
+        assert!(!svg.contains("fine-tuning starts"));
         assert!(svg.ends_with("</svg>\n"));
+    }
+
+    /// A pretraining game then fine-tuning: the game's success is its own series, the task's
+    /// starts at the switch, and a line marks it.
+    #[test]
+    fn plot_names_the_game_apart_from_the_task_and_marks_the_switch() {
+        let row = |step: f64, stage: f64, success: f64| {
+            let row: Row = vec![
+                ("global_step", step),
+                ("stage", stage),
+                ("charts/success_rate", success),
+                ("eval/success_rate", 0.0),
+            ];
+            CurvePoint::of(step, |n| value(&row, n), Curve::SUCCESS.series)
+        };
+        let pts = [
+            row(10.0, 0.0, 0.8),
+            row(20.0, 0.0, 0.9),
+            row(30.0, 1.0, 0.05),
+        ];
+        assert_eq!(pts[1].game, Some(0.9));
+        assert_eq!(pts[2].game, None);
+        let svg = plot_svg("t", &Curve::SUCCESS, &pts);
+        assert!(
+            svg.contains("charts/success_rate (pretraining game)"),
+            "{svg}"
+        );
+        assert!(
+            svg.contains("charts/success_rate (task, fine-tuning)"),
+            "{svg}"
+        );
+        assert_eq!(svg.matches("fine-tuning starts").count(), 1);
+        // The task's series has the fine-tuning point only; the game's the two others.
+        assert_eq!(svg.matches("<polyline").count(), 3);
+        assert_eq!(
+            progress_status(&pts[0], &Curve::SUCCESS),
+            "pretraining game, game success 0.800"
+        );
+        assert_eq!(
+            progress_status(&pts[2], &Curve::SUCCESS),
+            "fine-tuning, task success 0.050"
+        );
+        let mut ant = row(5.0, 0.0, f64::NAN);
+        ant.success = Some(f64::NAN);
+        assert_eq!(
+            progress_status(&ant, &Curve::REWARD),
+            "pretraining game, game success -"
+        );
     }
 }
