@@ -28,7 +28,7 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Agent<OBS
     }
 
     /// Replaces the agent by a seeded random initialisation for `spec` (see
-    /// [`crate::init`]); used for fixtures until the trainer can train.
+    /// [`crate::init`]); the random-init fixtures and tests use it.
     pub fn init_random(&mut self, spec: &Spec, seed: u64) -> Result<(), Error> {
         spec.validate()?;
         spec.check_capacity(OBS, OBS, H, K, A)?;

@@ -1,4 +1,4 @@
-//! Seeded random initialisation, for fixtures until the trainer can train.
+//! Seeded random initialisation: the random-init fixtures (`fixtures/*-random`) and tests.
 //!
 //! Every weight of a layer with `fan_in` columns is uniform in `±1/√fan_in` (PyTorch's
 //! default for `nn.Linear`), drawn column-major from its own PCG32 stream

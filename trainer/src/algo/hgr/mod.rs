@@ -77,88 +77,42 @@ impl std::fmt::Debug for CodeMap {
     }
 }
 
-/// How fine-tuning trains the student on the task's reward (its other PPO and RMSProp
-/// settings are `student_ppo`'s). The paper says only that "an external reward is used to
-/// fine-tune teacher's policy and train student"; the entropy bonus and the advantage
-/// normalisation decide whether that sharpens the pretrained student or unlearns it,
-/// because the task reward is rare (1–2% of Task 3 9×9 episodes when fine-tuning
-/// begins). With the pretraining's settings (entropy 0.01, normalised advantages, and the
-/// teacher's entropy bonus) the student unlearns its pretraining and Task 3 9×9 ends at
-/// 9% ± 1% eval at 50 M steps; with no entropy bonus and raw advantages (and none for the
-/// teacher) at 49% ± 25% with 2 episodes per update, 84% ± 2% with 4 (3 seeds); with
-/// today's defaults (a bonus of 0.001, the teacher at log-std −3) 0.929 ± 0.084 (9 seeds;
-/// the README's learning curves).
+/// How fine-tuning trains the student on the task's reward, `[hgr.student_finetune]`; its
+/// other PPO and RMSProp settings are `student_ppo`'s. The paper leaves these open ("an
+/// external reward is used to fine-tune teacher's policy and train student"); what each
+/// value did on Task 3 9×9 is in docs/experiments.md, "Fine-tuning settings".
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
-    /// Entropy bonus of the student's fine-tuning updates (0.001, a tenth of pretraining's;
-    /// the paper gives one only to the monitor, β). With no task reward in a batch the bonus
-    /// is the only signal left: at 0.01 (with normalised advantages) it flattens the
-    /// pretrained policy, and at 0.003 fine-tuning is slow (Task 3 9×9, seeds 1–6, eval
-    /// 0.02–0.60 at 31 M steps). At 0 the student's entropy can collapse while the task
-    /// reward is still rare: with the quiet teacher (`HgrConfig::teacher_log_std` −3) seed
-    /// 2's fell from 0.8 to 0.1 in the first 2 M steps of fine-tuning, and its deployed
-    /// agent ended at 0.385. 0.001 keeps it from that and learns the task fastest.
+    /// Entropy bonus of the student's fine-tuning updates (default 0.001, a tenth of
+    /// pretraining's; the paper gives one only to the monitor, β).
     pub ent_coef: f32,
-    /// Normalise the student's advantages per minibatch (off). In a batch without a
-    /// success the advantages are only the value head's errors; normalised to unit size,
-    /// that noise becomes full-size policy updates.
+    /// Normalise the student's advantages per minibatch (default off).
     pub norm_adv: bool,
-    /// Discount of the student's task return in fine-tuning (0.99, as in pretraining). The
-    /// deployed student acts greedily, and a greedy memoryless policy whose best action in
-    /// some state changes nothing (a move into a wall, `pick` off the key) stays there for
-    /// the rest of the episode; most failed Task 3 9×9 evaluation episodes end that way, and
-    /// a shorter horizon makes a wasted step cost more. It did not pay on the whole: 3 seeds
-    /// × 50 M steps, greedy success on 1000 unseen layouts 0.777 ± 0.027 with 0.95 against
-    /// 0.845 ± 0.022 with 0.99 (fine-tuning one pretrained student with 0.95 had looked
-    /// better, 0.924 and 0.861 against 0.828, on two seeds).
+    /// Discount γ of the student's task return in fine-tuning (default 0.99, as in
+    /// pretraining).
     pub gamma: f32,
-    /// Softmax temperature τ of the student at the start of fine-tuning (1): in fine-tuning
-    /// it samples from, and PPO trains, `softmax(logits / τ)`; pretraining keeps τ = 1.
-    /// The deployed student is greedy, which no τ changes — but the greedy agent is what
-    /// counts, and it trails the sampling one (a greedy memoryless policy whose best action
-    /// somewhere changes nothing repeats it to the end of the episode, while sampling walks
-    /// out, so training hardly sees those states). A colder τ late in fine-tuning makes the
-    /// policy that PPO trains act, and get stuck, more like the greedy one.
+    /// Softmax temperature τ of the student at the start of fine-tuning (default 1): the
+    /// student samples from, and PPO trains, `softmax(logits / τ)`; pretraining and the
+    /// greedy deployed student are unaffected.
     pub temperature: f32,
-    /// τ at the end of fine-tuning (1), linear in the fine-tuning steps from
-    /// `temperature`. Fine-tuning one 20 M-step pretrained student for 30 M steps, greedy
-    /// success on 1000 unseen Task 3 9×9 layouts over fine-tuning seeds 12 / 11 / 13: τ 1
-    /// throughout 0.828 / 0.777 / 0.773, 1 → 0.3 0.883 / 0.844 / 0.829, 0.7 throughout
-    /// 0.912 / 0.843 / 0.811 (0.5 throughout: 0.837 on seed 12). But over 3 whole 50 M-step
-    /// runs (seeds 1–3) 1 → 0.3 gave 0.801 / 0.765 / 0.821 against 0.832 / 0.826 / 0.876
-    /// with τ 1, so the default stays 1.
+    /// τ at the end of fine-tuning (default 1), linear in the fine-tuning steps from
+    /// `temperature`.
     pub temperature_end: f32,
-    /// Start fine-tuning with the student's value head at zero (off). Pretraining trained
-    /// it to predict the game's return (reaching the monitor's target), which the task's
-    /// return is not: at the switch the head predicts about 0.3 where the task pays 0, so
-    /// every step of the first updates has an advantage near −0.3 (policy loss 0.32, KL
-    /// 0.035 in the first update). Zeroing the head removes that, but the first update still
-    /// moves the policy (KL 0.09) through the restarted optimiser (below), and over 3 seeds
-    /// × 50 M steps it did not pay: greedy success on 1000 unseen Task 3 9×9 layouts
-    /// 0.746 / 0.725 / 0.961 against 0.803 / 0.803 / 0.810 (seeds 2, 5, 6).
+    /// Start fine-tuning with the student's value head at zero (default off; pretraining
+    /// trained it on the game's return, not the task's).
     pub fresh_value: bool,
-    /// Restart the student's RMSProp when fine-tuning begins (on; see
-    /// [`HgrTrainer::load_student`]). A fresh running mean makes the first steps about
-    /// lr/√(1 − α) ≈ 7·lr in every weight with any gradient at all, so the first update
-    /// moves the pretrained policy a long way on the rare task reward's noise; keeping
-    /// the game's running mean makes that update tiny (KL 0.0002 instead of 0.09, with
-    /// `fresh_value`). It did not pay either: with `fresh_value`, 0.768 / 0.650 / 0.902
-    /// over the same seeds. Off only works on a run's own pretraining: `--student-from`
-    /// takes weights, not the optimiser.
+    /// Restart the student's RMSProp when fine-tuning begins (default on; see
+    /// [`HgrTrainer::load_student`]). Off only works on a run's own pretraining:
+    /// `--student-from` takes weights, not the optimiser.
     pub restart_optimizer: bool,
-    /// GAE λ of the student's advantages in fine-tuning (0.95, as in pretraining). On
-    /// Task 3 9×9 (50 M steps, seeds 1–3, pretraining shared bit for bit with the default
-    /// runs) 0.99 and 1.0 learn far more slowly (eval 0.08–0.17 at 34 M against 0.25–0.46),
-    /// 0.9 splits the seeds (deployed 0.32–0.96 over six), 0.8 unlearns the student.
+    /// GAE λ of the student's advantages in fine-tuning (default 0.95, as in pretraining).
     pub gae_lambda: f32,
-    /// The student's learning rate in fine-tuning, as a multiple of `student_ppo.lr` (1).
-    /// At 2 the first fine-tuning updates unlearn the pretrained student (reach 0.61 →
-    /// 0.08 within 2 M steps, no success after); at 0.5 the task is learned more slowly
-    /// (eval 0.25–0.48 at 42 M against 0.60–0.82), and the reach falls as fast.
+    /// The student's learning rate in fine-tuning, as a multiple of `student_ppo.lr`
+    /// (default 1).
     pub lr_scale: f32,
-    /// PPO passes over each fine-tuning batch of the student (0: `student_ppo.epochs`).
-    /// 8 deployed 0.389 / 0.748 / 0.920 against 0.903 / 0.803 / 0.941 with 4.
+    /// PPO passes over each fine-tuning batch of the student (default 0:
+    /// `student_ppo.epochs`).
     pub epochs: usize,
 }
 
@@ -244,24 +198,13 @@ pub struct HgrConfig<C = core_maze::Config> {
     pub t_teacher: usize,
     /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
     pub teacher_decisions: usize,
-    /// Initial log-std of the teacher's Gaussian over raw actions, every component (−3).
-    /// A raw action a becomes the code clip(0.3·a, −1, 1)·5, so at 0 a fresh teacher's
-    /// codes are noise of std 1.5 in every component around a mean near 0, and at −3 of
-    /// std 0.075. On Task 3 9×9 the teacher does not learn useful subgoals (README, "Why
-    /// fine-tuning is slow"): the student learns the task alone, and the teacher's noise
-    /// is noise in the student's input. A quiet teacher lets it learn faster (seeds 1–6,
-    /// eval at 35 M steps 0.41 at 0, 0.67 at −1), but with no entropy bonus for the student
-    /// one seed in six then stalls (seed 2 deployed 0.803 at 0, 0.691 at −1, 0.421 at −2,
-    /// 0.385 at −3); with `student_finetune.ent_coef` 0.001 none of the six does (deployed
-    /// 0.967–0.982; seeds 7–9, run after the choice, 0.813 / 0.965 / 0.830; README,
-    /// "Learning curves on Task 3 9×9").
+    /// Initial log-std of the teacher's Gaussian over raw actions, every component (default
+    /// −3 on MazeBase, 0 on AntGather). A raw action a becomes the code clip(0.3·a, −1, 1)·5,
+    /// so at 0 a fresh teacher's codes have std 1.5 around their mean, at −3 std 0.075.
     pub teacher_log_std: f32,
-    /// Episodes per environment per fine-tuning iteration (4: with 64 environments, 256
-    /// episodes, 10,240 student steps and 2,048 teacher decisions per update). The task
-    /// reward is rare when fine-tuning begins (1–2% of Task 3 9×9 episodes), and a
-    /// smaller batch holds too few successes for its updates to be more than noise: from
-    /// one 20 M-step pretrained student, 10 M fine-tuning steps gave eval 0.145 / 0.080 (two
-    /// seeds) with 2, 0.340 with 4, 0.300 / 0.210 with 8 and 0.085 with 16.
+    /// Episodes per environment per fine-tuning iteration (default 4 on MazeBase: with 64
+    /// environments, 256 episodes, 10,240 student steps and 2,048 teacher decisions per
+    /// update; 1 on AntGather).
     pub episodes_per_iteration: usize,
     /// PPO of the monitor (entropy β = 0.01).
     pub monitor_ppo: PpoConfig,
