@@ -69,6 +69,9 @@ enum Command {
     /// Markdown table of the share of episodes that picked the key, opened the door and
     /// completed the task, and the student's reach rate.
     Diagnose(DiagnoseArgs),
+    /// Print every key of a run's config file with its default and meaning, as a commented
+    /// TOML file (itself a valid config; docs/config.md holds it).
+    Config(ConfigArgs),
     /// Evaluate an exported AntGather agent as it is deployed: the blob runs greedily in
     /// hgr-runtime (MuJoCo from the trainer) on unseen episode seeds, and the mean reward,
     /// apples, bombs and death rate are printed. (MazeBase blobs: `hgr-run eval`.)
@@ -127,6 +130,16 @@ struct DiagnoseArgs {
     /// First seed (seeds stay below 2^63, which training never uses).
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed_offset: u64,
+}
+
+#[derive(Debug, Args)]
+struct ConfigArgs {
+    /// Print the defaults (the only form today; required, so that later forms can be added).
+    #[arg(long, required = true)]
+    defaults: bool,
+    /// The environment whose defaults to print: `maze` or `ant`.
+    #[arg(long, default_value = "maze")]
+    env: String,
 }
 
 #[derive(Debug, Args)]
@@ -244,6 +257,16 @@ pub(crate) fn run(cli: Cli) -> Result<()> {
         Command::Train(args) => train(args),
         Command::Experiment(args) => experiment(args),
         Command::Diagnose(args) => diagnose(args),
+        Command::Config(args) => {
+            let env = match args.env.as_str() {
+                "maze" => EnvName::Maze,
+                "ant" => EnvName::Ant,
+                other => bail!("--env {other}: the environments are `maze` and `ant`"),
+            };
+            let _ = args.defaults;
+            print!("{}", hgr_trainer::config_doc::commented_defaults(env));
+            Ok(())
+        }
         Command::Eval(args) => eval_ant(args),
         Command::Replay(args) => replay_ant(args),
     }

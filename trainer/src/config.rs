@@ -30,7 +30,7 @@ use crate::algo::variants::Variant;
 use crate::engine::ppo::PpoConfig;
 
 /// Which trainer a run uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Algo {
     /// HGR: monitor–student pretraining, then teacher fine-tuning.
@@ -58,7 +58,7 @@ impl Algo {
 }
 
 /// The environment kind.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum EnvName {
     /// MazeBase Key-Door (Tasks 1–3).
@@ -79,7 +79,7 @@ impl EnvName {
 }
 
 /// The environment section (`[env]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvFile {
     /// Environment kind: `maze` or `ant`. The other keys are MazeBase's (an AntGather run
@@ -151,7 +151,7 @@ pub type GameFile = GameConfig;
 pub use crate::algo::hgr::settings::{EncoderFile, HgrSettings as HgrFile};
 
 /// Everything a run is made of: the file a run directory keeps as `config.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
     /// The trainer.

@@ -12,6 +12,7 @@
 //!   resumable; [`experiment::table`]: their statistics, Markdown and plots.
 pub mod algo;
 pub mod config;
+pub mod config_doc;
 pub mod engine;
 pub mod env;
 pub mod experiment;

@@ -898,3 +898,25 @@ fn every_subcommands_help_explains_its_options_and_names_each_default_once() {
         }
     }
 }
+
+#[test]
+fn config_defaults_prints_a_config_file_of_the_defaults() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (env, name) in [
+        (None, hgr_trainer::config::EnvName::Maze),
+        (Some("ant"), hgr_trainer::config::EnvName::Ant),
+    ] {
+        let mut args = vec!["config", "--defaults"];
+        if let Some(e) = env {
+            args.extend(["--env", e]);
+        }
+        let out = trainer(tmp.path(), &args);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let text = String::from_utf8(out.stdout).unwrap();
+        let read = RunConfig::parse(&text, false).unwrap();
+        assert_eq!(read, RunConfig::defaults_for(name));
+    }
+    let out = trainer(tmp.path(), &["config", "--defaults", "--env", "mars"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--env mars"), "{}", stderr(&out));
+}

@@ -384,7 +384,7 @@ fn rollout_group(
 
 /// Flat PPO settings (`[flat]`): [`FlatConfig`] without the maze and the seed, which are
 /// the run's.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct FlatSettings {
     /// Parallel environments.

@@ -46,7 +46,9 @@ use crate::env::GameEnv;
 use crate::env::maze::{MazeGame, SparseObs};
 
 /// The game's settings (MazeBase defaults from the paper).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(default, deny_unknown_fields)]
 pub struct GameConfig {
     /// Rounds per game, K (paper: 4).

@@ -39,7 +39,7 @@ fn chunk_pairs(samples: usize) -> usize {
 
 /// PPO and optimiser settings. Defaults are the paper's where it gives them (RMSProp lr
 /// 0.001, α 0.98, ε 1e-8; clipping 0.2) and common PPO practice elsewhere.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PpoConfig {
     /// Discount factor γ.

@@ -81,7 +81,9 @@ impl std::fmt::Debug for CodeMap {
 /// other PPO and RMSProp settings are `student_ppo`'s. The paper leaves these open ("an
 /// external reward is used to fine-tune teacher's policy and train student"); what each
 /// value did on Task 3 9×9 is in docs/experiments.md, "Fine-tuning settings".
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
     /// Entropy bonus of the student's fine-tuning updates (default 0.001, a tenth of

@@ -16,7 +16,7 @@ use crate::engine::ppo::PpoConfig;
 ///
 /// A partial `[hgr.monitor_ppo]` (or student, teacher) section fills its other keys from
 /// that network's own defaults.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct HgrSettings {
     /// Parallel environments.
@@ -107,7 +107,7 @@ fn teacher_ppo_section<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PpoConf
 }
 
 /// The target-encoder form as a config value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EncoderFile {
     /// g = φ(s*) (eq. 8).

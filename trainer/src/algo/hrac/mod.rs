@@ -110,7 +110,7 @@ pub const CODE_BOUND: f64 = 5.0;
 /// HRAC settings (`[hrac]`, on either environment). The defaults are the environment's
 /// ([`HracEnv::SETTINGS`]): [`HracSettings::default`] is MazeBase's, [`HracSettings::ant`]
 /// AntGather's.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct HracSettings {
     /// k of the k-step adjacent region (default T_Tea: MazeBase 5, AntGather 50 — one

@@ -18,7 +18,7 @@ use crate::run::metrics::Row;
 
 /// SNN4HRL's own settings (`[snn4hrl]` in a config file, on either environment; the
 /// defaults are MazeBase's, [`SnnSettings::ant`] AntGather's).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct SnnSettings {
     /// Parallel environments.
