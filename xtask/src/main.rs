@@ -201,44 +201,75 @@ fn setup_mujoco() -> Result<()> {
     Ok(())
 }
 
-fn ci() -> Result<()> {
-    setup()?;
-    run("cargo", &["fmt", "--all", "--", "--check"])?;
-    run(
-        "cargo",
-        &[
-            "clippy",
-            "--workspace",
-            "--all-targets",
-            "--",
-            "-D",
-            "warnings",
-        ],
-    )?;
-    for target in EMBEDDED_TARGETS {
-        for package in NO_STD_PACKAGES {
-            run(
-                "cargo",
-                &[
-                    "build",
-                    "--release",
-                    "--package",
-                    package,
-                    "--no-default-features",
-                    "--target",
-                    target,
-                ],
-            )?;
-        }
+/// Wall-clock time of each step of [`ci`], printed at the end (where CI's time goes).
+#[derive(Default)]
+struct StepTimes(Vec<(String, std::time::Duration)>);
+
+impl StepTimes {
+    fn time<T>(&mut self, name: &str, step: impl FnOnce() -> Result<T>) -> Result<T> {
+        let start = std::time::Instant::now();
+        let out = step();
+        self.0.push((name.to_owned(), start.elapsed()));
+        out
     }
-    cross_targets()?;
+
+    fn summary(&self) -> String {
+        let total: f64 = self.0.iter().map(|(_, d)| d.as_secs_f64()).sum();
+        let steps: Vec<String> = self
+            .0
+            .iter()
+            .map(|(n, d)| format!("{n} {:.0} s", d.as_secs_f64()))
+            .collect();
+        format!("ci: {:.0} s in all: {}", total, steps.join(", "))
+    }
+}
+
+fn ci() -> Result<()> {
+    let mut t = StepTimes::default();
+    t.time("setup", setup)?;
+    t.time("fmt", || run("cargo", &["fmt", "--all", "--", "--check"]))?;
+    t.time("clippy", || {
+        run(
+            "cargo",
+            &[
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--",
+                "-D",
+                "warnings",
+            ],
+        )
+    })?;
+    t.time("embedded builds", || {
+        for target in EMBEDDED_TARGETS {
+            for package in NO_STD_PACKAGES {
+                run(
+                    "cargo",
+                    &[
+                        "build",
+                        "--release",
+                        "--package",
+                        package,
+                        "--no-default-features",
+                        "--target",
+                        target,
+                    ],
+                )?;
+            }
+        }
+        Ok(())
+    })?;
+    t.time("cross", cross_targets)?;
     // The blob loader under libFuzzer for a bounded time, from the committed seed corpus
     // (docs/fuzzing.md; `cargo xtask fuzz --seconds N` for longer).
-    fuzz::fuzz(&["--seconds".to_string(), "60".to_string()])?;
+    t.time("fuzz", || {
+        fuzz::fuzz(&["--seconds".to_string(), "60".to_string()])
+    })?;
     // Tests last, closing with one total over every test binary, so that the log's last
     // line says how many tests ran (cargo's own last line is often a doc-test binary's
     // "0 passed").
-    let (mut passed, mut failed) = run_tests(&["test", "--workspace"], &[])?;
+    let (mut passed, mut failed) = t.time("tests", || run_tests(&["test", "--workspace"], &[]))?;
     // The trainer without its `ant` feature, on a machine without MuJoCo: its library
     // folder points at an empty one, so anything that still linked MuJoCo would fail.
     let no_mujoco = target_dir().join("no-mujoco");
@@ -261,12 +292,15 @@ fn ci() -> Result<()> {
         "-D",
         "warnings",
     ];
-    run_with("cargo", &clippy, &env)?;
-    let (p, f) = run_tests(
-        &["test", "--package", "hgr-trainer", "--no-default-features"],
-        &env,
-    )?;
+    t.time("clippy without ant", || run_with("cargo", &clippy, &env))?;
+    let (p, f) = t.time("tests without ant", || {
+        run_tests(
+            &["test", "--package", "hgr-trainer", "--no-default-features"],
+            &env,
+        )
+    })?;
     (passed, failed) = (passed + p, failed + f);
+    println!("{}", t.summary());
     println!("ci: {passed} passed, {failed} failed");
     if failed > 0 {
         bail!("{failed} tests failed");

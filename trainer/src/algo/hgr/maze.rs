@@ -367,9 +367,19 @@ impl HgrEnv for Maze {
 
     fn report(last: Option<&EvalFigures>, _: Option<&()>, stats: &mut HgrStats) {
         // MazeBase's stats have no NaN where the row has no column: the agent never dies,
-        // pretraining has no task episodes, and AntGather's reward evaluation does not run.
+        // pretraining has no task episodes, and AntGather's reward evaluation and diagnostics do
+        // not run.
         stats.death_rate = 0.0;
         stats.eval_episode_reward = 0.0;
+        stats.diag = crate::algo::hgr::TaskDiagnostics {
+            death_rate: 0.0,
+            apples: 0.0,
+            bombs: 0.0,
+            reach_rate: 0.0,
+            target_distance: 0.0,
+            random_code_reward: 0.0,
+            oracle_reward: 0.0,
+        };
         if stats.stage == crate::algo::hgr::Stage::Pretrain {
             stats.episode_reward = 0.0;
         }
