@@ -50,7 +50,13 @@ fn no_crate_has_an_import_circle() {
 }
 
 /// Modules of the trainer that may import `config`: the layers above it.
-const ABOVE_CONFIG: [&str; 4] = ["cli", "launch", "experiment", "experiment::table"];
+const ABOVE_CONFIG: [&str; 5] = [
+    "cli",
+    "config_doc",
+    "launch",
+    "experiment",
+    "experiment::table",
+];
 
 #[test]
 fn nothing_below_the_trainer_config_imports_it() {
