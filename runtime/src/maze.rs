@@ -451,10 +451,9 @@ pub fn maze_story<const OBS: usize, const H: usize, const K: usize, const A: usi
             "never picked the key"
         } else if task_number >= 2 && !ever_open {
             "picked the key, never opened the door"
-        } else if task_number >= 3 || task_number == 1 {
-            "never reached the goal"
         } else {
-            "did not finish"
+            // Task 2 is complete once the door is open, so what is left is the goal.
+            "never reached the goal"
         };
         write!(out, "failed: {why} (")?;
         if last_action == Some(Action::Stop) {

@@ -105,8 +105,12 @@ fn description(root: &Value, prop: &Value) -> String {
             .get("description")
             .and_then(Value::as_str)
     });
-    // Rustdoc links read as plain code in a TOML comment.
-    text.unwrap_or("").replace("[`", "`").replace("`]", "`")
+    plain(text.unwrap_or(""))
+}
+
+/// Rustdoc links read as plain code in a TOML comment.
+fn plain(doc: &str) -> String {
+    doc.replace("[`", "`").replace("`]", "`")
 }
 
 /// The values an enum-typed key takes, with their meanings.
@@ -134,7 +138,7 @@ fn choices(root: &Value, prop: &Value) -> Option<String> {
             Some(if first.is_empty() {
                 format!("`{name}`")
             } else {
-                format!("`{name}` ({})", first.replace("[`", "`").replace("`]", "`"))
+                format!("`{name}` ({})", plain(first))
             })
         })
         .collect();

@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use crate::env::ant::deploy::{Outcome, Summary, count_caught};
 use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object};
 use crate::env::ant::{Ant, AntModel, EPSILON, OBS_QPOS, OBS_TORSO_POS, action_of, distance};
-use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntObs, AntStudentModel, Bins, CODE};
+use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntStudentModel, CODE};
 
 /// The PRNG stream of a seed's monitor moves (reach targets).
 const MONITOR_STREAM: u64 = 0xd1a6_0001;
@@ -115,26 +115,6 @@ pub fn diagnose(
     })
 }
 
-/// The student's greedy bins on `obs` toward `goal`.
-#[inline(always)]
-fn greedy(
-    student: &AntStudentModel,
-    obs: &AntObs,
-    goal: &AntGoal,
-    acts: &mut StudentActs<{ nets::HIDDEN }, { nets::LOGITS }>,
-) -> Result<Bins, String> {
-    let g = student.code(obs, goal).map_err(|e| e.to_string())?;
-    student
-        .student
-        .forward(Obs::Dense(obs), &g, acts)
-        .map_err(|e| e.to_string())?;
-    let mut bins = [0u8; crate::env::ant::N_HEADS];
-    nets::action_layout()
-        .greedy(&acts.logits, &mut bins)
-        .map_err(|e| e.to_string())?;
-    Ok(bins)
-}
-
 /// One reach target on seed `seed`: `None` if the monitor's moves killed the ant, else
 /// whether the student reached it and the target's distance from the start.
 fn reach(
@@ -175,7 +155,9 @@ fn reach(
         return Ok(Some((true, far)));
     }
     for _ in 0..s.t_student {
-        let bins = greedy(student, &obs, &goal, &mut acts)?;
+        let bins = student
+            .greedy_bins(&obs, &goal, &mut acts)
+            .map_err(|e| e.to_string())?;
         if ant.step(&action_of(&bins)).map_err(|e| e.to_string())?.died {
             return Ok(Some((false, far)));
         }
@@ -272,7 +254,9 @@ fn episode(
                 }
             };
         }
-        let bins = greedy(student, &obs, &AntGoal::Code(z), &mut acts)?;
+        let bins = student
+            .greedy_bins(&obs, &AntGoal::Code(z), &mut acts)
+            .map_err(|e| e.to_string())?;
         let tr = env.step(&action_of(&bins)).map_err(|e| e.to_string())?;
         out.reward += f64::from(tr.reward);
         out.died |= tr.died;

@@ -170,6 +170,21 @@ impl AntStudentModel {
         AntStudentModel { phi, student }
     }
 
+    /// The student's deployed action on `obs` toward `goal`: each head's most likely bin
+    /// (the runtime's rule), with `acts` as scratch.
+    pub fn greedy_bins(
+        &self,
+        obs: &AntObs,
+        goal: &AntGoal,
+        acts: &mut StudentActs<HIDDEN, LOGITS>,
+    ) -> Result<Bins, hgr_core::Error> {
+        let g = self.code(obs, goal)?;
+        self.student.forward(Obs::Dense(obs), &g, acts)?;
+        let mut bins = [0u8; N_HEADS];
+        action_layout().greedy(&acts.logits, &mut bins)?;
+        Ok(bins)
+    }
+
     /// The code `g` for state `obs` and `goal` (difference form).
     pub fn code(&self, obs: &AntObs, goal: &AntGoal) -> Result<[f32; CODE], hgr_core::Error> {
         let mut g = match goal {

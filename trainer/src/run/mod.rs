@@ -700,7 +700,7 @@ fn progress_status(p: &CurvePoint, curve: &Curve) -> String {
             .map_or_else(|| "-".to_owned(), |v| format!("{v:.3}"))
     };
     match p.stage {
-        Some(0.0) => format!("pretraining game, game success {}", num(p.game)),
+        Some(_) if p.pretraining() => format!("pretraining game, game success {}", num(p.game)),
         Some(_) => format!("fine-tuning, {} {}", curve.task_label, num(p.success)),
         None => format!("{} {}", curve.y_label, num(p.success)),
     }

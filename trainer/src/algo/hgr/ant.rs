@@ -584,12 +584,8 @@ fn greedy_bins(
             *z = (map.0)(z, &now);
         }
     }
-    let g = p.student.code(&s, &AntGoal::Code(*z))?;
     let mut acts = StudentActs::ZERO;
-    p.student.student.forward(Obs::Dense(&s), &g, &mut acts)?;
-    let mut bins = [0u8; N_HEADS];
-    nets::action_layout().greedy(&acts.logits, &mut bins)?;
-    Ok(bins)
+    p.student.greedy_bins(&s, &AntGoal::Code(*z), &mut acts)
 }
 
 /// One greedy episode of the trainer's rule on seed `seed`.
