@@ -130,6 +130,7 @@ fn ant_part(full: &GatherObs) -> AntObs {
 }
 
 impl HgrEnv for Gather {
+    super::compiled_here!();
     const ALGO: &'static str = "hgr-ant";
     const ENV_GROUP: usize = 1;
     const SCORE: &'static str = "eval/episode_reward";

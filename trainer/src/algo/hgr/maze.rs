@@ -115,6 +115,7 @@ impl HgrConfig<maze::Config> {
 }
 
 impl HgrEnv for Maze {
+    super::compiled_here!();
     const ALGO: &'static str = "hgr";
     const ENV_GROUP: usize = 4;
     type Config = maze::Config;

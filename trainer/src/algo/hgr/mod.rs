@@ -670,6 +670,17 @@ pub trait HgrEnv: Sized + 'static {
     fn spec(cfg: &HgrConfig<Self::Config>) -> Result<hgr_runtime::Spec, hgr_runtime::Error>;
     /// The deployed agent's weight blob.
     fn export_blob(t: &HgrTrainer<Self>) -> Result<Vec<u8>, hgr_runtime::Error>;
+    /// [`HgrTrainer::new`] on this environment ([`compiled_here`] writes it).
+    fn trainer_new(cfg: HgrConfig<Self::Config>) -> Result<HgrTrainer<Self>, String>;
+    /// [`HgrTrainer::iterate`] on this environment ([`compiled_here`] writes it).
+    fn trainer_iterate(t: &mut HgrTrainer<Self>) -> Result<HgrStats, TrainError>;
+    /// [`HgrTrainer::checkpoint`] on this environment ([`compiled_here`] writes it).
+    fn trainer_checkpoint(t: &HgrTrainer<Self>) -> anyhow::Result<Vec<u8>>;
+    /// [`HgrTrainer::restore`] on this environment ([`compiled_here`] writes it).
+    fn trainer_restore(
+        cfg: HgrConfig<Self::Config>,
+        bytes: &[u8],
+    ) -> Result<HgrTrainer<Self>, String>;
     /// One evaluation of the current agent (`blob` is its export), with its diagnostics.
     fn evaluate(t: &HgrTrainer<Self>, blob: &[u8]) -> Result<(Self::Eval, Self::Diag), TrainError>;
     /// The figure `deploy_best` ranks evaluations by (higher is better).
@@ -703,6 +714,43 @@ pub trait HgrEnv: Sized + 'static {
     /// The teacher's log-std (set from `teacher_log_std`).
     fn teacher_log_std(teacher: &mut Self::Teacher) -> &mut [f32];
 }
+
+/// Writes [`HgrEnv`]'s `trainer_*` items inside an `impl HgrEnv for …` block: plain
+/// functions that call [`HgrTrainer`]'s generic bodies for this one environment.
+///
+/// Why: rustc compiles a generic function again in every crate that uses it (optimised
+/// builds share no instantiations), so a test, example or benchmark that trained through
+/// `HgrTrainer<Maze>` would compile the whole trainer a second time. Through these the
+/// trainer's code is compiled once, here, and other crates link to it. `#[inline(never)]`
+/// keeps the bodies out of other crates.
+macro_rules! compiled_here {
+    () => {
+        #[inline(never)]
+        fn trainer_new(
+            cfg: $crate::algo::hgr::HgrConfig<Self::Config>,
+        ) -> Result<$crate::algo::hgr::HgrTrainer<Self>, String> {
+            $crate::algo::hgr::HgrTrainer::new_generic(cfg)
+        }
+        #[inline(never)]
+        fn trainer_iterate(
+            t: &mut $crate::algo::hgr::HgrTrainer<Self>,
+        ) -> Result<$crate::algo::hgr::HgrStats, $crate::engine::ppo::TrainError> {
+            t.iterate_generic()
+        }
+        #[inline(never)]
+        fn trainer_checkpoint(t: &$crate::algo::hgr::HgrTrainer<Self>) -> anyhow::Result<Vec<u8>> {
+            t.checkpoint_generic()
+        }
+        #[inline(never)]
+        fn trainer_restore(
+            cfg: $crate::algo::hgr::HgrConfig<Self::Config>,
+            bytes: &[u8],
+        ) -> Result<$crate::algo::hgr::HgrTrainer<Self>, String> {
+            $crate::algo::hgr::HgrTrainer::restore_generic(cfg, bytes)
+        }
+    };
+}
+pub(crate) use compiled_here;
 
 /// An HGR run in progress on environment `E`.
 #[derive(Debug)]
@@ -746,6 +794,11 @@ struct BestAgent {
 impl<E: HgrEnv> HgrTrainer<E> {
     /// A new run from `cfg.seed`.
     pub fn new(cfg: HgrConfig<E::Config>) -> Result<Self, String> {
+        E::trainer_new(cfg)
+    }
+
+    /// [`HgrTrainer::new`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn new_generic(cfg: HgrConfig<E::Config>) -> Result<Self, String> {
         cfg.validate_for::<E>()?;
         let shared = E::shared(&cfg)?;
         let mut init = Pcg32::for_stream(cfg.seed, 0);
@@ -886,6 +939,11 @@ impl<E: HgrEnv> HgrTrainer<E> {
     /// One iteration of the current stage; after the first, every `eval_every`-th and the
     /// last, also an evaluation.
     pub fn iterate(&mut self) -> Result<HgrStats, TrainError> {
+        E::trainer_iterate(self)
+    }
+
+    /// [`HgrTrainer::iterate`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn iterate_generic(&mut self) -> Result<HgrStats, TrainError> {
         let start = Instant::now();
         let stage = self.stage();
         let mut stats = match stage {
@@ -1227,6 +1285,11 @@ impl<E: HgrEnv> HgrTrainer<E> {
     /// Everything needed to continue bit for bit ([`crate::run`]'s envelope around a
     /// postcard payload).
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        E::trainer_checkpoint(self)
+    }
+
+    /// [`HgrTrainer::checkpoint`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn checkpoint_generic(&self) -> anyhow::Result<Vec<u8>> {
         let ck = HgrCheckpoint::<E> {
             seed: self.cfg.seed,
             total_steps: self.cfg.total_steps,
@@ -1262,6 +1325,11 @@ impl<E: HgrEnv> HgrTrainer<E> {
     /// A corrupt checkpoint, one of another algorithm or run, or one whose shapes, streams
     /// or counters are impossible, is an error saying which.
     pub fn restore(cfg: HgrConfig<E::Config>, bytes: &[u8]) -> Result<Self, String> {
+        E::trainer_restore(cfg, bytes)
+    }
+
+    /// [`HgrTrainer::restore`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn restore_generic(cfg: HgrConfig<E::Config>, bytes: &[u8]) -> Result<Self, String> {
         let ck: HgrCheckpoint<E> = crate::run::decode(bytes, E::ALGO)?;
         let env = E::config_of(&ck.env).map_err(|e| format!("checkpoint: {e}"))?;
         let saved = ck.hgr.to_config(env, ck.seed, ck.total_steps);

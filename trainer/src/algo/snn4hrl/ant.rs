@@ -126,6 +126,7 @@ fn ant_part(full: &[f32; OBS_GATHER]) -> AntObs {
 }
 
 impl SnnEnv for AntSnn {
+    super::compiled_here!();
     type Config = AntSnnConfig;
     type Settings = SnnSettings;
     type Skills = AntStudent;

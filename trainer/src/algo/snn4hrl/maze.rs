@@ -174,6 +174,7 @@ fn sample(logits: &[f32], rng: &mut Pcg32) -> Result<(u8, f32), TrainError> {
 }
 
 impl SnnEnv for MazeSnn {
+    super::compiled_here!();
     type Config = SnnConfig;
     type Settings = SnnSettings;
     type Skills = StudentModel;

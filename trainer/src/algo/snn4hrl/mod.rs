@@ -203,7 +203,59 @@ pub trait SnnEnv: Sized + Sync + Debug {
     /// The environment's columns of a metrics row, between `charts/SPS` and the evaluation's
     /// (a run folder's header fixes them).
     fn columns(f: &Figures) -> Row;
+    /// [`Snn4hrl::new`] on this environment ([`compiled_here`] writes it).
+    fn trainer_new(cfg: Self::Config) -> Result<Snn4hrl<Self>, String>;
+    /// [`Snn4hrl::evaluate`] on this environment ([`compiled_here`] writes it).
+    fn trainer_evaluate(
+        t: &Snn4hrl<Self>,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<f64, TrainError>;
+    /// [`Snn4hrl::iterate`] on this environment ([`compiled_here`] writes it).
+    fn trainer_iterate(t: &mut Snn4hrl<Self>) -> Result<Row, TrainError>;
+    /// [`Snn4hrl::checkpoint`] on this environment ([`compiled_here`] writes it).
+    fn trainer_checkpoint(t: &Snn4hrl<Self>) -> anyhow::Result<Vec<u8>>;
+    /// [`Snn4hrl::restore`] on this environment ([`compiled_here`] writes it).
+    fn trainer_restore(cfg: Self::Config, bytes: &[u8]) -> Result<Snn4hrl<Self>, String>;
 }
+
+/// Writes [`SnnEnv`]'s `trainer_*` items inside an `impl SnnEnv for …` block, so that the
+/// trainer is compiled once, in this crate, for each environment (as HGR's
+/// `compiled_here`, which says why).
+macro_rules! compiled_here {
+    () => {
+        #[inline(never)]
+        fn trainer_new(cfg: Self::Config) -> Result<$crate::algo::snn4hrl::Snn4hrl<Self>, String> {
+            $crate::algo::snn4hrl::Snn4hrl::new_generic(cfg)
+        }
+        #[inline(never)]
+        fn trainer_evaluate(
+            t: &$crate::algo::snn4hrl::Snn4hrl<Self>,
+            episodes: u64,
+            seed_offset: u64,
+        ) -> Result<f64, $crate::engine::ppo::TrainError> {
+            t.evaluate_generic(episodes, seed_offset)
+        }
+        #[inline(never)]
+        fn trainer_iterate(
+            t: &mut $crate::algo::snn4hrl::Snn4hrl<Self>,
+        ) -> Result<$crate::run::metrics::Row, $crate::engine::ppo::TrainError> {
+            t.iterate_generic()
+        }
+        #[inline(never)]
+        fn trainer_checkpoint(t: &$crate::algo::snn4hrl::Snn4hrl<Self>) -> anyhow::Result<Vec<u8>> {
+            t.checkpoint_generic()
+        }
+        #[inline(never)]
+        fn trainer_restore(
+            cfg: Self::Config,
+            bytes: &[u8],
+        ) -> Result<$crate::algo::snn4hrl::Snn4hrl<Self>, String> {
+            $crate::algo::snn4hrl::Snn4hrl::restore_generic(cfg, bytes)
+        }
+    };
+}
+pub(crate) use compiled_here;
 
 /// What evaluation measures, and its column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -665,6 +717,11 @@ impl<E: SnnEnv> Snn4hrl<E> {
 
     /// A new run from the config's seed.
     pub fn new(cfg: E::Config) -> Result<Self, String> {
+        E::trainer_new(cfg)
+    }
+
+    /// [`Snn4hrl::new`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn new_generic(cfg: E::Config) -> Result<Self, String> {
         E::validate(&cfg)?;
         let env = E::new(&cfg)?;
         let p = E::params(&cfg);
@@ -856,6 +913,15 @@ impl<E: SnnEnv> Snn4hrl<E> {
     /// (never training's): the success rate on MazeBase, the mean episode reward on the ant
     /// ([`SnnEnv::EVAL`]). Episodes run in parallel and are summed in seed order.
     pub fn evaluate(&self, episodes: u64, seed_offset: u64) -> Result<f64, TrainError> {
+        E::trainer_evaluate(self, episodes, seed_offset)
+    }
+
+    /// [`Snn4hrl::evaluate`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn evaluate_generic(
+        &self,
+        episodes: u64,
+        seed_offset: u64,
+    ) -> Result<f64, TrainError> {
         let (env, skills, manager) = (&self.env, &*self.skills, &*self.manager);
         let t_manager = self.p.t_manager;
         let scores: Vec<Result<f64, TrainError>> = (0..episodes)
@@ -888,6 +954,11 @@ impl<E: SnnEnv> Snn4hrl<E> {
     /// One iteration of the current stage, then (after the first, every `eval_every`-th and
     /// the last) an evaluation.
     pub fn iterate(&mut self) -> Result<Row, TrainError> {
+        E::trainer_iterate(self)
+    }
+
+    /// [`Snn4hrl::iterate`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn iterate_generic(&mut self) -> Result<Row, TrainError> {
         let start = Instant::now();
         let before = self.global_step;
         let figures = if self.pretraining() {
@@ -937,6 +1008,11 @@ struct SnnCheckpoint<S> {
 impl<E: SnnEnv> Snn4hrl<E> {
     /// Everything to continue bit for bit.
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        E::trainer_checkpoint(self)
+    }
+
+    /// [`Snn4hrl::checkpoint`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn checkpoint_generic(&self) -> anyhow::Result<Vec<u8>> {
         let ck = SnnCheckpoint {
             seed: self.p.seed,
             total_steps: self.p.total_steps,
@@ -967,6 +1043,11 @@ impl<E: SnnEnv> Snn4hrl<E> {
 
     /// The run `checkpoint` saved, for `cfg`.
     pub fn restore(cfg: E::Config, bytes: &[u8]) -> Result<Self, String> {
+        E::trainer_restore(cfg, bytes)
+    }
+
+    /// [`Snn4hrl::restore`]'s body, compiled through [`compiled_here`].
+    pub(crate) fn restore_generic(cfg: E::Config, bytes: &[u8]) -> Result<Self, String> {
         let ck: SnnCheckpoint<E::Settings> = crate::run::decode(bytes, E::ALGO)?;
         let p = E::params(&cfg);
         crate::run::check_same_run(
