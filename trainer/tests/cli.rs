@@ -295,29 +295,6 @@ fn bad_ant_config_values_are_rejected_by_key() {
     }
 }
 
-/// A build without the `ant` feature refuses an AntGather run, naming the feature, from
-/// the option and from a config file.
-#[cfg(not(feature = "ant"))]
-#[test]
-fn without_the_ant_feature_an_ant_run_names_the_feature() {
-    refused(&["train", "--env", "ant"], None, &["`ant` cargo feature"]);
-    refused(
-        &["train"],
-        Some(("c.toml", "[env]\nname = \"ant\"\n")),
-        &["`ant` cargo feature"],
-    );
-    let out = trainer(
-        std::path::Path::new("."),
-        &["experiment", "ant-compare", "--out", "/nonexistent/never"],
-    );
-    assert!(!out.status.success());
-    assert!(
-        stderr(&out).contains("`ant` cargo feature"),
-        "{}",
-        stderr(&out)
-    );
-}
-
 #[test]
 fn unwritable_or_occupied_output_folder_fails_before_training() {
     let tmp = tempfile::tempdir().unwrap();

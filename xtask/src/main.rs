@@ -293,9 +293,24 @@ fn ci() -> Result<()> {
         "warnings",
     ];
     t.time("clippy without ant", || run_with("cargo", &clippy, &env))?;
+    // Its own tests: the library's unit tests and `tests/no_ant.rs` (every AntGather command
+    // refused by name). The integration tests ran above on the same code, which the feature
+    // only adds to, so they are not built a second time; the trainer is built unoptimised
+    // here (the dependencies are the optimised ones above), which none of these needs.
     let (p, f) = t.time("tests without ant", || {
         run_tests(
-            &["test", "--package", "hgr-trainer", "--no-default-features"],
+            &[
+                "--config",
+                "profile.test.package.hgr-trainer.opt-level=0",
+                "test",
+                "--package",
+                "hgr-trainer",
+                "--no-default-features",
+                "--lib",
+                "--bins",
+                "--test",
+                "no_ant",
+            ],
             &env,
         )
     })?;
