@@ -23,9 +23,10 @@ use anyhow::{Context, Result, bail};
 use super::{output, root, target_dir};
 
 const USAGE: &str = "\
-usage: cargo xtask fuzz [--seconds N] [--target NAME]
+usage: cargo xtask fuzz [--seconds N] [--jobs J] [--target NAME]
 
   --seconds N    libFuzzer's -max_total_time (default 60)
+  --jobs J       fuzzing processes at once (libFuzzer's -fork=J when above 1; default 1)
   --target NAME  the fuzz target, fuzz/fuzz_targets/NAME.rs (default load)";
 
 /// sanitizer-coverage as cargo-fuzz sets it up (less `-Zsanitizer=address`), plus the
@@ -44,12 +45,14 @@ const RUSTFLAGS: [&str; 8] = [
 /// What the command line asked for.
 struct Options {
     seconds: u64,
+    jobs: u64,
     target: String,
 }
 
 fn parse(args: &[String]) -> Result<Option<Options>> {
     let mut options = Options {
         seconds: 60,
+        jobs: 1,
         target: "load".to_string(),
     };
     let mut args = args.iter();
@@ -66,6 +69,14 @@ fn parse(args: &[String]) -> Result<Option<Options>> {
                     .ok()
                     .filter(|&s| s > 0)
                     .with_context(|| format!("--seconds `{v}`: not a positive integer"))?;
+            }
+            "--jobs" => {
+                let v = value()?;
+                options.jobs = v
+                    .parse()
+                    .ok()
+                    .filter(|&j| j > 0)
+                    .with_context(|| format!("--jobs `{v}`: not a positive integer"))?;
             }
             "--target" => options.target = value()?.clone(),
             "-h" | "--help" => {
@@ -118,6 +129,12 @@ impl Report {
         if let Some(c) = number_after(line, "cov: ") {
             self.cov = Some(c);
         }
+        // -fork mode's last line: `INFO: exiting: CODE time: Ss`.
+        if line.starts_with("INFO: exiting: ")
+            && let (Some(runs), Some(secs)) = (self.execs, number_after(line, " time: "))
+        {
+            self.done = Some((runs, secs));
+        }
         if line.starts_with("Done ")
             && let (Some(runs), Some(secs)) =
                 (number_after(line, "Done "), number_after(line, " runs in "))
@@ -133,7 +150,12 @@ impl Report {
 
 /// `cargo xtask fuzz`: builds the target, runs libFuzzer, prints the summary; fails on a crash.
 pub(crate) fn fuzz(args: &[String]) -> Result<()> {
-    let Some(Options { seconds, target }) = parse(args)? else {
+    let Some(Options {
+        seconds,
+        jobs,
+        target,
+    }) = parse(args)?
+    else {
         return Ok(());
     };
     let fuzz_dir = root().join("fuzz");
@@ -210,11 +232,14 @@ pub(crate) fn fuzz(args: &[String]) -> Result<()> {
     );
 
     // Run, echoing libFuzzer's output (all on stderr) as it comes.
-    let run_args = [
+    let mut run_args = vec![
         corpus.display().to_string(),
         format!("-max_total_time={seconds}"),
         format!("-artifact_prefix={}/", artifacts.display()),
     ];
+    if jobs > 1 {
+        run_args.push(format!("-fork={jobs}"));
+    }
     eprintln!("$ {} {}", shown(&binary), run_args.join(" "));
     let t0 = Instant::now();
     let mut child = Command::new(&binary)
@@ -261,7 +286,10 @@ pub(crate) fn fuzz(args: &[String]) -> Result<()> {
         bail!("{summary}: libFuzzer failed with {status} and wrote no artifact");
     }
     if report.done.is_none() {
-        bail!("{summary}: libFuzzer exited without its closing `Done N runs` line");
+        bail!(
+            "{summary}: libFuzzer exited without its closing `Done N runs` (or, with --jobs, \
+             `INFO: exiting`) line"
+        );
     }
     println!("{summary}, 0 crashes");
     Ok(())
@@ -286,6 +314,19 @@ mod tests {
         assert_eq!((r.execs, r.cov), (Some(216933), Some(478)));
         assert!(r.artifacts.is_empty());
 
+        let mut f = Report::default();
+        for line in [
+            "INFO: -fork=2: 181 seed inputs, starting to fuzz in /tmp/libFuzzerTemp.dir",
+            "#148964: cov: 490 ft: 963 corp: 181 exec/s: 74482 oom/timeout/crash: 0/0/0 time: 2s job: 1 dft_time: 0",
+            "#2790194: cov: 491 ft: 966 corp: 183 exec/s: 142318 oom/timeout/crash: 0/0/0 time: 20s job: 7 dft_time: 0",
+            "INFO: fuzzed for 20 seconds, wrapping up soon",
+            "INFO: exiting: 0 time: 20s",
+        ] {
+            f.read(line);
+        }
+        assert_eq!(f.done, Some((2790194, 20)));
+        assert_eq!(f.cov, Some(491));
+
         r.read("artifact_prefix='/w/target/fuzz/artifacts/'; Test unit written to /w/target/fuzz/artifacts/crash-da39a3ee");
         assert_eq!(r.artifacts, ["/w/target/fuzz/artifacts/crash-da39a3ee"]);
     }
@@ -298,7 +339,10 @@ mod tests {
         let o = parse(&args(&["--target", "load", "--seconds", "5"]))
             .unwrap()
             .unwrap();
-        assert_eq!((o.seconds, o.target.as_str()), (5, "load"));
+        assert_eq!((o.seconds, o.jobs, o.target.as_str()), (5, 1, "load"));
+        let o = parse(&args(&["--jobs", "2"])).unwrap().unwrap();
+        assert_eq!((o.seconds, o.jobs), (60, 2));
+        assert!(parse(&args(&["--jobs", "0"])).is_err());
         assert!(parse(&args(&["--seconds", "0"])).is_err());
         assert!(parse(&args(&["--seconds"])).is_err());
         assert!(parse(&args(&["--bogus"])).is_err());

@@ -262,9 +262,10 @@ fn ci() -> Result<()> {
     })?;
     t.time("cross", cross_targets)?;
     // The blob loader under libFuzzer for a bounded time, from the committed seed corpus
-    // (docs/fuzzing.md; `cargo xtask fuzz --seconds N` for longer).
+    // (docs/fuzzing.md; `cargo xtask fuzz --seconds N` for longer): two processes for 30 s,
+    // one per core, the same fuzzing time as one for 60 s.
     t.time("fuzz", || {
-        fuzz::fuzz(&["--seconds".to_string(), "60".to_string()])
+        fuzz::fuzz(&["--seconds", "30", "--jobs", "2"].map(String::from))
     })?;
     // Tests last, closing with one total over every test binary, so that the log's last
     // line says how many tests ran (cargo's own last line is often a doc-test binary's
@@ -463,6 +464,45 @@ const DEMO_STEPS: &str = "50000000";
 /// `--quick`: a pipeline check (the agent it deploys still fails most layouts).
 const QUICK_STEPS: &str = "3000000";
 
+/// `cargo xtask demo`'s options.
+#[derive(Debug, PartialEq, Eq)]
+struct DemoOptions {
+    /// `--quick`: the pipeline check's budget.
+    quick: bool,
+    /// `--seed N`: the run's seed (1).
+    seed: u64,
+}
+
+/// Parses `[--quick] [--seed N]`.
+fn demo_options(args: &[String]) -> Result<DemoOptions> {
+    let usage = || {
+        format!(
+            "usage: cargo xtask demo [--quick] [--seed N]  (got {})",
+            args.join(" ")
+        )
+    };
+    let mut o = DemoOptions {
+        quick: false,
+        seed: 1,
+    };
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--quick" => o.quick = true,
+            "--seed" => {
+                let v = it
+                    .next()
+                    .with_context(|| format!("--seed needs a value; {}", usage()))?;
+                o.seed = v
+                    .parse()
+                    .with_context(|| format!("--seed `{v}`: not a whole number; {}", usage()))?;
+            }
+            _ => bail!("{}", usage()),
+        }
+    }
+    Ok(o)
+}
+
 /// The README's main job: HGR on MazeBase Task 3 9×9 with the default settings on every
 /// core, then the exported blob replayed on an unseen layout (the maze drawn after every
 /// step) and evaluated (the deployed agent's decoding, greedy among the actions that change
@@ -470,16 +510,10 @@ const QUICK_STEPS: &str = "3000000";
 /// The binaries are built first, so the training time is training alone. The run folder is
 /// removed first, so the demo can be rerun.
 fn demo(args: &[String]) -> Result<()> {
-    let quick = match args {
-        [] => false,
-        [flag] if flag == "--quick" => true,
-        _ => bail!(
-            "usage: cargo xtask demo [--quick]  (got {})",
-            args.join(" ")
-        ),
-    };
+    let DemoOptions { quick, seed } = demo_options(args)?;
     let steps = if quick { QUICK_STEPS } else { DEMO_STEPS };
-    let name = "hgr-maze-task3-9x9-seed1";
+    let seed = seed.to_string();
+    let name = format!("hgr-maze-task3-9x9-seed{seed}");
     let dir = target_dir().join("demo").join(name);
     if dir.exists() {
         std::fs::remove_dir_all(&dir)
@@ -525,8 +559,8 @@ fn demo(args: &[String]) -> Result<()> {
     run(
         trainer,
         &[
-            "train", "--algo", "hgr", "--env", "maze", "--task", "3", "--size", "9", "--seed", "1",
-            "--steps", steps, "--out", out,
+            "train", "--algo", "hgr", "--env", "maze", "--task", "3", "--size", "9", "--seed",
+            &seed, "--steps", steps, "--out", out,
         ],
     )?;
     let trained = t1.elapsed();
@@ -676,4 +710,36 @@ fn cross_targets() -> Result<()> {
         "cargo",
         &["run", "--release", "--target", "thumbv7em-none-eabihf"],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(a: &[&str]) -> Vec<String> {
+        a.iter().map(|s| (*s).to_string()).collect()
+    }
+
+    #[test]
+    fn demo_options_parse_and_bad_ones_are_refused_by_name() {
+        let o = |a: &[&str]| demo_options(&args(a));
+        assert_eq!(
+            o(&[]).unwrap(),
+            DemoOptions {
+                quick: false,
+                seed: 1
+            }
+        );
+        assert_eq!(
+            o(&["--seed", "3", "--quick"]).unwrap(),
+            DemoOptions {
+                quick: true,
+                seed: 3
+            }
+        );
+        let err = |a: &[&str]| format!("{:#}", o(a).unwrap_err());
+        assert!(err(&["--seed"]).contains("--seed needs a value"));
+        assert!(err(&["--seed", "x"]).contains("--seed `x`"));
+        assert!(err(&["--fast"]).contains("usage: cargo xtask demo"));
+    }
 }
