@@ -80,6 +80,31 @@ enum Command {
     /// the torso's path, apples and bombs (caught ones crossed out), the point of each
     /// teacher segment nearest its subgoal, the walls. (MazeBase blobs: `hgr-run replay`.)
     Replay(ReplayArgs),
+    /// Draw runs' learning curves as one SVG: per curve, the mean ± std over its run folders
+    /// of one metrics.csv column against environment steps; with --at, also print a
+    /// Markdown table of the same figures at those step counts.
+    Plot(PlotArgs),
+}
+
+#[derive(Debug, Args)]
+struct PlotArgs {
+    /// LABEL=RUN[,RUN...]: one curve, the mean over these run folders (or metrics.csv files).
+    #[arg(required = true, value_name = "LABEL=RUNS")]
+    curves: Vec<String>,
+    /// The metrics.csv column to draw (every row where it is a number, pretraining
+    /// included).
+    #[arg(long, value_name = "NAME", default_value = "eval/success_rate")]
+    column: String,
+    /// Where to write the SVG.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// The picture's title [default: the column].
+    #[arg(long)]
+    title: Option<String>,
+    /// Step counts for the Markdown table (comma-separated, e.g. 10000000,50000000): each
+    /// cell is the mean ± std over runs of the column's last value at or before it.
+    #[arg(long, value_name = "STEPS", value_delimiter = ',')]
+    at: Vec<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -269,7 +294,57 @@ pub(crate) fn run(cli: Cli) -> Result<()> {
         }
         Command::Eval(args) => eval_ant(args),
         Command::Replay(args) => replay_ant(args),
+        Command::Plot(args) => plot(args),
     }
+}
+
+/// `trainer plot`: reads every run's metrics.csv first, so a bad folder or column is an
+/// error before anything is written.
+fn plot(args: PlotArgs) -> Result<()> {
+    use hgr_trainer::experiment::table::{self, Row};
+    let mut rows = Vec::new();
+    for curve in &args.curves {
+        let Some((label, runs)) = curve.split_once('=') else {
+            bail!("{curve}: a curve is LABEL=RUN[,RUN...]");
+        };
+        if label.is_empty() || runs.is_empty() {
+            bail!("{curve}: a curve is LABEL=RUN[,RUN...], with a label and at least one run");
+        }
+        let mut curves = Vec::new();
+        for run in runs.split(',') {
+            let path = Path::new(run);
+            let csv = if path.is_dir() {
+                path.join("metrics.csv")
+            } else {
+                path.to_path_buf()
+            };
+            let text = hgr_trainer::run::read_text_capped(
+                &csv,
+                hgr_trainer::run::MAX_METRICS_BYTES,
+                "a metrics.csv",
+            )?;
+            let c = table::column_curve(&text, &args.column)
+                .with_context(|| format!("{}", csv.display()))?;
+            if c.epochs.is_empty() {
+                bail!("{}: no row has a value of {}", csv.display(), args.column);
+            }
+            curves.push(c);
+        }
+        rows.push(Row {
+            label: label.to_string(),
+            runs: curves,
+        });
+    }
+    let title = args.title.as_deref().unwrap_or(&args.column);
+    let at: Vec<f64> = args.at.iter().map(|&s| s as f64).collect();
+    let (svg, md) = table::column_figures(title, &args.column, &rows, &at);
+    std::fs::write(&args.out, svg)
+        .with_context(|| format!("could not write {}", args.out.display()))?;
+    if !at.is_empty() {
+        print!("{md}");
+    }
+    eprintln!("wrote {}", args.out.display());
+    Ok(())
 }
 
 /// The AntGather agent in `blob` (`--env` must be `ant`).

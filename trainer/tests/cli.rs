@@ -897,3 +897,52 @@ fn config_defaults_prints_a_config_file_of_the_defaults() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("--env mars"), "{}", stderr(&out));
 }
+
+/// `trainer plot` draws runs' curves and prints the table at the asked steps; a curve
+/// without a label, a missing run or column is refused by name before the SVG is written.
+#[test]
+fn plot_draws_the_mean_of_runs_and_refuses_bad_curves_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (name, rows) in [
+        ("a", "100,0,0.2\n200,1,0.4\n"),
+        ("b", "100,0,0.4\n200,1,0.8\n"),
+    ] {
+        fs::create_dir(tmp.path().join(name)).unwrap();
+        fs::write(
+            tmp.path().join(name).join("metrics.csv"),
+            format!("global_step,stage,eval/success_rate\n{rows}"),
+        )
+        .unwrap();
+    }
+    let out = trainer(
+        tmp.path(),
+        &["plot", "--out", "p.svg", "--at", "100,200", "HGR=a,b"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        table.contains("| HGR | 0.300 ± 0.141 | 0.600 ± 0.283 | 2 |"),
+        "{table}"
+    );
+    assert!(
+        fs::read_to_string(tmp.path().join("p.svg"))
+            .unwrap()
+            .contains("HGR</text>")
+    );
+    for (args, needle) in [
+        (
+            &["plot", "--out", "q.svg", "a,b"][..],
+            "a curve is LABEL=RUN",
+        ),
+        (&["plot", "--out", "q.svg", "X=a,missing"][..], "missing"),
+        (
+            &["plot", "--out", "q.svg", "--column", "nope", "X=a"][..],
+            "no column nope",
+        ),
+    ] {
+        let out = trainer(tmp.path(), args);
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+        assert!(!tmp.path().join("q.svg").exists(), "{args:?} wrote the SVG");
+    }
+}

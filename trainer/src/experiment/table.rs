@@ -188,6 +188,12 @@ const COLOURS: [&str; 8] = [
 /// The curves as an SVG: per row, the mean over seeds of the reward per epoch (resampled on
 /// a grid of environment steps: each run's latest task epoch) with a shaded ± std band.
 pub fn plot(title: &str, rows: &[Row], total_steps: f64, m: &Measure) -> String {
+    plot_axis(title, rows, total_steps, m.axis, m.unit_range)
+}
+
+/// [`plot`] with the y axis named `axis`, spanning [0, 1] when `unit_range` (else the
+/// data's range).
+fn plot_axis(title: &str, rows: &[Row], total_steps: f64, axis: &str, unit_range: bool) -> String {
     const W: f64 = 760.0;
     const H: f64 = 440.0;
     const L: f64 = 64.0;
@@ -197,7 +203,7 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64, m: &Measure) -> String 
     const GRID: usize = 80;
     let max_step = total_steps.max(1.0);
     let x = |s: f64| L + (W - L - R) * s / max_step;
-    let (lo, hi) = if m.unit_range {
+    let (lo, hi) = if unit_range {
         (0.0, 1.0)
     } else {
         let all = rows
@@ -245,7 +251,7 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64, m: &Measure) -> String 
          <text x=\"16\" y=\"{c:.1}\" text-anchor=\"middle\" transform=\"rotate(-90 16 {c:.1})\">{}</text>",
         (L + W - R) / 2.0,
         H - 12.0,
-        m.axis,
+        axis.replace('&', "&amp;").replace('<', "&lt;"),
         c = (T + H - B) / 2.0
     );
     for (k, row) in rows.iter().enumerate() {
@@ -293,12 +299,122 @@ pub fn plot(title: &str, rows: &[Row], total_steps: f64, m: &Measure) -> String 
     svg
 }
 
+/// One run's `column` against environment steps: every row of its `metrics.csv` where the
+/// column holds a finite number, pretraining included (`trainer plot`).
+pub fn column_curve(text: &str, column: &str) -> Result<RunCurve> {
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else {
+        bail!("empty metrics file");
+    };
+    let cols: Vec<&str> = header.split(',').collect();
+    let at = |n: &str| cols.iter().position(|c| *c == n);
+    let Some(step_at) = at("global_step") else {
+        bail!("metrics file lacks global_step");
+    };
+    let Some(col_at) = at(column) else {
+        bail!(
+            "metrics file has no column {column} (it has {})",
+            cols.join(", ")
+        );
+    };
+    let mut epochs = Vec::new();
+    for line in lines {
+        let v: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| v.get(i).and_then(|s| s.parse::<f64>().ok());
+        let Some(step) = num(step_at) else {
+            bail!("a row has no readable global_step");
+        };
+        if let Some(x) = num(col_at).filter(|x| x.is_finite()) {
+            epochs.push((step, x));
+        }
+    }
+    let final_success = epochs.last().map_or(f64::NAN, |e| e.1);
+    Ok(RunCurve {
+        epochs,
+        final_success,
+    })
+}
+
+/// `trainer plot`'s figures for `rows` (each run read by [`column_curve`]): the SVG of
+/// the mean ± std curves of `column`, and a Markdown table with, per row, the mean ±
+/// std over its runs of the column's last value at or before each of `at` (environment
+/// steps) and the runs' count.
+pub fn column_figures(title: &str, column: &str, rows: &[Row], at: &[f64]) -> (String, String) {
+    let all = || rows.iter().flat_map(|r| r.runs.iter());
+    let total = all()
+        .flat_map(|c| c.epochs.last().map(|e| e.0))
+        .fold(1.0, f64::max);
+    let unit_range = all()
+        .flat_map(|c| c.epochs.iter())
+        .all(|e| (0.0..=1.0).contains(&e.1));
+    let svg = plot_axis(title, rows, total, column, unit_range);
+    let mut md = format!("| {column} |");
+    for s in at {
+        let _ = write!(md, " {} |", steps_label(*s));
+    }
+    md.push_str(" runs |\n|---|");
+    for _ in at {
+        md.push_str("---|");
+    }
+    md.push_str("---|\n");
+    for r in rows {
+        let _ = write!(md, "| {} |", r.label);
+        for s in at {
+            let vals: Vec<f64> = r.runs.iter().filter_map(|c| c.at(*s)).collect();
+            if vals.is_empty() {
+                md.push_str(" – |");
+            } else {
+                let _ = write!(md, " {} |", pm(mean_std(&vals)));
+            }
+        }
+        let _ = writeln!(md, " {} |", r.runs.len());
+    }
+    (svg, md)
+}
+
+/// `2000000` as `2 M`, `500000` as `0.5 M`.
+fn steps_label(s: f64) -> String {
+    format!("{} M", s / 1e6)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const CSV: &str = "global_step,stage,charts/success_rate,eval/success_rate\n\
         100,0,0.9,0.0\n200,0,0.8,0.0\n300,1,0.2,0.1\n400,1,0.6,0.1\n500,1,0.4,0.5\n";
+
+    #[test]
+    fn column_curves_read_every_stage_and_skip_what_is_not_a_number() {
+        let csv = "global_step,stage,x\n100,0,0.5\n200,0,NaN\n300,1,\n400,1,2.5\n";
+        let c = column_curve(csv, "x").unwrap();
+        assert_eq!(c.epochs, vec![(100.0, 0.5), (400.0, 2.5)]);
+        let err = column_curve(csv, "y").unwrap_err().to_string();
+        assert!(
+            err.contains("no column y") && err.contains("global_step, stage, x"),
+            "{err}"
+        );
+        assert!(column_curve("", "x").is_err());
+    }
+
+    #[test]
+    fn column_figures_table_is_mean_pm_std_of_the_last_value_at_or_before_each_step() {
+        let a = column_curve("global_step,x\n100,0.1\n200,0.3\n", "x").unwrap();
+        let b = column_curve("global_step,x\n100,0.3\n200,0.5\n", "x").unwrap();
+        let rows = [Row {
+            label: "L".into(),
+            runs: vec![a, b],
+        }];
+        let (svg, md) = column_figures("T", "x", &rows, &[50.0, 150.0, 1000.0]);
+        assert!(svg.starts_with("<svg") && svg.contains(">T</text>") && svg.contains(">x</text>"));
+        let last = md.lines().last().unwrap();
+        // √((0.1² + 0.1²) / 1) = 0.141 at 150 and 1000; nothing yet at 50.
+        assert_eq!(last, "| L | – | 0.200 ± 0.141 | 0.400 ± 0.141 | 2 |");
+        assert!(
+            md.starts_with("| x | 0.00005 M | 0.00015 M | 0.001 M | runs |"),
+            "{md}"
+        );
+    }
 
     #[test]
     fn max_and_average_count_only_task_epochs() {
