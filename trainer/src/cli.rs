@@ -318,13 +318,7 @@ fn plot(args: PlotArgs) -> Result<()> {
             } else {
                 path.to_path_buf()
             };
-            let text = hgr_trainer::run::read_text_capped(
-                &csv,
-                hgr_trainer::run::MAX_METRICS_BYTES,
-                "a metrics.csv",
-            )?;
-            let c = table::column_curve(&text, &args.column)
-                .with_context(|| format!("{}", csv.display()))?;
+            let c = table::RunCurve::read_column(&csv, &args.column)?;
             if c.epochs.is_empty() {
                 bail!("{}: no row has a value of {}", csv.display(), args.column);
             }

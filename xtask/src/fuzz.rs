@@ -49,6 +49,14 @@ struct Options {
     target: String,
 }
 
+/// `v`, the value of option `name`, as a positive integer.
+fn positive(name: &str, v: &str) -> Result<u64> {
+    v.parse()
+        .ok()
+        .filter(|&n| n > 0)
+        .with_context(|| format!("{name} `{v}`: not a positive integer"))
+}
+
 fn parse(args: &[String]) -> Result<Option<Options>> {
     let mut options = Options {
         seconds: 60,
@@ -62,22 +70,8 @@ fn parse(args: &[String]) -> Result<Option<Options>> {
                 .with_context(|| format!("`{arg}` needs a value\n\n{USAGE}"))
         };
         match arg.as_str() {
-            "--seconds" => {
-                let v = value()?;
-                options.seconds = v
-                    .parse()
-                    .ok()
-                    .filter(|&s| s > 0)
-                    .with_context(|| format!("--seconds `{v}`: not a positive integer"))?;
-            }
-            "--jobs" => {
-                let v = value()?;
-                options.jobs = v
-                    .parse()
-                    .ok()
-                    .filter(|&j| j > 0)
-                    .with_context(|| format!("--jobs `{v}`: not a positive integer"))?;
-            }
+            "--seconds" => options.seconds = positive(arg, value()?)?,
+            "--jobs" => options.jobs = positive(arg, value()?)?,
             "--target" => options.target = value()?.clone(),
             "-h" | "--help" => {
                 println!("{USAGE}");

@@ -65,6 +65,13 @@ impl RunCurve {
         RunCurve::parse_measure(&text, m).with_context(|| format!("{}", path.display()))
     }
 
+    /// Reads a run's `metrics.csv` as [`column_curve`] does.
+    pub fn read_column(path: &Path, column: &str) -> Result<RunCurve> {
+        let text =
+            crate::run::read_text_capped(path, crate::run::MAX_METRICS_BYTES, "a metrics.csv")?;
+        column_curve(&text, column).with_context(|| format!("{}", path.display()))
+    }
+
     /// Parses the text of a MazeBase `metrics.csv`.
     pub fn parse(text: &str) -> Result<RunCurve> {
         RunCurve::parse_measure(text, &Measure::MAZE)
@@ -72,11 +79,7 @@ impl RunCurve {
 
     /// Parses the text of a `metrics.csv`, reading `m`'s columns.
     pub fn parse_measure(text: &str, m: &Measure) -> Result<RunCurve> {
-        let mut lines = text.lines();
-        let Some(header) = lines.next() else {
-            bail!("empty metrics file");
-        };
-        let cols: Vec<&str> = header.split(',').collect();
+        let (cols, lines) = header(text)?;
         let at = |n: &str| cols.iter().position(|c| *c == n);
         let (Some(step_at), Some(success_at)) = (at("global_step"), at(m.reward)) else {
             bail!("metrics file lacks global_step or {}", m.reward);
@@ -299,14 +302,19 @@ fn plot_axis(title: &str, rows: &[Row], total_steps: f64, axis: &str, unit_range
     svg
 }
 
-/// One run's `column` against environment steps: every row of its `metrics.csv` where the
-/// column holds a finite number, pretraining included (`trainer plot`).
-pub fn column_curve(text: &str, column: &str) -> Result<RunCurve> {
+/// A `metrics.csv` text's column names and the lines after them.
+fn header(text: &str) -> Result<(Vec<&str>, std::str::Lines<'_>)> {
     let mut lines = text.lines();
     let Some(header) = lines.next() else {
         bail!("empty metrics file");
     };
-    let cols: Vec<&str> = header.split(',').collect();
+    Ok((header.split(',').collect(), lines))
+}
+
+/// One run's `column` against environment steps: every row of its `metrics.csv` where the
+/// column holds a finite number, pretraining included (`trainer plot`).
+pub fn column_curve(text: &str, column: &str) -> Result<RunCurve> {
+    let (cols, lines) = header(text)?;
     let at = |n: &str| cols.iter().position(|c| *c == n);
     let Some(step_at) = at("global_step") else {
         bail!("metrics file lacks global_step");
