@@ -298,3 +298,152 @@ fn ant_diagnostics_do_not_depend_on_the_thread_count() {
     assert_eq!(one.random.episodes, 3);
     assert!((0.0..=1.0).contains(&one.reach_rate), "{one:?}");
 }
+
+/// A tensor-by-tensor comparison of a batched gradient with the per-sample sum.
+fn assert_close<T: Tensors>(got: &T, want: &T, what: &str) {
+    for (t, (x, y)) in got.tensors().iter().zip(want.tensors()).enumerate() {
+        for (k, (a, b)) in x.iter().zip(y).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-5 + 1e-4 * b.abs(),
+                "{what}: tensor {t} element {k}: {a} vs {b}"
+            );
+        }
+    }
+}
+
+/// Random PPO and imitation targets for `n` samples.
+fn random_targets(n: usize, rng: &mut Pcg32) -> Vec<Target> {
+    (0..n)
+        .map(|k| {
+            if k % 5 == 4 {
+                Target {
+                    w_ppo: 0.0,
+                    w_bc: 0.5,
+                    ..Target::default()
+                }
+            } else {
+                Target {
+                    logp_old: -12.0 + rng.next_f32(),
+                    advantage: rng.next_f32() * 2.0 - 1.0,
+                    ret: rng.next_f32() * 2.0 - 1.0,
+                    w_ppo: 1.0,
+                    w_bc: 0.0,
+                }
+            }
+        })
+        .collect()
+}
+
+/// The ant's batched passes (student + φ in the difference form, the monitor; dense first
+/// layers as products over blocks) against the per-sample backward passes summed, on three
+/// chunks of more than one block through one buffer (the second with codes only): the loss sums are bit-identical (so
+/// the forward activations are the core's bits) and the gradients agree to rounding.
+#[test]
+fn ant_batched_chunk_grads_match_the_per_sample_sum() {
+    use hgr_trainer::engine::grad::{ChunkScratch, SUB_BLOCK};
+    use hgr_trainer::nets::ant::{AntMonitorInput, new_monitor};
+    let mut rng = Pcg32::new(9, 3);
+    let mut student = AntStudentModel::new(&mut rng);
+    randomise(&mut student, &mut rng, 0.15);
+    let monitor = new_monitor(&mut rng);
+    let coefs = PpoConfig::default().coefs();
+    let vec_of = |rng: &mut Pcg32| -> [f32; OBS_ANT] {
+        core::array::from_fn(|_| rng.next_f32() * 2.0 - 1.0)
+    };
+    let (mut s_grad, mut m_grad) = (student.zeroed(), monitor.zeroed());
+    let (mut s_scratch, mut m_scratch) = (ChunkScratch::default(), ChunkScratch::default());
+    // Mixed goals, then a chunk of codes only (fine-tuning's), then mixed again.
+    for round in 0..3 {
+        let n = SUB_BLOCK + 29 + 40 * round;
+        let s_inputs: Vec<AntStudentInput> = (0..n)
+            .map(|k| AntStudentInput {
+                obs: vec_of(&mut rng),
+                goal: if round == 1 || k % 3 == 2 {
+                    AntGoal::Code(core::array::from_fn(|_| rng.next_f32() * 4.0 - 2.0))
+                } else {
+                    AntGoal::Target(vec_of(&mut rng))
+                },
+                action: core::array::from_fn(|_| (rng.next_u32() % 5) as u8),
+            })
+            .collect();
+        let m_inputs: Vec<AntMonitorInput> = (0..n)
+            .map(|_| AntMonitorInput {
+                obs: vec_of(&mut rng),
+                time: rng.next_f32(),
+                action: core::array::from_fn(|_| (rng.next_u32() % 5) as u8),
+            })
+            .collect();
+        let targets = random_targets(n, &mut rng);
+        // Shuffled indices, as a minibatch's.
+        let mut idx: Vec<u32> = (0..n as u32).collect();
+        for k in (1..n).rev() {
+            idx.swap(k, rng.next_u32() as usize % (k + 1));
+        }
+
+        let mut got = LossStats::default();
+        student
+            .chunk_grad(
+                &s_inputs,
+                &idx,
+                &targets,
+                &coefs,
+                0.5,
+                &mut s_grad,
+                &mut s_scratch,
+                &mut got,
+            )
+            .unwrap();
+        let (mut want_grad, mut want) = (student.zeroed(), LossStats::default());
+        for (&i, t) in idx.iter().zip(&targets) {
+            student
+                .sample_grad(
+                    &s_inputs[i as usize],
+                    t,
+                    &coefs,
+                    0.5,
+                    &mut want_grad,
+                    &mut want,
+                )
+                .unwrap();
+        }
+        assert_eq!(
+            format!("{got:?}"),
+            format!("{want:?}"),
+            "student round {round}"
+        );
+        assert_close(&*s_grad, &*want_grad, &format!("student round {round}"));
+
+        let mut got = LossStats::default();
+        monitor
+            .chunk_grad(
+                &m_inputs,
+                &idx,
+                &targets,
+                &coefs,
+                0.5,
+                &mut m_grad,
+                &mut m_scratch,
+                &mut got,
+            )
+            .unwrap();
+        let (mut want_grad, mut want) = (monitor.zeroed(), LossStats::default());
+        for (&i, t) in idx.iter().zip(&targets) {
+            monitor
+                .sample_grad(
+                    &m_inputs[i as usize],
+                    t,
+                    &coefs,
+                    0.5,
+                    &mut want_grad,
+                    &mut want,
+                )
+                .unwrap();
+        }
+        assert_eq!(
+            format!("{got:?}"),
+            format!("{want:?}"),
+            "monitor round {round}"
+        );
+        assert_close(&*m_grad, &*want_grad, &format!("monitor round {round}"));
+    }
+}

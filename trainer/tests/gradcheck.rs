@@ -6,7 +6,8 @@
 //! finite differences of the loss itself, with the clipped and unclipped branches active.
 use hgr_core::heads::HeadLayout;
 use hgr_core::policy::{
-    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+    EncoderForm, Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher,
+    TeacherActs,
 };
 use hgr_core::rng::Pcg32;
 use hgr_trainer::engine::grad::{self, Tensors};
@@ -473,6 +474,7 @@ fn run_student_chunk<const OBS: usize, const H: usize, const K: usize, const A: 
     grad::student_chunk_grad(
         &net.student,
         &net.phi,
+        EncoderForm::TargetOnly,
         batch.len(),
         |i| {
             let goal = match &batch[i].1 {

@@ -171,7 +171,7 @@ fn pin_maze_snn4hrl() {
 fn pin_ant_hgr() {
     check(
         &ant(Variant::Hgr),
-        expect!["steps 4984 epochs 7 digest c6efc154107af555"],
+        expect!["steps 4984 epochs 7 digest 044e11bad6dc0e63"],
     );
 }
 
@@ -180,7 +180,7 @@ fn pin_ant_hgr() {
 fn pin_ant_hsp() {
     check(
         &ant(Variant::Hsp),
-        expect!["steps 4552 epochs 6 digest 2ce6f046260d40c3"],
+        expect!["steps 4552 epochs 6 digest ce04bc846daea193"],
     );
 }
 
@@ -189,7 +189,7 @@ fn pin_ant_hsp() {
 fn pin_ant_hrac() {
     check(
         &ant(Variant::Hrac),
-        expect!["steps 4750 epochs 6 digest 7eb5c06033cef34a"],
+        expect!["steps 4750 epochs 6 digest 0d9cb0db51026809"],
     );
 }
 

@@ -10,7 +10,8 @@
 //! tests check it).
 use hgr_core::nn::Linear;
 use hgr_core::policy::{
-    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+    EncoderForm, Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher,
+    TeacherActs,
 };
 
 /// A network's tensors as owned vectors, in [`Tensors`] order (for checkpoints).
@@ -406,23 +407,18 @@ pub fn teacher_backward<const OBS: usize, const H: usize, const K: usize>(
 /// keep the core's bits. So the batched gradients differ from the per-sample backward passes
 /// above (which are unfused) in rounding only; the finite-difference tests check both.
 pub mod batch {
-    /// Register tile of the products: `R` rows (a multiple of the vector width) by `C`
-    /// samples or columns, `R·C/lanes` accumulators (16 of 32 zmm registers for AVX-512, 8
-    /// of 16 ymm for AVX2).
+    /// Register tile of the products: `R` rows by `C` samples or columns. One shape for
+    /// every instruction set: a tile only groups outputs, each still summed in its own fixed
+    /// order, so the shape does not change the bits, and one shape (not one per vector
+    /// width, chosen at run time) keeps each product's code to one copy in each of the
+    /// instruction-set contexts it is inlined into. 16 × 4 is 8 ymm accumulators with AVX2,
+    /// 4 zmm with AVX-512, 16 xmm on the baseline.
     macro_rules! by_lanes {
         ($f:ident::<_, _>($($arg:expr),* $(,)?)) => {
-            match crate::engine::simd::lanes() {
-                16 => $f::<64, 4>($($arg),*),
-                8 => $f::<16, 4>($($arg),*),
-                _ => $f::<8, 4>($($arg),*),
-            }
+            $f::<16, 4>($($arg),*)
         };
         ($f:ident::<_, _, $fused:literal>($($arg:expr),* $(,)?)) => {
-            match crate::engine::simd::lanes() {
-                16 => $f::<64, 4, $fused>($($arg),*),
-                8 => $f::<16, 4, $fused>($($arg),*),
-                _ => $f::<8, 4, $fused>($($arg),*),
-            }
+            $f::<16, 4, $fused>($($arg),*)
         };
     }
 
@@ -778,6 +774,15 @@ pub struct ChunkScratch {
     phi_d_code: Vec<f32>,
     phi_dh: Vec<f32>,
     phi_l2_t: Vec<f32>,
+    /// A block's dense inputs side by side (the state, and φ's targets), for the batched
+    /// first layers; φ's pass on the state (difference form): hidden activations, codes,
+    /// `dL/dhidden`; the student's first-layer activations before they join the code.
+    x1: Vec<f32>,
+    t1: Vec<f32>,
+    now_h: Vec<f32>,
+    now_code: Vec<f32>,
+    now_dh: Vec<f32>,
+    h1: Vec<f32>,
     /// The first layer's written columns (the monitor's or student's, and φ's).
     first: Columns,
     phi_first: Columns,
@@ -851,6 +856,11 @@ fn heads_block_backward(
 /// Rows of the padded policy head ([`pad_policy`]).
 const PAD_ROWS: usize = 8;
 
+/// From this many rows on, the core's dense kernel sums each output in increasing input
+/// order from `+0.0` (its register blocks of 32 rows), which is [`batch::matmul`]'s order,
+/// so a policy head this wide (the ant's 8 × 5 logits) is one product over the block.
+const WIDE_HEAD: usize = 32;
+
 /// The policy head's columns (`a` rows each, `h` columns) padded to [`PAD_ROWS`] rows with
 /// zeros, into `out` (`h · PAD_ROWS` values), for [`heads_block_forward`]; nothing when `a` is
 /// not in `2..=PAD_ROWS` (then the core's kernel runs on the head as it is).
@@ -895,14 +905,17 @@ fn heads_block_forward(
         .zip(values.iter_mut())
         .take(m)
     {
-        if pi_pad.is_empty() {
+        if pi_pad.is_empty() && a < WIDE_HEAD {
             core_k::dense(pi, hs, out);
         }
         let mut vs = [0.0f32];
         core_k::dense(v, hs, &mut vs);
         *value = vs[0];
     }
-    if !pi_pad.is_empty() {
+    if pi_pad.is_empty() && a >= WIDE_HEAD {
+        // The core sums a head of this many rows in increasing `t` from `+0.0` too.
+        batch::matmul(pi, a, &h2[..m * h], h, &mut logits[..m * a]);
+    } else if !pi_pad.is_empty() {
         let padded = &mut padded[..m * PAD_ROWS];
         batch::matmul(pi_pad, PAD_ROWS, &h2[..m * h], h, padded);
         for (out, p) in logits
@@ -957,6 +970,7 @@ fn monitor_first_layer(
 fn monitor_block_forward<'a, const IN: usize, const H: usize, const A: usize>(
     net: &Monitor<IN, H, A>,
     input: impl Fn(usize) -> (Obs<'a>, f32),
+    dense: Option<&[f32]>,
     h1: &mut [f32],
     h2: &mut [f32],
     pi_pad: &[f32],
@@ -968,9 +982,24 @@ fn monitor_block_forward<'a, const IN: usize, const H: usize, const A: usize>(
     let m = values.len();
     let n_obs = IN.saturating_sub(1);
     let (obs_w, time_w) = net.l1.as_slice().split_at(n_obs * H);
-    for (i, h) in h1.chunks_exact_mut(H).take(m).enumerate() {
-        let (obs, time) = input(i);
-        monitor_first_layer(obs_w, time_w, obs, time, h)?;
+    if let Some(x) = dense {
+        // The core's `W_obs s` over the block, then its `+ w_time τ` and tanh per sample.
+        batch::matmul(obs_w, H, &x[..m * n_obs], n_obs, &mut h1[..m * H]);
+        for (i, h) in h1.chunks_exact_mut(H).take(m).enumerate() {
+            let time = input(i).1;
+            if !time.is_finite() {
+                return Err(hgr_core::Error::NonFinite {
+                    what: "time fraction",
+                });
+            }
+            core_k::dense_add(time_w, &[time], h);
+            core_k::tanh_in_place(h);
+        }
+    } else {
+        for (i, h) in h1.chunks_exact_mut(H).take(m).enumerate() {
+            let (obs, time) = input(i);
+            monitor_first_layer(obs_w, time_w, obs, time, h)?;
+        }
     }
     batch::matmul(net.l2.as_slice(), H, h1, H, h2);
     for h in h2.chunks_exact_mut(H) {
@@ -1037,6 +1066,7 @@ impl MonitorBlock {
         monitor_block_forward(
             net,
             input,
+            None,
             &mut self.h1[..m * H],
             &mut self.h2[..m * H],
             &self.pi_pad,
@@ -1104,10 +1134,14 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
         let h2 = &mut sc.h2[..m * H];
         let d2 = &mut sc.d2[..m * H];
         let d1 = &mut sc.d1[..m * H];
-        // Forward: the core's first layer per sample, the hidden layer and heads batched.
+        // Forward: the core's first layer (batched over dense inputs, per sample over
+        // sparse ones), the hidden layer and heads batched.
+        let dense = gather_dense(m, n_obs, |i| Some(input(s0 + i).0), &mut sc.x1)?;
+        let obs_x = dense.then(|| &sc.x1[..m * n_obs]);
         monitor_block_forward(
             net,
             |i| input(s0 + i),
+            obs_x,
             h1,
             h2,
             &sc.pi_pad,
@@ -1139,10 +1173,16 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
         let (obs_g, time_g) = grad.l1.as_mut_slice().split_at_mut(n_obs * H);
         for (i, (d, h)) in d1.chunks_exact_mut(H).zip(h1.chunks_exact(H)).enumerate() {
             kernels::tanh_backward(h, d);
-            let (obs, time) = input(s0 + i);
-            sc.first.add::<H>(obs_g, d, obs);
-            kernels::outer_add(time_g, d, &[time]);
+            kernels::outer_add(time_g, d, &[input(s0 + i).1]);
         }
+        first_block_backward::<H>(
+            obs_g,
+            m,
+            obs_x,
+            |i| Some(input(s0 + i).0),
+            d1,
+            &mut sc.first,
+        );
         s0 += m;
     }
     let (pi_g, v_g) = sc.heads_grad.split_at(A * H);
@@ -1155,19 +1195,116 @@ pub fn monitor_chunk_grad<'a, const IN: usize, const H: usize, const A: usize>(
 /// (`Ok`; gradients reach φ) or a given code (`Err`).
 pub type StudentSample<'a, const K: usize> = (Obs<'a>, Result<Obs<'a>, [f32; K]>);
 
+/// Copies the dense inputs `obs(0..m)` (`k` values each) side by side into `buf` (a
+/// sample's row zero where `obs` gives `None`), checking them as the core's first layer
+/// does. Returns false, with `buf` unspecified, when any input is sparse: then the first
+/// layer runs sample by sample.
+#[inline(always)]
+fn gather_dense<'a>(
+    m: usize,
+    k: usize,
+    obs: impl Fn(usize) -> Option<Obs<'a>>,
+    buf: &mut Vec<f32>,
+) -> Result<bool, hgr_core::Error> {
+    ensure(buf, m * k);
+    for (i, row) in buf.chunks_exact_mut(k).take(m).enumerate() {
+        match obs(i) {
+            Some(Obs::Dense(x)) => {
+                if x.len() != k {
+                    return Err(hgr_core::Error::InputLength {
+                        expected: k,
+                        found: x.len(),
+                    });
+                }
+                if !x.iter().all(|v| v.is_finite()) {
+                    return Err(hgr_core::Error::NonFinite {
+                        what: "observation",
+                    });
+                }
+                row.copy_from_slice(x);
+            }
+            Some(Obs::Sparse(_)) => return Ok(false),
+            None => row.fill(0.0),
+        }
+    }
+    Ok(true)
+}
+
+/// A first layer `tanh(W x)` (`H` rows) over a block of `m` samples into `h` (`m · H`): one
+/// [`batch::matmul`] over the gathered dense inputs `dense` (the core's sums, in its
+/// order, so the core's bits), or the core's kernel sample by sample (`None`). A sample
+/// whose `obs` is `None` gets zeros.
+#[inline(always)]
+fn first_block_forward<'a, const H: usize>(
+    w: &[f32],
+    m: usize,
+    dense: Option<&[f32]>,
+    obs: impl Fn(usize) -> Option<Obs<'a>>,
+    h: &mut [f32],
+) -> Result<(), hgr_core::Error> {
+    use hgr_core::nn::kernels as core_k;
+    let h = &mut h[..m * H];
+    if let Some(x) = dense {
+        let k = w.len() / H;
+        batch::matmul(w, H, &x[..m * k], k, h);
+    } else {
+        for (i, hi) in h.chunks_exact_mut(H).enumerate() {
+            match obs(i) {
+                Some(o) => first_layer_forward(w, o, hi)?,
+                None => hi.fill(0.0),
+            }
+        }
+    }
+    for hi in h.chunks_exact_mut(H) {
+        core_k::tanh_in_place(hi);
+    }
+    Ok(())
+}
+
+/// A first layer's gradient `g += Σ_i d_i x_iᵀ` over a block (`d` is `dL/d(W x)`, `m · H`):
+/// one [`batch::matmul_tn_acc`] over the gathered dense inputs, or sample by sample through
+/// `columns` (which records what it writes). Samples whose `obs` is `None` add nothing.
+#[inline(always)]
+fn first_block_backward<'a, const H: usize>(
+    g: &mut [f32],
+    m: usize,
+    dense: Option<&[f32]>,
+    obs: impl Fn(usize) -> Option<Obs<'a>>,
+    d: &[f32],
+    columns: &mut Columns,
+) {
+    if let Some(x) = dense {
+        let k = g.len() / H;
+        batch::matmul_tn_acc(d, H, x, k, m, g);
+        columns.all = true;
+    } else {
+        for (i, di) in d.chunks_exact(H).take(m).enumerate() {
+            if let Some(o) = obs(i) {
+                columns.add::<H>(g, di, o);
+            }
+        }
+    }
+}
+
 /// The gradient of a chunk of `n` student samples with the student's code from φ or given,
 /// written into `grad_student` and `grad_phi` (as [`monitor_chunk_grad`] does: only the
 /// first-layer columns `scratch` marks are cleared); `input(i)` is sample `i`, `loss` as for
-/// [`monitor_chunk_grad`]. φ's gradient is zero when no sample has a target.
+/// [`monitor_chunk_grad`]. `form` is the target encoder (eq. 7 or 8): with
+/// [`EncoderForm::Difference`] the code is `φ(s*) − φ(s)` (or `z − φ(s)` for a given `z`),
+/// so φ's gradient also flows through the state; with [`EncoderForm::TargetOnly`] it is
+/// `φ(s*)` (or `z`), and φ's gradient is zero when no sample has a target.
 ///
 /// The arithmetic is [`student_backward`] then [`phi_backward`]'s over blocks of samples;
 /// the hidden layer `W2 h1 + Wg g` is one product with `[W2 | Wg]` over `[h1, g]`, which is
-/// the core's order, so the forward activations are the core's bits.
+/// the core's order, so the forward activations are the core's bits. Dense inputs go
+/// through the first layers as products over the block too (a block of sparse inputs, the
+/// maze's, takes the core's sparse kernel sample by sample).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>(
     student: &Student<OBS, H, K, A>,
     phi: &Phi<OBS, H, K>,
+    form: EncoderForm,
     n: usize,
     input: impl Fn(usize) -> StudentSample<'a, K>,
     mut loss: impl FnMut(usize, &[f32; A], f32, &mut [f32; A]) -> f32,
@@ -1175,11 +1312,12 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     grad_phi: &mut Phi<OBS, H, K>,
     scratch: &mut ChunkScratch,
 ) -> Result<(), hgr_core::Error> {
-    use hgr_core::nn::kernels as core_k;
+    let diff = matches!(form, EncoderForm::Difference);
     let x_len = H + K;
     let sc = scratch;
     ensure(&mut sc.x2, SUB_BLOCK * x_len);
     ensure(&mut sc.d1, SUB_BLOCK * x_len);
+    ensure(&mut sc.h1, SUB_BLOCK * H);
     ensure(&mut sc.h2, SUB_BLOCK * H);
     ensure(&mut sc.d2, SUB_BLOCK * H);
     ensure(&mut sc.logits, SUB_BLOCK * A);
@@ -1194,6 +1332,11 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     ensure(&mut sc.phi_d_code, SUB_BLOCK * K);
     ensure(&mut sc.phi_code, SUB_BLOCK * K);
     ensure(&mut sc.phi_l2_t, H * K);
+    if diff {
+        ensure(&mut sc.now_h, SUB_BLOCK * H);
+        ensure(&mut sc.now_dh, SUB_BLOCK * H);
+        ensure(&mut sc.now_code, SUB_BLOCK * K);
+    }
     sc.heads_grad.clear();
     sc.heads_grad.resize((A + 1) * H, 0.0);
     sc.l2_grad.clear();
@@ -1209,51 +1352,82 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     sc.heads_t[A * H..(A + 1) * H].copy_from_slice(student.v.as_slice());
     pad_policy(student.pi.as_slice(), A, H, &mut sc.pi_pad);
     batch::transpose(phi.l2.as_slice(), K, H, &mut sc.phi_l2_t);
+    let state = |i: usize| Some(input(i).0);
+    let target = |i: usize| input(i).1.ok();
     let mut s0 = 0;
     while s0 < n {
         let m = SUB_BLOCK.min(n - s0);
-        let x2 = &mut sc.x2[..m * x_len];
-        let h2 = &mut sc.h2[..m * H];
-        let d2 = &mut sc.d2[..m * H];
-        let d1 = &mut sc.d1[..m * x_len];
-        let mut any_target = false;
-        // Forward: the first layers of φ and the student per sample (the core's kernels),
-        // then φ's codes and the hidden layer batched (the core's sums, in its order).
-        for (i, x) in x2.chunks_exact_mut(x_len).enumerate() {
-            let (obs, goal) = input(s0 + i);
-            let ph = &mut sc.phi_h[i * H..(i + 1) * H];
-            if let Ok(target) = goal {
-                any_target = true;
-                first_layer_forward(phi.l1.as_slice(), target, ph)?;
-                core_k::tanh_in_place(ph);
-            } else {
-                ph.fill(0.0);
-            }
-            let h1 = &mut x[..H];
-            first_layer_forward(student.w1.as_slice(), obs, h1)?;
-            core_k::tanh_in_place(h1);
-        }
+        let any_target = (0..m).any(|i| input(s0 + i).1.is_ok());
+        // The block's dense inputs side by side (None: a sparse block).
+        let obs_dense = gather_dense(m, OBS, |i| state(s0 + i), &mut sc.x1)?;
+        let target_dense = any_target && gather_dense(m, OBS, |i| target(s0 + i), &mut sc.t1)?;
+        let obs_x = obs_dense.then(|| &sc.x1[..m * OBS]);
+        let target_x = target_dense.then(|| &sc.t1[..m * OBS]);
+        // Forward: the first layers of φ and the student (batched over dense inputs, the
+        // core's kernel sample by sample otherwise), then φ's codes and the hidden layer
+        // batched (the core's sums, in its order).
+        first_block_forward::<H>(
+            student.w1.as_slice(),
+            m,
+            obs_x,
+            |i| state(s0 + i),
+            &mut sc.h1,
+        )?;
         let codes = &mut sc.phi_code[..m * K];
         if any_target {
+            first_block_forward::<H>(
+                phi.l1.as_slice(),
+                m,
+                target_x,
+                |i| target(s0 + i),
+                &mut sc.phi_h,
+            )?;
             batch::matmul(phi.l2.as_slice(), K, &sc.phi_h[..m * H], H, codes);
         }
-        for (i, (x, code)) in x2
+        if diff {
+            first_block_forward::<H>(
+                phi.l1.as_slice(),
+                m,
+                obs_x,
+                |i| state(s0 + i),
+                &mut sc.now_h,
+            )?;
+            batch::matmul(
+                phi.l2.as_slice(),
+                K,
+                &sc.now_h[..m * H],
+                H,
+                &mut sc.now_code[..m * K],
+            );
+        }
+        let x2 = &mut sc.x2[..m * x_len];
+        for (i, ((x, code), h1)) in x2
             .chunks_exact_mut(x_len)
             .zip(codes.chunks_exact(K))
+            .zip(sc.h1.chunks_exact(H))
             .enumerate()
         {
-            let g = &mut x[H..];
+            let (hx, g) = x.split_at_mut(H);
+            hx.copy_from_slice(h1);
             match input(s0 + i).1 {
                 Ok(_) => g.copy_from_slice(code),
                 Err(given) => g.copy_from_slice(&given),
+            }
+            if diff {
+                for (gk, nk) in g.iter_mut().zip(&sc.now_code[i * K..(i + 1) * K]) {
+                    *gk -= nk;
+                }
             }
             if !g.iter().all(|v| v.is_finite()) {
                 return Err(hgr_core::Error::NonFinite { what: "code" });
             }
         }
+        let h2 = &mut sc.h2[..m * H];
+        let d2 = &mut sc.d2[..m * H];
+        let d1 = &mut sc.d1[..m * x_len];
         batch::matmul(&sc.l2[..H * x_len], H, x2, x_len, h2);
         for h in h2.chunks_exact_mut(H) {
-            core_k::tanh_in_place(h);
+            hgr_core::nn::kernels::tanh_in_place(h);
         }
         heads_block_forward(
             student.pi.as_slice(),
@@ -1286,35 +1460,77 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
         // [dW2 | dWg] += d2 [h1, g]ᵀ, and [dL/dh1, dL/dg] = [W2 | Wg]ᵀ d2.
         batch::matmul_tn_acc(d2, H, x2, x_len, m, &mut sc.l2_grad);
         batch::matmul_fused(&sc.l2_t, x_len, d2, H, d1);
+        // dL/dh1 (back through tanh, kept where h1 was) and φ's dL/dcode at the target:
+        // dL/dg for samples with a target, zero for a given code.
         for (i, (d, x)) in d1
             .chunks_exact_mut(x_len)
             .zip(x2.chunks_exact(x_len))
             .enumerate()
         {
-            let (obs, goal) = input(s0 + i);
             let (dh1, dg) = d.split_at_mut(H);
             kernels::tanh_backward(&x[..H], dh1);
-            sc.first.add::<H>(grad_student.w1.as_mut_slice(), dh1, obs);
-            // φ's input: dL/dcode for samples with a target, zero for a given code.
+            sc.h1[i * H..(i + 1) * H].copy_from_slice(dh1);
             let dc = &mut sc.phi_d_code[i * K..(i + 1) * K];
-            if goal.is_ok() {
+            if input(s0 + i).1.is_ok() {
                 dc.copy_from_slice(dg);
             } else {
                 dc.fill(0.0);
             }
         }
+        first_block_backward::<H>(
+            grad_student.w1.as_mut_slice(),
+            m,
+            obs_x,
+            |i| state(s0 + i),
+            &sc.h1[..m * H],
+            &mut sc.first,
+        );
         if any_target {
             let ph = &sc.phi_h[..m * H];
             let dc = &sc.phi_d_code[..m * K];
             let dh = &mut sc.phi_dh[..m * H];
             batch::matmul_tn_acc(dc, K, ph, H, m, grad_phi.l2.as_mut_slice());
             batch::matmul_fused(&sc.phi_l2_t, H, dc, K, dh);
-            for (i, (d, h)) in dh.chunks_exact_mut(H).zip(ph.chunks_exact(H)).enumerate() {
-                if let (_, Ok(target)) = input(s0 + i) {
-                    kernels::tanh_backward(h, d);
-                    sc.phi_first.add::<H>(grad_phi.l1.as_mut_slice(), d, target);
+            for (d, h) in dh.chunks_exact_mut(H).zip(ph.chunks_exact(H)) {
+                kernels::tanh_backward(h, d);
+            }
+            first_block_backward::<H>(
+                grad_phi.l1.as_mut_slice(),
+                m,
+                target_x,
+                |i| target(s0 + i),
+                &sc.phi_dh[..m * H],
+                &mut sc.phi_first,
+            );
+        }
+        if diff {
+            // Through −φ(s): dL/dcode = −dL/dg for every sample.
+            for (dc, d) in sc
+                .phi_d_code
+                .chunks_exact_mut(K)
+                .zip(d1.chunks_exact(x_len))
+                .take(m)
+            {
+                for (c, &v) in dc.iter_mut().zip(&d[H..]) {
+                    *c = -v;
                 }
             }
+            let nh = &sc.now_h[..m * H];
+            let dc = &sc.phi_d_code[..m * K];
+            let dh = &mut sc.now_dh[..m * H];
+            batch::matmul_tn_acc(dc, K, nh, H, m, grad_phi.l2.as_mut_slice());
+            batch::matmul_fused(&sc.phi_l2_t, H, dc, K, dh);
+            for (d, h) in dh.chunks_exact_mut(H).zip(nh.chunks_exact(H)) {
+                kernels::tanh_backward(h, d);
+            }
+            first_block_backward::<H>(
+                grad_phi.l1.as_mut_slice(),
+                m,
+                obs_x,
+                |i| state(s0 + i),
+                &sc.now_dh[..m * H],
+                &mut sc.phi_first,
+            );
         }
         s0 += m;
     }

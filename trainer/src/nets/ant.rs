@@ -8,7 +8,8 @@
 //! reaches φ through both terms.
 use hgr_core::heads::HeadLayout;
 use hgr_core::policy::{
-    Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher, TeacherActs,
+    EncoderForm, Monitor, MonitorActs, Obs, Phi, PhiActs, Student, StudentActs, Teacher,
+    TeacherActs,
 };
 use hgr_core::rng::Pcg32;
 
@@ -106,6 +107,47 @@ impl PpoModel for AntMonitor {
         );
         grad::monitor_backward(self, obs, input.time, &acts, &d_logits, d_value, grad);
         Ok(())
+    }
+
+    /// The batched pass ([`grad::monitor_chunk_grad`]), the first layer a product over
+    /// each block's observations.
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[AntMonitorInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut grad::ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let input = |k: usize| &inputs[idx[k] as usize];
+        // `l1` is the first of the monitor's tensors.
+        scratch.track(Some((0, HIDDEN)), None);
+        grad::monitor_chunk_grad(
+            self,
+            idx.len().min(targets.len()),
+            #[inline(always)]
+            |k| (Obs::Dense(&input(k).obs), input(k).time),
+            #[inline(always)]
+            |k, logits, value, d_logits| {
+                loss::categorical(
+                    logits,
+                    action_layout(),
+                    &input(k).action,
+                    value,
+                    &targets[k],
+                    coefs,
+                    scale,
+                    d_logits,
+                    stats,
+                )
+            },
+            grad,
+            scratch,
+        )
     }
 }
 
@@ -262,6 +304,58 @@ impl PpoModel for AntStudentModel {
         let neg: [f32; CODE] = core::array::from_fn(|k| -dg[k]);
         grad::phi_backward(&self.phi, obs, &now_acts, &neg, &mut grad.phi);
         Ok(())
+    }
+
+    /// The batched pass ([`grad::student_chunk_grad`] in the difference form): every
+    /// layer, the first ones included, a product over each block of samples.
+    #[inline(always)]
+    fn chunk_grad(
+        &self,
+        inputs: &[AntStudentInput],
+        idx: &[u32],
+        targets: &[Target],
+        coefs: &LossCoefs,
+        scale: f32,
+        grad: &mut Self,
+        scratch: &mut grad::ChunkScratch,
+        stats: &mut LossStats,
+    ) -> Result<(), hgr_core::Error> {
+        let input = |k: usize| &inputs[idx[k] as usize];
+        // The tensors are φ's `l1`, `l2`, then the student's `w1`, ...
+        scratch.track(Some((2, HIDDEN)), Some((0, HIDDEN)));
+        let AntStudentModel { phi, student } = grad;
+        grad::student_chunk_grad(
+            &self.student,
+            &self.phi,
+            EncoderForm::Difference,
+            idx.len().min(targets.len()),
+            #[inline(always)]
+            |k| {
+                let s = input(k);
+                let goal = match &s.goal {
+                    AntGoal::Target(t) => Ok(Obs::Dense(t)),
+                    AntGoal::Code(z) => Err(*z),
+                };
+                (Obs::Dense(&s.obs), goal)
+            },
+            #[inline(always)]
+            |k, logits, value, d_logits| {
+                loss::categorical(
+                    logits,
+                    action_layout(),
+                    &input(k).action,
+                    value,
+                    &targets[k],
+                    coefs,
+                    scale,
+                    d_logits,
+                    stats,
+                )
+            },
+            student,
+            phi,
+            scratch,
+        )
     }
 }
 

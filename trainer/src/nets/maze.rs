@@ -372,6 +372,7 @@ impl PpoModel for StudentModel {
         grad::student_chunk_grad(
             &self.student,
             &self.phi,
+            EncoderForm::TargetOnly,
             n,
             #[inline(always)]
             |k| {
