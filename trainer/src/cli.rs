@@ -327,6 +327,7 @@ fn plot(args: PlotArgs) -> Result<()> {
         rows.push(Row {
             label: label.to_string(),
             runs: curves,
+            deployed: Vec::new(),
         });
     }
     let title = args.title.as_deref().unwrap_or(&args.column);

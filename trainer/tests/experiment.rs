@@ -60,8 +60,32 @@ fn rerun_skips_finished_runs_and_resumes_stopped_ones_bit_for_bit() {
     let a = tempfile::tempdir().unwrap();
     let s = experiment::execute(&runs, a.path(), 2, 1).unwrap();
     assert_eq!(s, [Status::Started, Status::Started]);
+    // Each finished run has its deployed figure, evaluated in the trainer (no blob).
+    let deployed: Vec<experiment::Deployed> = runs
+        .iter()
+        .map(|r| {
+            let text = std::fs::read_to_string(a.path().join(&r.folder).join(experiment::DEPLOYED))
+                .unwrap();
+            serde_json::from_str(&text).unwrap()
+        })
+        .collect();
+    for d in &deployed {
+        assert_eq!((d.episodes, d.seed_offset), (1000, 1_000_000), "{d:?}");
+        assert_eq!(d.how, "trainer, from the checkpoint");
+        assert!((0.0..=1.0).contains(&d.score), "{d:?}");
+    }
+    // A stale figure (other episodes) is evaluated again on a rerun, to the same value.
+    let stale = a.path().join(&runs[0].folder).join(experiment::DEPLOYED);
+    std::fs::write(
+        &stale,
+        r#"{"episodes":5,"seed_offset":0,"score":7.0,"how":"x"}"#,
+    )
+    .unwrap();
     let s = experiment::execute(&runs, a.path(), 2, 1).unwrap();
     assert_eq!(s, [Status::Skipped, Status::Skipped]);
+    let again: experiment::Deployed =
+        serde_json::from_str(&std::fs::read_to_string(&stale).unwrap()).unwrap();
+    assert_eq!(again, deployed[0]);
 
     // Stopped halfway (a run of half the steps leaves its checkpoint), then resumed.
     let b = tempfile::tempdir().unwrap();
@@ -109,6 +133,23 @@ fn rerun_skips_finished_runs_and_resumes_stopped_ones_bit_for_bit() {
         md.contains("| HRAC |") && md.contains("| SNN4HRL |"),
         "{md}"
     );
+    // The deployed column holds each run's figure (one seed: ± 0).
+    assert!(md.contains("Deployed success, 1000 unseen layouts"), "{md}");
+    for (r, d) in runs.iter().zip(&deployed) {
+        let label = if r.folder.starts_with("hrac") {
+            "HRAC"
+        } else {
+            "SNN4HRL"
+        };
+        let line = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label} |")))
+            .unwrap();
+        assert!(
+            line.contains(&format!("| {:.3} ± 0.000 | 1 |", d.score)),
+            "{line}"
+        );
+    }
     assert!(out.join("table4.svg").is_file() && out.join("table4.csv").is_file());
     std::fs::remove_dir_all(&out).unwrap();
 
@@ -268,4 +309,41 @@ fn ant_compare_reruns_resume_hrac_and_snn4hrl_bit_for_bit_and_table11_has_four_r
         md.contains("| HRAC |") && md.contains("| SNN4HRL |"),
         "{md}"
     );
+}
+
+/// An HGR run's deployed figure is its agent.blob in the runtime with the deployed decoding
+/// on the 1000 layouts from seed 10⁶: the runtime's own evaluation of the blob, called here
+/// directly, gives the same success rate.
+#[test]
+fn a_finished_hgr_run_is_deployed_on_1000_unseen_layouts_through_the_runtime() {
+    let runs = experiment::by_name("compare-task1")
+        .unwrap()
+        .runs(&settings())
+        .unwrap();
+    let hgr: Vec<RunSpec> = runs
+        .into_iter()
+        .filter(|r| r.folder.starts_with("hgr-"))
+        .collect();
+    assert_eq!(hgr.len(), 1);
+    let a = tempfile::tempdir().unwrap();
+    experiment::execute(&hgr, a.path(), 1, 2).unwrap();
+    let dir = a.path().join(&hgr[0].folder);
+    let d: experiment::Deployed =
+        serde_json::from_str(&std::fs::read_to_string(dir.join(experiment::DEPLOYED)).unwrap())
+            .unwrap();
+    assert_eq!((d.episodes, d.seed_offset), (1000, 1_000_000));
+    assert_eq!(d.how, "agent.blob in hgr-runtime");
+    let blob = std::fs::read(dir.join(RunDir::BLOB)).unwrap();
+    // The runtime's agent at the trainer's input capacity (the blob of a 7×7 run fits it).
+    let mut agent = hgr_runtime::Agent::<{ hgr_trainer::nets::maze::OBS_CAP }, 64, 8, 6>::boxed();
+    agent.load(&blob).unwrap();
+    let want = hgr_runtime::maze::evaluate(
+        &*agent,
+        None,
+        hgr_runtime::maze::Decoding::Effective,
+        1_000_000..1_001_000,
+    )
+    .unwrap();
+    assert_eq!(want.episodes, 1000);
+    assert_eq!(d.score, want.success_rate());
 }

@@ -11,6 +11,9 @@
 //! - **Resumable**: a run folder with a `done` marker is skipped; one with a config (a run
 //!   that was stopped) continues from its checkpoint; anything else starts. A folder whose
 //!   config is not the run's is an error, never overwritten.
+//! - **Deployed figure**: a finished run's agent on unseen seeds ([`deployed`]), written to
+//!   `deployed.json` in its folder (once; a skipped run gets it if it lacks it) and shown in
+//!   the tables next to the paper's columns.
 //! - **Outputs**, per table: `{table}.md` (the paper's columns, [`crate::experiment::table`]),
 //!   `{table}.svg` (mean ± std curves), and `{table}.csv` (every run's task epochs); the
 //!   tables together in `DIR/{experiment}.md`.
@@ -35,6 +38,122 @@ use table::RunCurve;
 
 /// The file that marks a finished run.
 pub const DONE: &str = "done";
+
+/// A finished run's deployed figure ([`Deployed`], JSON).
+pub const DEPLOYED: &str = "deployed.json";
+
+/// First seed of the deployed figure's episodes: far above every evaluation seed training
+/// uses (`eval_seed_offset` counts up from 0), and below 2^63 (training's layouts).
+pub const DEPLOYED_SEED_OFFSET: u64 = 1_000_000;
+
+/// Episodes of the deployed figure: 1000 unseen layouts on MazeBase (a success rate to
+/// ±1.6 % at one std); 100 AntGather episodes (each 1000 MuJoCo steps).
+pub fn deployed_episodes(env: EnvName) -> u64 {
+    match env {
+        EnvName::Ant => 100,
+        _ => 1000,
+    }
+}
+
+/// A run's deployed agent on unseen seeds: MazeBase's success rate, AntGather's mean episode
+/// reward, and how it was evaluated.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Deployed {
+    /// Episodes, one per seed.
+    pub episodes: u64,
+    /// The first seed.
+    pub seed_offset: u64,
+    /// Success rate (MazeBase) or mean episode reward (AntGather).
+    pub score: f64,
+    /// `"agent.blob in hgr-runtime"` or `"trainer, from the checkpoint"`.
+    pub how: String,
+}
+
+/// The deployed figure of the finished run `cfg` in `dir`: its `agent.blob` through the
+/// runtime with the deployed decoding when it has one (HGR and its variants), otherwise the
+/// algorithm restored from its checkpoint and evaluated in the trainer with the same
+/// decoding and seeds (HRAC, SNN4HRL).
+pub fn deployed(cfg: &RunConfig, dir: &RunDir) -> Result<Deployed> {
+    let episodes = deployed_episodes(cfg.env.name);
+    let seed_offset = DEPLOYED_SEED_OFFSET;
+    let blob_path = dir.path(RunDir::BLOB);
+    let (score, how) = if blob_path.is_file() {
+        let blob = hgr_runtime::read_capped(
+            &blob_path,
+            hgr_runtime::MAX_BLOB_BYTES as u64,
+            "a weight blob",
+        )?;
+        let score = deployed_blob(cfg, &blob, episodes, seed_offset)
+            .map_err(|e| anyhow!("{}: {e}", blob_path.display()))?;
+        (score, "agent.blob in hgr-runtime")
+    } else {
+        let ck = dir.read_checkpoint()?.ok_or_else(|| {
+            anyhow!(
+                "{}: neither agent.blob nor a checkpoint to evaluate",
+                dir.root().display()
+            )
+        })?;
+        let alg = crate::launch::build(cfg, Some(&ck))
+            .map_err(|e| anyhow!("{}: {e}", dir.root().display()))?;
+        let Some(score) = alg.evaluate_unseen(episodes, seed_offset) else {
+            bail!(
+                "{}: {} exports no agent.blob and has no evaluation in the trainer",
+                dir.root().display(),
+                alg.name()
+            );
+        };
+        (score?, "trainer, from the checkpoint")
+    };
+    if !score.is_finite() {
+        bail!("{}: the deployed figure is {score}", dir.root().display());
+    }
+    Ok(Deployed {
+        episodes,
+        seed_offset,
+        score,
+        how: how.into(),
+    })
+}
+
+fn deployed_blob(cfg: &RunConfig, blob: &[u8], episodes: u64, seed_offset: u64) -> Result<f64> {
+    match cfg.env.name {
+        #[cfg(feature = "ant")]
+        EnvName::Ant => {
+            let mut agent = hgr_runtime::AntGatherAgent::boxed();
+            agent.load(blob)?;
+            let model = crate::env::ant::load_model()?;
+            let s = crate::env::ant::deploy::evaluate(&agent, &model, episodes, seed_offset)
+                .map_err(|e| anyhow!(e))?;
+            Ok(s.reward)
+        }
+        #[cfg(not(feature = "ant"))]
+        EnvName::Ant => bail!("{}", crate::config::NO_ANT),
+        _ => Ok(crate::algo::hgr::maze::evaluate_deployed_blob(
+            blob,
+            episodes,
+            seed_offset,
+        )?),
+    }
+}
+
+/// The run's `deployed.json`, computed and written first when it is missing (or unreadable,
+/// or for other episodes or seeds).
+pub fn ensure_deployed(cfg: &RunConfig, dir: &RunDir) -> Result<Deployed> {
+    let path = dir.path(DEPLOYED);
+    if let Ok(text) = std::fs::read_to_string(&path)
+        && let Ok(d) = serde_json::from_str::<Deployed>(&text)
+        && d.episodes == deployed_episodes(cfg.env.name)
+        && d.seed_offset == DEPLOYED_SEED_OFFSET
+    {
+        return Ok(d);
+    }
+    let d = deployed(cfg, dir)?;
+    run::write_atomic(
+        &path,
+        format!("{}\n", serde_json::to_string_pretty(&d)?).as_bytes(),
+    )?;
+    Ok(d)
+}
 
 /// One row of a table: its label and how to make its config from the base.
 #[derive(Debug, Clone)]
@@ -382,6 +501,7 @@ pub fn execute_one(spec: &RunSpec, root: &Path, threads: usize) -> Result<Status
             );
         }
         if done.is_file() {
+            ensure_deployed(&spec.config, &dir)?;
             return Ok(Status::Skipped);
         }
         status = Status::Resumed;
@@ -401,6 +521,8 @@ pub fn execute_one(spec: &RunSpec, root: &Path, threads: usize) -> Result<Status
     pool.install(|| crate::launch::train(&spec.config, &dir, checkpoint.as_deref(), &opts, |_| {}))
         .with_context(|| format!("run {}", spec.folder))?;
     run::write_atomic(&done, b"finished\n")?;
+    ensure_deployed(&spec.config, &dir)
+        .with_context(|| format!("run {}: the deployed figure", spec.folder))?;
     Ok(status)
 }
 
@@ -489,9 +611,14 @@ pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
         let mut csv = String::from("algorithm,seed,global_step,reward\n");
         for row in &t.rows {
             let mut curves = Vec::new();
+            let mut deployed = Vec::new();
             for seed in 1..=s.seeds {
                 let dir = runs_root.join(folder(t, row, seed, s.size));
                 let c = RunCurve::read(&dir.join(RunDir::METRICS), measure)?;
+                let run_dir = RunDir::open(&dir)?;
+                let cfg = RunConfig::parse(&run_dir.read_config()?, true)
+                    .map_err(|e| anyhow!("{}: {e}", run_dir.path(RunDir::CONFIG).display()))?;
+                deployed.push(ensure_deployed(&cfg, &run_dir)?.score);
                 for (step, r) in &c.epochs {
                     let _ = writeln!(csv, "{},{seed},{step},{r}", row.key);
                 }
@@ -500,6 +627,7 @@ pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
             rows.push(table::Row {
                 label: row.label.clone(),
                 runs: curves,
+                deployed,
             });
         }
         let md = table::markdown(&t.title, &rows, measure);

@@ -7,7 +7,9 @@
 //! the paper defines them, the **maximum reward** is the highest reward of any epoch and the
 //! **average reward** the total reward divided by the number of epochs. The **final success
 //! rate** is the run's last `eval/success_rate` (the deployed agent on seeds training never
-//! used), or its last epoch's reward for algorithms without an evaluation. Each is reported
+//! used), or its last epoch's reward for algorithms without an evaluation. The **deployed**
+//! column is the finished agent on unseen seeds from 10⁶ (`deployed.json`,
+//! [`crate::experiment::deployed`]): 1000 MazeBase layouts, 100 AntGather episodes. Each is reported
 //! as mean ± standard deviation over seeds (sample standard deviation, n − 1; 0 for one seed).
 use std::fmt::Write as _;
 use std::path::Path;
@@ -23,6 +25,8 @@ pub struct Measure {
     pub eval: &'static str,
     /// The final figure's table heading.
     pub final_label: &'static str,
+    /// The deployed figure's table heading.
+    pub deployed_label: &'static str,
     /// The plot's y axis.
     pub axis: &'static str,
     /// The y axis spans [0, 1] (rates); otherwise the data's range.
@@ -35,6 +39,7 @@ impl Measure {
         reward: "charts/success_rate",
         eval: "eval/success_rate",
         final_label: "Final success rate",
+        deployed_label: "Deployed success, 1000 unseen layouts",
         axis: "success rate per epoch",
         unit_range: true,
     };
@@ -43,6 +48,7 @@ impl Measure {
         reward: "charts/episode_reward",
         eval: "eval/episode_reward",
         final_label: "Final eval reward",
+        deployed_label: "Deployed reward, 100 unseen episodes",
         axis: "episode reward per epoch",
         unit_range: false,
     };
@@ -156,24 +162,32 @@ pub struct Row {
     pub label: String,
     /// Its runs.
     pub runs: Vec<RunCurve>,
+    /// Each run's deployed figure, in the runs' order (empty: not evaluated).
+    pub deployed: Vec<f64>,
 }
 
 fn pm((m, s): (f64, f64)) -> String {
     format!("{m:.3} ± {s:.3}")
 }
 
-/// The table in the paper's form plus the final success rate, as Markdown.
+/// The table in the paper's form plus the final success rate and the deployed figure, as
+/// Markdown.
 pub fn markdown(title: &str, rows: &[Row], m: &Measure) -> String {
     let mut out = format!(
-        "### {title}\n\n| Algorithm | Maximum reward | Average reward | {} | seeds |\n\
-         | --- | --- | --- | --- | --- |\n",
-        m.final_label
+        "### {title}\n\n| Algorithm | Maximum reward | Average reward | {} | {} | seeds |\n\
+         | --- | --- | --- | --- | --- | --- |\n",
+        m.final_label, m.deployed_label
     );
     for r in rows {
         let of = |f: fn(&RunCurve) -> f64| mean_std(&r.runs.iter().map(f).collect::<Vec<_>>());
+        let deployed = if r.deployed.is_empty() {
+            "—".to_owned()
+        } else {
+            pm(mean_std(&r.deployed))
+        };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {deployed} | {} |",
             r.label,
             pm(of(RunCurve::max_reward)),
             pm(of(RunCurve::average_reward)),
@@ -412,6 +426,7 @@ mod tests {
         let rows = [Row {
             label: "L".into(),
             runs: vec![a, b],
+            deployed: Vec::new(),
         }];
         let (svg, md) = column_figures("T", "x", &rows, &[50.0, 150.0, 1000.0]);
         assert!(svg.starts_with("<svg") && svg.contains(">T</text>") && svg.contains(">x</text>"));
@@ -463,16 +478,27 @@ mod tests {
                 .collect(),
             final_success: fin,
         };
-        let rows = [Row {
+        let mut rows = [Row {
             label: "HGR".into(),
             runs: vec![run(&[0.0, 0.5, 1.0], 0.9), run(&[0.2, 0.4], 0.7)],
+            deployed: vec![0.95, 0.85],
         }];
         let md = markdown("T", &rows, &Measure::MAZE);
-        // max: 1.0 and 0.4 → 0.7 ± 0.424; avg: 0.5 and 0.3 → 0.4 ± 0.141; final 0.8 ± 0.141.
+        // max: 1.0 and 0.4 → 0.7 ± 0.424; avg: 0.5 and 0.3 → 0.4 ± 0.141; final 0.8 ± 0.141;
+        // deployed 0.9 ± 0.071.
         assert!(
-            md.contains("| HGR | 0.700 ± 0.424 | 0.400 ± 0.141 | 0.800 ± 0.141 | 2 |"),
+            md.contains(
+                "| HGR | 0.700 ± 0.424 | 0.400 ± 0.141 | 0.800 ± 0.141 | 0.900 ± 0.071 | 2 |"
+            ),
             "{md}"
         );
+        assert!(
+            md.contains("| Deployed success, 1000 unseen layouts |"),
+            "{md}"
+        );
+        rows[0].deployed.clear();
+        let md = markdown("T", &rows, &Measure::MAZE);
+        assert!(md.contains("| 0.800 ± 0.141 | — | 2 |"), "{md}");
         let svg = plot("T", &rows, 3.0, &Measure::MAZE);
         assert!(svg.contains("<polygon") && svg.contains("HGR") && svg.ends_with("</svg>\n"));
     }

@@ -71,6 +71,18 @@ pub trait Algorithm {
     /// algorithm has no agent the runtime can represent.
     fn export_blob(&self) -> Result<Option<Vec<u8>>>;
 
+    /// The agent's score on `episodes` unseen seeds from `seed_offset`, evaluated in the
+    /// trainer with the deployed decoding, for an algorithm that exports no blob (HRAC,
+    /// SNN4HRL); `None` for those whose `agent.blob` the runtime evaluates. MazeBase: the
+    /// success rate; AntGather: the mean episode reward.
+    fn evaluate_unseen(
+        &self,
+        _episodes: u64,
+        _seed_offset: u64,
+    ) -> Option<Result<f64, TrainError>> {
+        None
+    }
+
     /// What the exported blob is, when it is not simply the last iteration's agent.
     fn blob_note(&self) -> Option<String> {
         None

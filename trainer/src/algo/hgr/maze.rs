@@ -541,6 +541,22 @@ impl HgrTrainer<Maze> {
     }
 }
 
+/// The success rate of an exported MazeBase agent's `blob` on `episodes` seeds from
+/// `seed_offset` (training's top bit cleared), with the deployed decoding: `hgr-run eval`'s
+/// figure.
+pub fn evaluate_deployed_blob(
+    blob: &[u8],
+    episodes: u64,
+    seed_offset: u64,
+) -> Result<f64, hgr_runtime::Error> {
+    evaluate_blob(
+        blob,
+        episodes,
+        seed_offset,
+        hgr_runtime::maze::Decoding::Effective,
+    )
+}
+
 /// [`HgrTrainer::evaluate`] of an exported agent's `blob`.
 fn evaluate_blob(
     blob: &[u8],

@@ -530,6 +530,11 @@ impl<E: HracEnv> crate::run::Algorithm for HracTrainer<E> {
         Ok(None)
     }
 
+    /// [`HracTrainer::evaluate`]: greedy teacher, projection, the deployed student.
+    fn evaluate_unseen(&self, episodes: u64, seed_offset: u64) -> Option<Result<f64, TrainError>> {
+        Some(self.evaluate(episodes, seed_offset))
+    }
+
     fn learned(&self) -> Vec<&[f32]> {
         crate::run::Algorithm::learned(&self.inner)
     }

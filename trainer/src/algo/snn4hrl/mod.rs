@@ -1118,6 +1118,11 @@ impl<E: SnnEnv> crate::run::Algorithm for Snn4hrl<E> {
         Ok(None)
     }
 
+    /// [`Snn4hrl::evaluate`]: greedy manager, greedy skills (the deployed decoding).
+    fn evaluate_unseen(&self, episodes: u64, seed_offset: u64) -> Option<Result<f64, TrainError>> {
+        Some(self.evaluate(episodes, seed_offset))
+    }
+
     fn learned(&self) -> Vec<&[f32]> {
         crate::run::learned_of(
             [self.skills.tensors(), self.manager.tensors()],
