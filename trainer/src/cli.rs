@@ -174,9 +174,10 @@ struct ExperimentArgs {
     /// Seeds 1..=N per row.
     #[arg(long, value_name = "N", default_value_t = 3)]
     seeds: u64,
-    /// Environment steps per run.
-    #[arg(long, value_name = "N", default_value_t = 2_000_000)]
-    steps: u64,
+    /// Environment steps per run [default: each table's budget: MazeBase Task 1 10 M, Task 2
+    /// 20 M, Task 3 50 M (where HGR has levelled off on 9×9); AntGather 2 M].
+    #[arg(long, value_name = "N")]
+    steps: Option<u64>,
     /// Map size.
     #[arg(long, value_name = "N", default_value_t = 9)]
     size: usize,
@@ -617,7 +618,7 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
 fn experiment(args: ExperimentArgs) -> Result<()> {
     use hgr_trainer::experiment;
     let exp = experiment::by_name(&args.name)?;
-    if args.seeds == 0 || args.steps == 0 {
+    if args.seeds == 0 || args.steps == Some(0) {
         bail!("--seeds and --steps must be at least 1");
     }
     if !(5..=12).contains(&args.size) {
@@ -663,11 +664,14 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     let runs = exp.runs(&settings)?;
     std::fs::create_dir_all(args.out.join("runs"))
         .with_context(|| format!("could not create {}", args.out.display()))?;
+    let mut budgets: Vec<u64> = exp.tables.iter().map(|t| settings.steps_for(t)).collect();
+    budgets.dedup();
+    let budgets: Vec<String> = budgets.iter().map(u64::to_string).collect();
     eprintln!(
         "experiment {}: {} runs of {} steps, {jobs} at once with {threads} threads each, in {}",
         exp.name,
         runs.len(),
-        args.steps,
+        budgets.join(" / "),
         args.out.display()
     );
     let t0 = std::time::Instant::now();

@@ -16,7 +16,7 @@ fn settings() -> Settings {
     base.hrac.samples = 32;
     Settings {
         seeds: 1,
-        steps: 8_000,
+        steps: Some(8_000),
         size: 7,
         jobs: 2,
         threads: 1,
@@ -166,7 +166,7 @@ fn the_antgather_tables_run_hgr_on_the_ant_with_the_variants_switches() {
     use hgr_trainer::experiment::{Settings, by_name};
     let s = Settings {
         seeds: 2,
-        steps: 100_000,
+        steps: Some(100_000),
         size: 9,
         jobs: 1,
         threads: 1,
@@ -245,7 +245,7 @@ fn ant_compare_reruns_resume_hrac_and_snn4hrl_bit_for_bit_and_table11_has_four_r
     ant_base.snn4hrl.eval_episodes = 1;
     let s = Settings {
         seeds: 1,
-        steps: 6_000,
+        steps: Some(6_000),
         size: 9,
         jobs: 1,
         threads: 1,

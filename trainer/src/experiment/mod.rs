@@ -199,9 +199,27 @@ pub struct TableSpec {
     pub task: u8,
     /// An AntGather table (HGR on the ant; rewards, not success rates).
     pub ant: bool,
+    /// Environment steps per run unless `--steps` says otherwise ([`maze_budget`]; 2 M on
+    /// AntGather).
+    pub steps: u64,
     /// Rows.
     pub rows: Vec<RowSpec>,
 }
+
+/// The MazeBase tables' budget per run on `task`: where HGR's deployed success on 9×9 has
+/// levelled off (docs/results/mazebase-tables.md): Task 1 at 10 M steps, Task 2 at 20 M,
+/// Task 3 at 50 M.
+pub const fn maze_budget(task: u8) -> u64 {
+    match task {
+        1 => 10_000_000,
+        2 => 20_000_000,
+        _ => 50_000_000,
+    }
+}
+
+/// The AntGather tables' budget per run unless `--steps` says otherwise (a pipeline budget:
+/// docs/results/antgather.md has what larger ones reach).
+pub const ANT_BUDGET: u64 = 2_000_000;
 
 /// An experiment: its tables.
 #[derive(Debug, Clone)]
@@ -284,6 +302,7 @@ fn maze_tables(kind: &str, tasks: &[u8]) -> Vec<TableSpec> {
                 title: format!("Table {}: {caption} in Task {task} of MazeBase", ROMAN[n]),
                 task,
                 ant: false,
+                steps: maze_budget(task),
                 rows,
             }
         })
@@ -332,6 +351,7 @@ fn ant_table(kind: &str) -> TableSpec {
         title: format!("Table {}: {caption}", ROMAN[n]),
         task: 0,
         ant: true,
+        steps: ANT_BUDGET,
         rows,
     }
 }
@@ -407,8 +427,8 @@ pub enum Status {
 pub struct Settings {
     /// Seeds `1..=seeds`.
     pub seeds: u64,
-    /// Environment steps per run.
-    pub steps: u64,
+    /// Environment steps per run (`None`: each table's own budget, [`TableSpec::steps`]).
+    pub steps: Option<u64>,
     /// Map size.
     pub size: usize,
     /// Runs at once.
@@ -420,6 +440,13 @@ pub struct Settings {
     pub base: RunConfig,
     /// Base config of the AntGather tables (the same file over the ant's defaults).
     pub ant_base: RunConfig,
+}
+
+impl Settings {
+    /// The steps per run of table `t`.
+    pub fn steps_for(&self, t: &TableSpec) -> u64 {
+        self.steps.unwrap_or(t.steps)
+    }
 }
 
 impl Experiment {
@@ -456,10 +483,10 @@ fn run_spec(t: &TableSpec, row: &RowSpec, seed: u64, s: &Settings) -> Result<Run
     };
     row.variant.apply(&mut cfg);
     cfg.seed = seed;
-    cfg.total_steps = s.steps;
-    cfg.hgr.pretrain_steps = Some(
-        crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(s.steps),
-    );
+    let steps = s.steps_for(t);
+    cfg.total_steps = steps;
+    cfg.hgr.pretrain_steps =
+        Some(crate::algo::hgr::HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(steps));
     if let Some((tm, ts)) = row.t_monitor_student {
         cfg.hgr.game.t_monitor = tm;
         cfg.hgr.game.t_student = ts;
@@ -597,10 +624,7 @@ pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
     } else {
         format!("{}x{} maps", s.size, s.size)
     };
-    let mut all = format!(
-        "## Experiment {}: {} seeds, {} environment steps per run, {maps}\n\n",
-        exp.name, s.seeds, s.steps
-    );
+    let mut all = format!("## Experiment {}: {} seeds, {maps}\n\n", exp.name, s.seeds);
     for t in &exp.tables {
         let measure = if t.ant {
             &table::Measure::ANT
@@ -640,11 +664,12 @@ pub fn report(exp: &Experiment, s: &Settings, out: &Path) -> Result<String> {
         write("csv", &csv)?;
         let svg = write(
             "svg",
-            &table::plot(&t.title, &rows, s.steps as f64, measure),
+            &table::plot(&t.title, &rows, s.steps_for(t) as f64, measure),
         )?;
         let _ = writeln!(
             all,
-            "{md}\nCurves: `{}`.\n",
+            "{md}\n{} environment steps per run. Curves: `{}`.\n",
+            s.steps_for(t),
             svg.file_name()
                 .map(|n| n.to_string_lossy())
                 .unwrap_or_default()
@@ -677,5 +702,38 @@ mod tests {
                 .to_string()
                 .contains("compare")
         );
+    }
+
+    #[test]
+    fn each_table_runs_at_its_own_budget_unless_steps_is_given() {
+        let mut s = Settings {
+            seeds: 1,
+            steps: None,
+            size: 9,
+            jobs: 1,
+            threads: 1,
+            base: RunConfig::default(),
+            ant_base: RunConfig::defaults_for(EnvName::Ant),
+        };
+        let budget = |name: &str, s: &Settings| -> Vec<(u64, u64)> {
+            let e = by_name(name).unwrap();
+            e.runs(s)
+                .unwrap()
+                .iter()
+                .map(|r| (r.config.total_steps, r.config.hgr.pretrain_steps.unwrap()))
+                .collect()
+        };
+        // HGR's 40 % of pretraining goes with the budget.
+        assert_eq!(budget("compare-task1", &s)[0], (10_000_000, 4_000_000));
+        assert_eq!(budget("compare-task2", &s)[0], (20_000_000, 8_000_000));
+        assert_eq!(budget("ablation-task3", &s)[0], (50_000_000, 20_000_000));
+        assert_eq!(budget("ant-compare", &s)[0].0, ANT_BUDGET);
+        s.steps = Some(1_000_000);
+        for name in ["compare", "ant-compare"] {
+            assert!(
+                budget(name, &s).iter().all(|&(t, _)| t == 1_000_000),
+                "{name}"
+            );
+        }
     }
 }
