@@ -48,17 +48,6 @@ pub fn selected() -> &'static str {
     "baseline"
 }
 
-/// f32 lanes of the widest vector registers [`widest`] uses (16, 8 or 4): the batched
-/// kernels pick their register tiles by it. A tile shape never changes an output's order of
-/// additions, so the choice does not change any result.
-pub fn lanes() -> usize {
-    match selected() {
-        "avx512f" => 16,
-        "avx2" => 8,
-        _ => 4,
-    }
-}
-
 /// Runs `f` compiled for the widest vector instructions this CPU has. `f` and what it calls
 /// must be inlined into it to profit (the trainer's hot paths are `#[inline]`).
 #[inline]
