@@ -727,13 +727,17 @@ mod tests {
         assert_eq!(budget("compare-task1", &s)[0], (10_000_000, 4_000_000));
         assert_eq!(budget("compare-task2", &s)[0], (20_000_000, 8_000_000));
         assert_eq!(budget("ablation-task3", &s)[0], (50_000_000, 20_000_000));
+        // The AntGather tables' configs validate only in a build with the ant.
+        #[cfg(feature = "ant")]
         assert_eq!(budget("ant-compare", &s)[0].0, ANT_BUDGET);
+        assert_eq!(by_name("ant-compare").unwrap().tables[0].steps, ANT_BUDGET);
         s.steps = Some(1_000_000);
-        for name in ["compare", "ant-compare"] {
-            assert!(
-                budget(name, &s).iter().all(|&(t, _)| t == 1_000_000),
-                "{name}"
-            );
-        }
+        assert!(budget("compare", &s).iter().all(|&(t, _)| t == 1_000_000));
+        #[cfg(feature = "ant")]
+        assert!(
+            budget("ant-compare", &s)
+                .iter()
+                .all(|&(t, _)| t == 1_000_000)
+        );
     }
 }
