@@ -311,6 +311,39 @@ fn assert_close<T: Tensors>(got: &T, want: &T, what: &str) {
     }
 }
 
+/// `model`'s batched chunk pass on `inputs[idx]` against its per-sample passes summed in the
+/// same order: the loss sums bit-identical, the gradients within [`assert_close`].
+fn check_chunk<M: PpoModel>(
+    model: &M,
+    inputs: &[M::Input],
+    idx: &[u32],
+    targets: &[Target],
+    grad: &mut M,
+    scratch: &mut hgr_trainer::engine::grad::ChunkScratch,
+    what: &str,
+) {
+    let coefs = PpoConfig::default().coefs();
+    let mut got = LossStats::default();
+    model
+        .chunk_grad(inputs, idx, targets, &coefs, 0.5, grad, scratch, &mut got)
+        .unwrap();
+    let (mut want_grad, mut want) = (model.zeroed(), LossStats::default());
+    for (&i, t) in idx.iter().zip(targets) {
+        model
+            .sample_grad(
+                &inputs[i as usize],
+                t,
+                &coefs,
+                0.5,
+                &mut want_grad,
+                &mut want,
+            )
+            .unwrap();
+    }
+    assert_eq!(format!("{got:?}"), format!("{want:?}"), "{what}");
+    assert_close(grad, &*want_grad, what);
+}
+
 /// Random PPO and imitation targets for `n` samples.
 fn random_targets(n: usize, rng: &mut Pcg32) -> Vec<Target> {
     (0..n)
@@ -346,7 +379,6 @@ fn ant_batched_chunk_grads_match_the_per_sample_sum() {
     let mut student = AntStudentModel::new(&mut rng);
     randomise(&mut student, &mut rng, 0.15);
     let monitor = new_monitor(&mut rng);
-    let coefs = PpoConfig::default().coefs();
     let vec_of = |rng: &mut Pcg32| -> [f32; OBS_ANT] {
         core::array::from_fn(|_| rng.next_f32() * 2.0 - 1.0)
     };
@@ -380,70 +412,25 @@ fn ant_batched_chunk_grads_match_the_per_sample_sum() {
             idx.swap(k, rng.next_u32() as usize % (k + 1));
         }
 
-        let mut got = LossStats::default();
-        student
-            .chunk_grad(
-                &s_inputs,
-                &idx,
-                &targets,
-                &coefs,
-                0.5,
-                &mut s_grad,
-                &mut s_scratch,
-                &mut got,
-            )
-            .unwrap();
-        let (mut want_grad, mut want) = (student.zeroed(), LossStats::default());
-        for (&i, t) in idx.iter().zip(&targets) {
-            student
-                .sample_grad(
-                    &s_inputs[i as usize],
-                    t,
-                    &coefs,
-                    0.5,
-                    &mut want_grad,
-                    &mut want,
-                )
-                .unwrap();
-        }
-        assert_eq!(
-            format!("{got:?}"),
-            format!("{want:?}"),
-            "student round {round}"
+        let what = format!("student round {round}");
+        check_chunk(
+            &student,
+            &s_inputs,
+            &idx,
+            &targets,
+            &mut s_grad,
+            &mut s_scratch,
+            &what,
         );
-        assert_close(&*s_grad, &*want_grad, &format!("student round {round}"));
-
-        let mut got = LossStats::default();
-        monitor
-            .chunk_grad(
-                &m_inputs,
-                &idx,
-                &targets,
-                &coefs,
-                0.5,
-                &mut m_grad,
-                &mut m_scratch,
-                &mut got,
-            )
-            .unwrap();
-        let (mut want_grad, mut want) = (monitor.zeroed(), LossStats::default());
-        for (&i, t) in idx.iter().zip(&targets) {
-            monitor
-                .sample_grad(
-                    &m_inputs[i as usize],
-                    t,
-                    &coefs,
-                    0.5,
-                    &mut want_grad,
-                    &mut want,
-                )
-                .unwrap();
-        }
-        assert_eq!(
-            format!("{got:?}"),
-            format!("{want:?}"),
-            "monitor round {round}"
+        let what = format!("monitor round {round}");
+        check_chunk(
+            &*monitor,
+            &m_inputs,
+            &idx,
+            &targets,
+            &mut m_grad,
+            &mut m_scratch,
+            &what,
         );
-        assert_close(&*m_grad, &*want_grad, &format!("monitor round {round}"));
     }
 }

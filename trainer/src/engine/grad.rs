@@ -775,13 +775,13 @@ pub struct ChunkScratch {
     phi_dh: Vec<f32>,
     phi_l2_t: Vec<f32>,
     /// A block's dense inputs side by side (the state, and φ's targets), for the batched
-    /// first layers; φ's pass on the state (difference form): hidden activations, codes,
-    /// `dL/dhidden`; the student's first-layer activations before they join the code.
+    /// first layers; φ's pass on the state (difference form): hidden activations and codes
+    /// (its `dL/dhidden` reuses `phi_dh`); the student's first-layer activations before they
+    /// join the code.
     x1: Vec<f32>,
     t1: Vec<f32>,
     now_h: Vec<f32>,
     now_code: Vec<f32>,
-    now_dh: Vec<f32>,
     h1: Vec<f32>,
     /// The first layer's written columns (the monitor's or student's, and φ's).
     first: Columns,
@@ -1286,6 +1286,30 @@ fn first_block_backward<'a, const H: usize>(
     }
 }
 
+/// φ's backward pass over a block of `m = d_code.len() / K` samples: `l2`'s gradient from
+/// `dL/dcode` and the hidden activations `h`, `dL/dhidden` into the scratch `dh` (through
+/// `l2_t`, φ's `l2` transposed, and tanh), then the first layer's ([`first_block_backward`]).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn phi_block_backward<'a, const OBS: usize, const H: usize, const K: usize>(
+    l2_t: &[f32],
+    h: &[f32],
+    d_code: &[f32],
+    dh: &mut [f32],
+    grad_phi: &mut Phi<OBS, H, K>,
+    dense: Option<&[f32]>,
+    obs: impl Fn(usize) -> Option<Obs<'a>>,
+    columns: &mut Columns,
+) {
+    let m = d_code.len() / K.max(1);
+    batch::matmul_tn_acc(d_code, K, h, H, m, grad_phi.l2.as_mut_slice());
+    batch::matmul_fused(l2_t, H, d_code, K, dh);
+    for (d, hi) in dh.chunks_exact_mut(H).zip(h.chunks_exact(H)) {
+        kernels::tanh_backward(hi, d);
+    }
+    first_block_backward::<H>(grad_phi.l1.as_mut_slice(), m, dense, obs, dh, columns);
+}
+
 /// The gradient of a chunk of `n` student samples with the student's code from φ or given,
 /// written into `grad_student` and `grad_phi` (as [`monitor_chunk_grad`] does: only the
 /// first-layer columns `scratch` marks are cleared); `input(i)` is sample `i`, `loss` as for
@@ -1334,7 +1358,6 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
     ensure(&mut sc.phi_l2_t, H * K);
     if diff {
         ensure(&mut sc.now_h, SUB_BLOCK * H);
-        ensure(&mut sc.now_dh, SUB_BLOCK * H);
         ensure(&mut sc.now_code, SUB_BLOCK * K);
     }
     sc.heads_grad.clear();
@@ -1486,20 +1509,14 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
             &mut sc.first,
         );
         if any_target {
-            let ph = &sc.phi_h[..m * H];
-            let dc = &sc.phi_d_code[..m * K];
-            let dh = &mut sc.phi_dh[..m * H];
-            batch::matmul_tn_acc(dc, K, ph, H, m, grad_phi.l2.as_mut_slice());
-            batch::matmul_fused(&sc.phi_l2_t, H, dc, K, dh);
-            for (d, h) in dh.chunks_exact_mut(H).zip(ph.chunks_exact(H)) {
-                kernels::tanh_backward(h, d);
-            }
-            first_block_backward::<H>(
-                grad_phi.l1.as_mut_slice(),
-                m,
+            phi_block_backward::<OBS, H, K>(
+                &sc.phi_l2_t,
+                &sc.phi_h[..m * H],
+                &sc.phi_d_code[..m * K],
+                &mut sc.phi_dh[..m * H],
+                grad_phi,
                 target_x,
                 |i| target(s0 + i),
-                &sc.phi_dh[..m * H],
                 &mut sc.phi_first,
             );
         }
@@ -1515,20 +1532,14 @@ pub fn student_chunk_grad<'a, const OBS: usize, const H: usize, const K: usize, 
                     *c = -v;
                 }
             }
-            let nh = &sc.now_h[..m * H];
-            let dc = &sc.phi_d_code[..m * K];
-            let dh = &mut sc.now_dh[..m * H];
-            batch::matmul_tn_acc(dc, K, nh, H, m, grad_phi.l2.as_mut_slice());
-            batch::matmul_fused(&sc.phi_l2_t, H, dc, K, dh);
-            for (d, h) in dh.chunks_exact_mut(H).zip(nh.chunks_exact(H)) {
-                kernels::tanh_backward(h, d);
-            }
-            first_block_backward::<H>(
-                grad_phi.l1.as_mut_slice(),
-                m,
+            phi_block_backward::<OBS, H, K>(
+                &sc.phi_l2_t,
+                &sc.now_h[..m * H],
+                &sc.phi_d_code[..m * K],
+                &mut sc.phi_dh[..m * H],
+                grad_phi,
                 obs_x,
                 |i| state(s0 + i),
-                &sc.now_dh[..m * H],
                 &mut sc.phi_first,
             );
         }
