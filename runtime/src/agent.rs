@@ -42,6 +42,13 @@ impl<const OBS: usize, const H: usize, const K: usize, const A: usize> Agent<OBS
         Ok(())
     }
 
+    /// φ(s), the target encoder's code for a student observation (the first `student_obs`
+    /// values, or the active indices below it).
+    pub fn embed(&self, obs: hgr_core::policy::Obs<'_>) -> Result<[f32; K], Error> {
+        self.spec()?;
+        Ok(self.phi.embed(obs)?)
+    }
+
     /// The blob of this agent, written into `out`; returns its length.
     pub fn encode(&self, out: &mut [u8]) -> Result<usize, Error> {
         crate::encode::encode(self.spec()?, &self.phi, &self.student, &self.teacher, out)

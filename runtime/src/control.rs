@@ -25,10 +25,20 @@ pub struct Decision {
 #[derive(Debug, Clone)]
 pub struct Controller<'a, const OBS: usize, const H: usize, const K: usize, const A: usize> {
     agent: &'a Agent<OBS, H, K, A>,
+    control: Control<K, A>,
+}
+
+/// A controller's state without its agent: the step, the teacher's code, the student's
+/// goal and last logits. A caller that owns the agent mutably (the web page, which loads
+/// another blob into the same storage) keeps this and lends the agent to each step;
+/// [`Controller`] is this plus the borrow.
+#[derive(Debug, Clone)]
+pub struct Control<const K: usize, const A: usize> {
     spec: Spec,
     step: u32,
     z: [f32; K],
     g: [f32; K],
+    logits: [f32; A],
 }
 
 impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
@@ -37,22 +47,117 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
     /// A controller at step 0, or [`Error::NotLoaded`].
     pub fn new(agent: &'a Agent<OBS, H, K, A>) -> Result<Self, Error> {
         Ok(Controller {
-            spec: *agent.spec()?,
+            control: Control::new(agent.spec()?),
             agent,
-            step: 0,
-            z: [0.0; K],
-            g: [0.0; K],
         })
     }
 
     /// Back to step 0: the next [`Controller::act`] asks the teacher for a code.
     pub fn reset(&mut self) {
-        self.step = 0;
-        self.z = [0.0; K];
-        self.g = [0.0; K];
+        self.control.reset();
     }
 
     /// The agent's spec.
+    #[must_use]
+    pub const fn spec(&self) -> &Spec {
+        &self.control.spec
+    }
+
+    /// The teacher's current code `z` (K values).
+    #[must_use]
+    pub fn code(&self) -> &[f32] {
+        self.control.code()
+    }
+
+    /// The code `g` the student acted on last (K values).
+    #[must_use]
+    pub fn goal(&self) -> &[f32] {
+        self.control.goal()
+    }
+
+    /// The student's logits of the last step (`heads · bins` values).
+    #[must_use]
+    pub fn logits(&self) -> &[f32] {
+        self.control.logits()
+    }
+
+    /// One step: the teacher's observation (`teacher_obs` values dense, or the ascending
+    /// active indices of a binary one) in, one greedy action per head into `actions[..heads]`.
+    ///
+    /// The student and φ see the first `student_obs` values of the observation.
+    #[cfg_attr(feature = "std", inline(always))]
+    pub fn act(&mut self, obs: Obs<'_>, actions: &mut [u8]) -> Result<Decision, Error> {
+        self.control.act_unchecked(self.agent, obs, None, actions)
+    }
+
+    /// [`Controller::act`] with an action mask from the environment: the student's action
+    /// is its largest logit among the actions `allowed` marks (`hgr_core::heads::greedy_among`;
+    /// with none marked, the largest of all). For an agent of one head; `allowed` has one
+    /// entry per action.
+    #[cfg_attr(feature = "std", inline(always))]
+    pub fn act_masked(
+        &mut self,
+        obs: Obs<'_>,
+        allowed: &[bool],
+        actions: &mut [u8],
+    ) -> Result<Decision, Error> {
+        self.control
+            .act_masked_unchecked(self.agent, obs, allowed, actions)
+    }
+
+    /// [`Controller::act`] for a continuous environment: also writes each head's bin value
+    /// (AntGather: the motor torque in `{−150, −75, 0, 75, 150}`) into `values[..heads]`.
+    pub fn act_continuous(
+        &mut self,
+        obs: &[f32],
+        actions: &mut [u8],
+        values: &mut [f32],
+    ) -> Result<Decision, Error> {
+        let heads = self.spec().heads();
+        if self.spec().bin_values().is_empty() {
+            return Err(Error::WrongEnvironment {
+                expected: "continuous-action",
+            });
+        }
+        if values.len() < heads {
+            return Err(Error::OutputTooShort {
+                what: "continuous values",
+                needed: heads,
+                available: values.len(),
+            });
+        }
+        let decision = self.act(Obs::Dense(obs), actions)?;
+        let bin_values = self.spec().bin_values();
+        for (v, &a) in values.iter_mut().zip(actions.iter().take(heads)) {
+            // Greedy choice is below `bins`, which `validate` made equal to the values.
+            *v = bin_values.get(usize::from(a)).copied().unwrap_or(0.0);
+        }
+        Ok(decision)
+    }
+}
+
+impl<const K: usize, const A: usize> Control<K, A> {
+    /// The state of a controller of an agent with `spec`, at step 0.
+    #[must_use]
+    pub const fn new(spec: &Spec) -> Self {
+        Control {
+            spec: *spec,
+            step: 0,
+            z: [0.0; K],
+            g: [0.0; K],
+            logits: [0.0; A],
+        }
+    }
+
+    /// Back to step 0: the next step asks the teacher for a code.
+    pub fn reset(&mut self) {
+        self.step = 0;
+        self.z = [0.0; K];
+        self.g = [0.0; K];
+        self.logits = [0.0; A];
+    }
+
+    /// The spec of the agent this state is for.
     #[must_use]
     pub const fn spec(&self) -> &Spec {
         &self.spec
@@ -70,22 +175,53 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
         self.g.get(..self.spec.k()).unwrap_or(&[])
     }
 
-    /// One step: the teacher's observation (`teacher_obs` values dense, or the ascending
-    /// active indices of a binary one) in, one greedy action per head into `actions[..heads]`.
-    ///
-    /// The student and φ see the first `student_obs` values of the observation.
-    #[cfg_attr(feature = "std", inline(always))]
-    pub fn act(&mut self, obs: Obs<'_>, actions: &mut [u8]) -> Result<Decision, Error> {
-        self.act_with(obs, None, actions)
+    /// The student's logits of the last step (`heads · bins` values; zeros before the
+    /// first).
+    #[must_use]
+    pub fn logits(&self) -> &[f32] {
+        self.logits.get(..self.spec.logits()).unwrap_or(&[])
     }
 
-    /// [`Controller::act`] with an action mask from the environment: the student's action
-    /// is its largest logit among the actions `allowed` marks (`hgr_core::heads::greedy_among`;
-    /// with none marked, the largest of all). For an agent of one head; `allowed` has one
-    /// entry per action.
-    #[cfg_attr(feature = "std", inline(always))]
-    pub fn act_masked(
+    /// [`Controller::act`] with `agent` lent for the step. An agent whose spec is not the
+    /// one this state was made for (another blob was loaded since) is
+    /// [`Error::AgentChanged`].
+    pub fn act<const OBS: usize, const H: usize>(
         &mut self,
+        agent: &Agent<OBS, H, K, A>,
+        obs: Obs<'_>,
+        actions: &mut [u8],
+    ) -> Result<Decision, Error> {
+        self.check(agent)?;
+        self.act_unchecked(agent, obs, None, actions)
+    }
+
+    /// [`Controller::act_masked`] with `agent` lent for the step (see [`Control::act`]).
+    pub fn act_masked<const OBS: usize, const H: usize>(
+        &mut self,
+        agent: &Agent<OBS, H, K, A>,
+        obs: Obs<'_>,
+        allowed: &[bool],
+        actions: &mut [u8],
+    ) -> Result<Decision, Error> {
+        self.check(agent)?;
+        self.act_masked_unchecked(agent, obs, allowed, actions)
+    }
+
+    fn check<const OBS: usize, const H: usize>(
+        &self,
+        agent: &Agent<OBS, H, K, A>,
+    ) -> Result<(), Error> {
+        if agent.spec()? == &self.spec {
+            Ok(())
+        } else {
+            Err(Error::AgentChanged)
+        }
+    }
+
+    #[cfg_attr(feature = "std", inline(always))]
+    fn act_masked_unchecked<const OBS: usize, const H: usize>(
+        &mut self,
+        agent: &Agent<OBS, H, K, A>,
         obs: Obs<'_>,
         allowed: &[bool],
         actions: &mut [u8],
@@ -97,12 +233,15 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
                 found: allowed.len(),
             });
         }
-        self.act_with(obs, Some(allowed), actions)
+        self.act_unchecked(agent, obs, Some(allowed), actions)
     }
 
+    /// One step of `agent`, whose spec is this state's (the caller checked it, or holds
+    /// the borrow the state was made from).
     #[cfg_attr(feature = "std", inline(always))]
-    fn act_with(
+    fn act_unchecked<const OBS: usize, const H: usize>(
         &mut self,
+        agent: &Agent<OBS, H, K, A>,
         obs: Obs<'_>,
         allowed: Option<&[bool]>,
         actions: &mut [u8],
@@ -154,9 +293,9 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
             self.z = match input {
                 Input::Dense(x) => {
                     copy_padded(&mut padded, x);
-                    self.agent.teacher.greedy_code(Obs::Dense(&padded))?
+                    agent.teacher.greedy_code(Obs::Dense(&padded))?
                 }
-                Input::Sparse { all, .. } => self.agent.teacher.greedy_code(Obs::Sparse(all))?,
+                Input::Sparse { all, .. } => agent.teacher.greedy_code(Obs::Sparse(all))?,
             };
         }
         let student = match input {
@@ -168,14 +307,15 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
         };
         self.g = self.z;
         if self.spec.encoder() == EncoderForm::Difference {
-            let now = self.agent.phi.embed(student)?;
+            let now = agent.phi.embed(student)?;
             for (g, n) in self.g.iter_mut().zip(now) {
                 *g -= n;
             }
         }
         let mut acts = StudentActs::<H, A>::ZERO;
-        self.agent.student.forward(student, &self.g, &mut acts)?;
-        let logits = acts.logits.get(..self.spec.logits()).unwrap_or(&[]);
+        agent.student.forward(student, &self.g, &mut acts)?;
+        self.logits = acts.logits;
+        let logits = self.logits.get(..self.spec.logits()).unwrap_or(&[]);
         match allowed {
             None => HeadLayout::new(heads, self.spec.bins())?.greedy(logits, actions)?,
             // One head (`act_masked` checked it), so `actions` holds one entry.
@@ -191,36 +331,6 @@ impl<'a, const OBS: usize, const H: usize, const K: usize, const A: usize>
             teacher_acted,
         };
         self.step = self.step.wrapping_add(1);
-        Ok(decision)
-    }
-
-    /// [`Controller::act`] for a continuous environment: also writes each head's bin value
-    /// (AntGather: the motor torque in `{−150, −75, 0, 75, 150}`) into `values[..heads]`.
-    pub fn act_continuous(
-        &mut self,
-        obs: &[f32],
-        actions: &mut [u8],
-        values: &mut [f32],
-    ) -> Result<Decision, Error> {
-        let heads = self.spec.heads();
-        if self.spec.bin_values().is_empty() {
-            return Err(Error::WrongEnvironment {
-                expected: "continuous-action",
-            });
-        }
-        if values.len() < heads {
-            return Err(Error::OutputTooShort {
-                what: "continuous values",
-                needed: heads,
-                available: values.len(),
-            });
-        }
-        let decision = self.act(Obs::Dense(obs), actions)?;
-        let bin_values = self.spec.bin_values();
-        for (v, &a) in values.iter_mut().zip(actions.iter().take(heads)) {
-            // Greedy choice is below `bins`, which `validate` made equal to the values.
-            *v = bin_values.get(usize::from(a)).copied().unwrap_or(0.0);
-        }
         Ok(decision)
     }
 }

@@ -125,6 +125,16 @@ pub enum Error {
     },
     /// The agent has not been loaded or initialised.
     NotLoaded,
+    /// A controller's state ([`crate::control::Control`]) was lent an agent with another
+    /// spec than the one it was made for: another blob was loaded since.
+    AgentChanged,
+    /// A MazeBase episode's map is not the size the agent was trained on.
+    MazeSize {
+        /// `(width, height)` of the agent's blob.
+        agent: (u8, u8),
+        /// `(width, height)` of the map.
+        maze: (u8, u8),
+    },
     /// The agent was built for a different environment than the one asked for.
     WrongEnvironment {
         /// The environment the operation needs.
@@ -257,6 +267,15 @@ impl fmt::Display for Error {
                 "output buffer of {available} bytes is too small for a {needed}-byte blob"
             ),
             Error::NotLoaded => write!(f, "agent has not been loaded"),
+            Error::MazeSize { agent, maze } => write!(
+                f,
+                "this agent was trained on {}x{} mazes, the map is {}x{}",
+                agent.0, agent.1, maze.0, maze.1
+            ),
+            Error::AgentChanged => write!(
+                f,
+                "another agent was loaded since this episode began; start a new episode"
+            ),
             Error::WrongEnvironment { expected } => {
                 write!(f, "agent was not built for the {expected} environment")
             }

@@ -40,7 +40,7 @@ pub mod spec;
 pub mod trace;
 
 pub use agent::{Agent, AntGatherAgent, Maze7Agent, Maze9Agent};
-pub use control::{Controller, Decision};
+pub use control::{Control, Controller, Decision};
 pub use error::Error;
 #[cfg(feature = "std")]
 pub use file::{ReadError, read_capped};

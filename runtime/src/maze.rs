@@ -13,7 +13,7 @@ use hgr_core::maze::{Action, ActiveIndices, Config, State};
 use hgr_core::policy::Obs;
 
 use crate::agent::Agent;
-use crate::control::Controller;
+use crate::control::Control;
 use crate::error::Error;
 use crate::spec::Env;
 use crate::trace::write_bits;
@@ -144,7 +144,8 @@ pub fn maze_rollout<const OBS: usize, const H: usize, const K: usize, const A: u
     maze_rollout_decoded(agent, seed, task, Decoding::Greedy, sink)
 }
 
-/// [`maze_rollout`] with the student's actions picked by `decoding`.
+/// [`maze_rollout`] with the student's actions picked by `decoding`: a [`MazeEpisode`]
+/// stepped by the agent until it is done.
 #[cfg_attr(feature = "std", inline(always))]
 pub fn maze_rollout_decoded<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &Agent<OBS, H, K, A>,
@@ -153,50 +154,261 @@ pub fn maze_rollout_decoded<const OBS: usize, const H: usize, const K: usize, co
     decoding: Decoding,
     sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
 ) -> Result<f32, Error> {
-    let spec = *agent.spec()?;
-    let Env::MazeBase {
-        width,
-        height,
-        task: trained,
-    } = spec.env()
-    else {
-        return Err(Error::WrongEnvironment {
-            expected: "MazeBase",
-        });
-    };
-    let task = task.or(trained).ok_or(Error::NoTask)?;
-    let config = Config::new(usize::from(width), usize::from(height), task)?;
-    let mut state = State::generate(config, seed);
-    let mut controller = Controller::new(agent)?;
-    let mut active = ActiveIndices::new();
-    let mut actions = [0u8; 1];
-    let mut total = 0.0f32;
-    sink(MazeEvent::Start(&state))?;
-    while !state.is_done() {
-        state.observe_active(&mut active);
-        let obs = Obs::Sparse(active.as_slice());
-        let decision = match decoding {
-            Decoding::Greedy => controller.act(obs, &mut actions)?,
+    let mut episode = MazeEpisode::generate(agent, seed, task, decoding)?;
+    sink(MazeEvent::Start(episode.state()))?;
+    while !episode.state().is_done() {
+        episode.step(agent, sink)?;
+    }
+    Ok(episode.total())
+}
+
+/// One MazeBase episode played a step at a time: the maze, the controller's state and the
+/// return so far. The agent is lent to each [`MazeEpisode::step`], so its owner may keep
+/// it mutable between steps; a person's move ([`MazeEpisode::step_with`]) goes through the
+/// same rules. [`maze_rollout_decoded`], and so every golden trace, is this stepped by
+/// the agent until done.
+#[derive(Debug, Clone)]
+pub struct MazeEpisode<const K: usize, const A: usize> {
+    state: State,
+    /// `None` until the agent's first step, and again after a person's.
+    control: Option<Control<K, A>>,
+    decoding: Decoding,
+    active: ActiveIndices,
+    total: f32,
+}
+
+impl<const K: usize, const A: usize> MazeEpisode<K, A> {
+    /// The episode of `seed` for `agent`: `State::generate` for the blob's size and task
+    /// (`task` overrides the latter, as in [`maze_rollout`]) with the default step limit.
+    pub fn generate<const OBS: usize, const H: usize>(
+        agent: &Agent<OBS, H, K, A>,
+        seed: u64,
+        task: Option<u8>,
+        decoding: Decoding,
+    ) -> Result<Self, Error> {
+        let Env::MazeBase {
+            width,
+            height,
+            task: trained,
+        } = agent.spec()?.env()
+        else {
+            return Err(Error::WrongEnvironment {
+                expected: "MazeBase",
+            });
+        };
+        let task = task.or(trained).ok_or(Error::NoTask)?;
+        let config = Config::new(usize::from(width), usize::from(height), task)?;
+        Ok(Self::new(State::generate(config, seed), decoding))
+    }
+
+    /// An episode from `state` (a generated or a parsed map). Any agent that steps it must
+    /// have been trained on the maze's size ([`Error::MazeSize`] otherwise); a person can
+    /// play any.
+    #[must_use]
+    pub fn new(state: State, decoding: Decoding) -> Self {
+        MazeEpisode {
+            state,
+            control: None,
+            decoding,
+            active: ActiveIndices::new(),
+            total: 0.0,
+        }
+    }
+
+    /// The state now.
+    #[must_use]
+    pub const fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The controller's state (the teacher's code, the student's goal and last logits), if
+    /// the agent made the last step.
+    #[must_use]
+    pub const fn control(&self) -> Option<&Control<K, A>> {
+        self.control.as_ref()
+    }
+
+    /// How the agent's actions are picked.
+    #[must_use]
+    pub const fn decoding(&self) -> Decoding {
+        self.decoding
+    }
+
+    /// The return so far.
+    #[must_use]
+    pub const fn total(&self) -> f32 {
+        self.total
+    }
+
+    /// The agent's step: the teacher proposes a code on the agent's first step (of the
+    /// episode, or after a person's) and every T_Tea agent steps after, the student's
+    /// action is picked by the episode's decoding and applied; the events go to `sink`. A
+    /// step after the end, or by an agent of another maze size, is an error.
+    #[cfg_attr(feature = "std", inline(always))]
+    pub fn step<const OBS: usize, const H: usize>(
+        &mut self,
+        agent: &Agent<OBS, H, K, A>,
+        sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
+    ) -> Result<MazeStep, Error> {
+        if self.state.is_done() {
+            return Err(Error::Core(hgr_core::Error::MazeEpisodeOver));
+        }
+        let control = match &mut self.control {
+            Some(control) => control,
+            None => {
+                let spec = agent.spec()?;
+                let Env::MazeBase { width, height, .. } = spec.env() else {
+                    return Err(Error::WrongEnvironment {
+                        expected: "MazeBase",
+                    });
+                };
+                let maze = (small(self.state.width()), small(self.state.height()));
+                if maze != (width, height) {
+                    return Err(Error::MazeSize {
+                        agent: (width, height),
+                        maze,
+                    });
+                }
+                self.control.insert(Control::new(spec))
+            }
+        };
+        let step = u32::from(self.state.steps());
+        self.state.observe_active(&mut self.active);
+        let obs = Obs::Sparse(self.active.as_slice());
+        let mut actions = [0u8; 1];
+        let decision = match self.decoding {
+            Decoding::Greedy => control.act(agent, obs, &mut actions)?,
             Decoding::Effective => {
-                controller.act_masked(obs, &state.effective_actions(), &mut actions)?
+                control.act_masked(agent, obs, &self.state.effective_actions(), &mut actions)?
             }
         };
         if decision.teacher_acted {
             sink(MazeEvent::Teacher {
-                step: decision.step,
-                code: controller.code(),
+                step,
+                code: control.code(),
             })?;
         }
-        let action = Action::try_from(actions[0])?;
-        let t = state.step(action)?;
-        total += t.reward;
-        let record = record(&state, decision.step, action, t.reward, t.done);
+        self.apply(step, Action::try_from(actions[0])?, sink)
+    }
+
+    /// A person's step: `action` is applied by the same rules, and the controller starts
+    /// over, so the teacher proposes a new code on the agent's next step.
+    pub fn step_with(
+        &mut self,
+        action: Action,
+        sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
+    ) -> Result<MazeStep, Error> {
+        if self.state.is_done() {
+            return Err(Error::Core(hgr_core::Error::MazeEpisodeOver));
+        }
+        self.control = None;
+        self.apply(u32::from(self.state.steps()), action, sink)
+    }
+
+    #[cfg_attr(feature = "std", inline(always))]
+    fn apply(
+        &mut self,
+        step: u32,
+        action: Action,
+        sink: &mut dyn FnMut(MazeEvent<'_>) -> Result<(), Error>,
+    ) -> Result<MazeStep, Error> {
+        let t = self.state.step(action)?;
+        self.total += t.reward;
+        let record = record(&self.state, step, action, t.reward, t.done);
         sink(MazeEvent::Step {
             record,
-            state: &state,
+            state: &self.state,
         })?;
+        Ok(record)
     }
-    Ok(total)
+}
+
+/// What [`nearest_state`] found.
+#[derive(Debug, Clone, Copy)]
+pub struct Nearest {
+    /// The reachable state whose φ is closest to the code.
+    pub state: State,
+    /// `‖z − φ(state)‖²`.
+    pub distance: f32,
+    /// The fewest steps that reach it.
+    pub steps: u32,
+    /// How many distinct states were within reach.
+    pub reachable: usize,
+}
+
+/// The state a teacher's code points at, as far as it can be read back: of the states
+/// reachable from `start` in at most `horizon` steps (T_Tea for one teacher period), the
+/// one whose φ is closest to `code` in squared Euclidean distance (`z` plays `φ(s*)` in
+/// both encoder forms; ties go to the fewest steps, then to action order). The distinct
+/// states are kept in `scratch`; more than it holds is [`Error::OutputTooShort`].
+pub fn nearest_state<const OBS: usize, const H: usize, const K: usize, const A: usize>(
+    agent: &Agent<OBS, H, K, A>,
+    start: &State,
+    code: &[f32],
+    horizon: u32,
+    scratch: &mut [State],
+) -> Result<Nearest, Error> {
+    let spec = agent.spec()?;
+    let available = scratch.len();
+    let full = |needed| Error::OutputTooShort {
+        what: "reachable states",
+        needed,
+        available,
+    };
+    let mut first = *start;
+    first.restart();
+    *scratch.first_mut().ok_or(full(1))? = first;
+    let (mut len, mut level_start) = (1usize, 0usize);
+    // The step count at which each level begins, so the winner's distance in steps is known.
+    let mut levels = [0usize; 64];
+    let horizon = horizon.min(levels.len() as u32 - 1);
+    for depth in 0..horizon {
+        levels[depth as usize] = level_start;
+        let level_end = len;
+        for i in level_start..level_end {
+            let from = scratch[i];
+            if from.is_done() {
+                continue;
+            }
+            for action in Action::ALL {
+                if action == Action::Stop {
+                    continue;
+                }
+                let mut next = from;
+                next.step(action)?;
+                if scratch[..len].iter().any(|s| s.matches(&next)) {
+                    continue;
+                }
+                *scratch.get_mut(len).ok_or(full(len + 1))? = next;
+                len += 1;
+            }
+        }
+        level_start = level_end;
+    }
+    levels[horizon as usize] = level_start;
+    let mut active = ActiveIndices::new();
+    let mut best: Option<(usize, f32)> = None;
+    for (i, s) in scratch[..len].iter().enumerate() {
+        s.observe_active(&mut active);
+        let all = active.as_slice();
+        let split = all.partition_point(|&j| usize::from(j) < spec.student_obs());
+        let phi = agent.embed(Obs::Sparse(&all[..split]))?;
+        let d: f32 = code.iter().zip(phi).map(|(z, p)| (z - p) * (z - p)).sum();
+        if best.is_none_or(|(_, b)| d < b) {
+            best = Some((i, d));
+        }
+    }
+    let (i, distance) = best.ok_or(full(1))?;
+    let steps = levels[..=horizon as usize]
+        .iter()
+        .rposition(|&l| l <= i)
+        .unwrap_or(0) as u32;
+    Ok(Nearest {
+        state: scratch[i],
+        distance,
+        steps,
+        reachable: len,
+    })
 }
 
 /// Runs one episode into caller-provided storage; returns the number of steps written.
@@ -296,8 +508,9 @@ pub fn evaluate_each<const OBS: usize, const H: usize, const K: usize, const A: 
 }
 
 /// The golden trace of a MazeBase episode: a header line, a `teacher` line with the code
-/// bits at every teacher decision, one `step` line per step; with `frames`, the maze after
-/// the start and after every step.
+/// bits at every teacher decision, one `step` line per step, the return; with `frames`,
+/// the maze after the start and after every step. Each event is written by
+/// [`write_trace_event`], the return by [`write_trace_end`].
 pub fn maze_trace<const OBS: usize, const H: usize, const K: usize, const A: usize>(
     agent: &Agent<OBS, H, K, A>,
     seed: u64,
@@ -306,65 +519,83 @@ pub fn maze_trace<const OBS: usize, const H: usize, const K: usize, const A: usi
     frames: bool,
     out: &mut dyn Write,
 ) -> Result<(), Error> {
-    let spec = *agent.spec()?;
+    let t_teacher = agent.spec()?.t_teacher();
     let total = maze_rollout_decoded(agent, seed, task, decoding, &mut |event| {
-        match event {
-            MazeEvent::Start(state) => {
-                write!(
-                    out,
-                    "# hgr maze-trace v1 size={}x{} task={} seed={seed} t_teacher={} step_limit={}",
-                    state.width(),
-                    state.height(),
-                    state.task().number(),
-                    spec.t_teacher(),
-                    state.step_limit()
-                )?;
-                // The golden traces are plain greedy and say nothing of it.
-                if decoding != Decoding::Greedy {
-                    write!(out, " decoding={}", decoding.name())?;
-                }
-                out.write_char('\n')?;
-                if frames {
-                    state.render(out)?;
-                }
+        write_trace_event(out, seed, t_teacher, decoding, frames, &event)
+    })?;
+    write_trace_end(out, total)
+}
+
+/// One event of a [`maze_trace`]: the header for the start (`seed` and `t_teacher` are
+/// named in it), a `teacher` line, or a `step` line; with `frames`, the maze after the
+/// start and after every step. The web page writes its episodes' traces with this too.
+pub fn write_trace_event(
+    out: &mut dyn Write,
+    seed: u64,
+    t_teacher: u32,
+    decoding: Decoding,
+    frames: bool,
+    event: &MazeEvent<'_>,
+) -> Result<(), Error> {
+    match *event {
+        MazeEvent::Start(state) => {
+            write!(
+                out,
+                "# hgr maze-trace v1 size={}x{} task={} seed={seed} t_teacher={t_teacher} step_limit={}",
+                state.width(),
+                state.height(),
+                state.task().number(),
+                state.step_limit()
+            )?;
+            // The golden traces are plain greedy and say nothing of it.
+            if decoding != Decoding::Greedy {
+                write!(out, " decoding={}", decoding.name())?;
             }
-            MazeEvent::Teacher { step, code } => {
-                write!(out, "teacher step={step} z=")?;
-                write_bits(out, code)?;
-                out.write_char('\n')?;
-            }
-            MazeEvent::Step { record: r, state } => {
-                write!(
-                    out,
-                    "step={} action={} pos={},{} key=",
-                    r.step,
-                    r.action.name(),
-                    r.agent.0,
-                    r.agent.1
-                )?;
-                match r.key {
-                    KeyState::None => out.write_str("none")?,
-                    KeyState::Held => out.write_str("held")?,
-                    KeyState::OnMap(x, y) => write!(out, "{x},{y}")?,
-                }
-                let door = match r.door {
-                    DoorState::None => "none",
-                    DoorState::Closed => "closed",
-                    DoorState::Open => "open",
-                };
-                writeln!(
-                    out,
-                    " door={door} reward={:08x} done={}",
-                    r.reward.to_bits(),
-                    u8::from(r.done)
-                )?;
-                if frames {
-                    state.render(out)?;
-                }
+            out.write_char('\n')?;
+            if frames {
+                state.render(out)?;
             }
         }
-        Ok(())
-    })?;
+        MazeEvent::Teacher { step, code } => {
+            write!(out, "teacher step={step} z=")?;
+            write_bits(out, code)?;
+            out.write_char('\n')?;
+        }
+        MazeEvent::Step { record: r, state } => {
+            write!(
+                out,
+                "step={} action={} pos={},{} key=",
+                r.step,
+                r.action.name(),
+                r.agent.0,
+                r.agent.1
+            )?;
+            match r.key {
+                KeyState::None => out.write_str("none")?,
+                KeyState::Held => out.write_str("held")?,
+                KeyState::OnMap(x, y) => write!(out, "{x},{y}")?,
+            }
+            let door = match r.door {
+                DoorState::None => "none",
+                DoorState::Closed => "closed",
+                DoorState::Open => "open",
+            };
+            writeln!(
+                out,
+                " door={door} reward={:08x} done={}",
+                r.reward.to_bits(),
+                u8::from(r.done)
+            )?;
+            if frames {
+                state.render(out)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The last line of a [`maze_trace`]: the episode's return, as bits.
+pub fn write_trace_end(out: &mut dyn Write, total: f32) -> Result<(), Error> {
     writeln!(out, "return={:08x}", total.to_bits())?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 mod architecture;
 mod capacity;
 mod decoding;
+mod episode;
 mod format;
 mod fuzz_seeds;
 mod golden;
