@@ -63,13 +63,17 @@ pub struct Spec {
 
 impl Spec {
     /// The spec of an agent nothing has been loaded into: every size zero, so it fails
-    /// [`Spec::validate`] and every rollout reports [`Error::NotLoaded`].
+    /// [`Spec::validate`] and every rollout reports [`Error::NotLoaded`]. Each field is
+    /// its type's first variant or zero, so that `Agent::ZERO` is all zero bytes and a
+    /// `static` agent needs no initial image: it goes to `.bss` (zeroed memory) rather than
+    /// `.data` (a 435 KiB copy in a device's flash, or in the web page's wasm file).
     pub(crate) const EMPTY: Spec = Spec {
-        env: Env::AntGather {
-            student_obs: 0,
-            teacher_obs: 0,
+        env: Env::MazeBase {
+            width: 0,
+            height: 0,
+            task: None,
         },
-        encoder: EncoderForm::TargetOnly,
+        encoder: EncoderForm::Difference,
         hidden: 0,
         k: 0,
         t_teacher: 0,

@@ -14,6 +14,7 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 
 mod fuzz;
+mod web;
 
 /// The targets `hgr-core` and `hgr-runtime` must build for with no default features.
 const EMBEDDED_TARGETS: [&str; 2] = ["thumbv7em-none-eabihf", "wasm32-unknown-unknown"];
@@ -31,7 +32,9 @@ commands:
           replay the blob on an unseen maze, evaluate it on 1000 unseen mazes
   golden  regenerate fixtures/ (random-init blobs, golden traces, harness case index)
   cross   replay the golden traces on wasm32 (node) and thumbv7em (qemu-system-arm)
-  fuzz    libFuzzer (stable) on a fuzz target: [--seconds N] [--target load]; docs/fuzzing.md";
+  fuzz    libFuzzer (stable) on a fuzz target: [--seconds N] [--target load]; docs/fuzzing.md
+  web     build the MazeBase page into target/web/; --serve [--port N] serves it on
+          localhost, --check tests it in headless Chromium (docs/web.md)";
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -43,6 +46,7 @@ fn main() -> Result<()> {
         Some("golden") => golden(),
         Some("cross") => cross_targets(),
         Some("fuzz") => fuzz::fuzz(&args[1..]),
+        Some("web") => web::web(&args[1..]),
         Some("-h" | "--help" | "help") | None => {
             println!("{USAGE}");
             Ok(())
@@ -114,7 +118,7 @@ fn setup() -> Result<()> {
             run("rustup", &["target", "add", target])?;
         }
     }
-    setup_qemu()?;
+    setup_system_packages()?;
     setup_mujoco()?;
     Ok(())
 }
@@ -261,6 +265,11 @@ fn ci() -> Result<()> {
         Ok(())
     })?;
     t.time("cross", cross_targets)?;
+    // The web page in headless Chromium (its checks join the test total below).
+    let web = t.time("web", || {
+        let dir = web::build()?;
+        web::check(&dir, None)
+    })?;
     // The blob loader under libFuzzer for a bounded time, from the committed seed corpus
     // (docs/fuzzing.md; `cargo xtask fuzz --seconds N` for longer): two processes for 30 s,
     // one per core, the same fuzzing time as one for 60 s.
@@ -271,6 +280,7 @@ fn ci() -> Result<()> {
     // line says how many tests ran (cargo's own last line is often a doc-test binary's
     // "0 passed").
     let (mut passed, mut failed) = t.time("tests", || run_tests(&["test", "--workspace"], &[]))?;
+    (passed, failed) = (passed + web.passed, failed + web.failed);
     // The trainer without its `ant` feature, on a machine without MuJoCo: its library
     // folder points at an empty one, so anything that still linked MuJoCo would fail.
     let no_mujoco = target_dir().join("no-mujoco");
@@ -362,7 +372,41 @@ fn run_tests(args: &[&str], env: &[(&str, &str)]) -> Result<(u64, u64)> {
 
 /// Runs the benchmarks (all, or those of the packages named with `-p`) and summarises the
 /// criterion results of this run into `target/bench/summary.json`.
+///
+/// `cargo xtask bench web` measures the web page alone: `web.wasm_bytes` (the module's
+/// size) and `web.step_us` (one agent step in headless Chromium, µs, the median of five
+/// batches of 2000); a full run adds them to the rest.
 fn bench(args: &[String]) -> Result<()> {
+    let mut summary = BTreeMap::new();
+    let web_only = args.len() == 1 && args[0] == "web";
+    if !web_only {
+        criterion_summary(args, &mut summary)?;
+    }
+    if web_only || args.is_empty() {
+        let dir = web::build()?;
+        let checked = web::check(&dir, Some(5))?;
+        if checked.failed > 0 {
+            bail!("the web page's checks failed; no web figures");
+        }
+        summary.insert("web.wasm_bytes".to_string(), web::wasm_bytes(&dir)? as f64);
+        if let Some(us) = checked.step_us {
+            summary.insert("web.step_us".to_string(), us);
+        }
+    }
+    let out_dir = target_dir().join("bench");
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("could not create {}", out_dir.display()))?;
+    let path = out_dir.join("summary.json");
+    let json = serde_json::to_string_pretty(&summary)?;
+    std::fs::write(&path, format!("{json}\n"))
+        .with_context(|| format!("could not write {}", path.display()))?;
+    println!("{json}");
+    eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+/// The criterion benchmarks (all, or those `args` name) and their derived ratios.
+fn criterion_summary(args: &[String], summary: &mut BTreeMap<String, f64>) -> Result<()> {
     let criterion_dir = target_dir().join("criterion");
     // Only this run's results go into the summary.
     if criterion_dir.exists() {
@@ -379,8 +423,7 @@ fn bench(args: &[String]) -> Result<()> {
     }
     run("cargo", &cargo_args)?;
 
-    let mut summary = BTreeMap::new();
-    collect_criterion(&criterion_dir, &mut summary)?;
+    collect_criterion(&criterion_dir, summary)?;
     if summary.is_empty() {
         bail!(
             "no benchmark results found under {}",
@@ -405,15 +448,6 @@ fn bench(args: &[String]) -> Result<()> {
         let ratio = train / (2.0 * raw);
         summary.insert("trainer.ant_train_over_physics".to_string(), ratio);
     }
-    let out_dir = target_dir().join("bench");
-    std::fs::create_dir_all(&out_dir)
-        .with_context(|| format!("could not create {}", out_dir.display()))?;
-    let path = out_dir.join("summary.json");
-    let json = serde_json::to_string_pretty(&summary)?;
-    std::fs::write(&path, format!("{json}\n"))
-        .with_context(|| format!("could not write {}", path.display()))?;
-    println!("{json}");
-    eprintln!("wrote {}", path.display());
     Ok(())
 }
 
@@ -610,23 +644,53 @@ fn demo(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Installs `qemu-system-arm` (for the thumbv7em golden rollouts) unless it is present.
-fn setup_qemu() -> Result<()> {
-    let present = Command::new("qemu-system-arm")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if present {
-        eprintln!("qemu-system-arm: installed");
+/// Installs the system packages the tests need, those not present: `qemu-system-arm` (the
+/// thumbv7em golden rollouts), `chromium` and `chromium-driver` (the web page's browser
+/// test).
+fn setup_system_packages() -> Result<()> {
+    let present = |program: &str| {
+        Command::new(program)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    // (program, package, whether its recommended packages are wanted: Chromium's fonts are)
+    let wanted = [
+        ("qemu-system-arm", "qemu-system-arm", false),
+        ("chromium", "chromium", true),
+        ("chromedriver", "chromium-driver", true),
+    ];
+    let missing: Vec<_> = wanted
+        .into_iter()
+        .filter(|(program, ..)| {
+            let here = present(program);
+            if here {
+                eprintln!("{program}: installed");
+            }
+            !here
+        })
+        .collect();
+    if missing.is_empty() {
         return Ok(());
     }
     apt_get(&["update"])?;
-    apt_get(&[
-        "install",
-        "-y",
-        "--no-install-recommends",
-        "qemu-system-arm",
-    ])
+    for recommends in [false, true] {
+        let packages: Vec<&str> = missing
+            .iter()
+            .filter(|m| m.2 == recommends)
+            .map(|m| m.1)
+            .collect();
+        if packages.is_empty() {
+            continue;
+        }
+        let mut args = vec!["install", "-y"];
+        if !recommends {
+            args.push("--no-install-recommends");
+        }
+        args.extend(packages);
+        apt_get(&args)?;
+    }
+    Ok(())
 }
 
 /// Runs apt-get non-interactively: CI has no terminal, so no package may ask a question.
