@@ -617,6 +617,9 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
 
 fn experiment(args: ExperimentArgs) -> Result<()> {
     use hgr_trainer::experiment;
+    // Under an MPI launcher (feature `mpi`), every rank runs this same command.
+    #[cfg(feature = "mpi")]
+    let cluster = hgr_trainer::cluster::Cluster::join()?.filter(|c| c.size() > 1);
     let exp = experiment::by_name(&args.name)?;
     if args.seeds == 0 || args.steps == Some(0) {
         bail!("--seeds and --steps must be at least 1");
@@ -624,6 +627,12 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     if !(5..=12).contains(&args.size) {
         bail!("--size {}: must be in 5..=12", args.size);
     }
+    #[cfg(feature = "mpi")]
+    let cores = match &cluster {
+        Some(c) => c.cores(),
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    #[cfg(not(feature = "mpi"))]
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = match args.jobs {
         Some(n) => thread_count("--jobs", n as u64)?,
@@ -662,6 +671,10 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
         ant_base,
     };
     let runs = exp.runs(&settings)?;
+    #[cfg(feature = "mpi")]
+    if let Some(cluster) = &cluster {
+        return experiment_on(cluster, &exp, &settings, &runs, &args.out);
+    }
     std::fs::create_dir_all(args.out.join("runs"))
         .with_context(|| format!("could not create {}", args.out.display()))?;
     let mut budgets: Vec<u64> = exp.tables.iter().map(|t| settings.steps_for(t)).collect();
@@ -686,7 +699,87 @@ fn experiment(args: ExperimentArgs) -> Result<()> {
     Ok(())
 }
 
+/// `trainer experiment` on the ranks of an MPI job: the ranks agree on every run's config
+/// and the output folder (a mismatch is an error on every rank), rank 0 hands the runs out
+/// (`experiment::execute_on`) and writes the tables. After the agreement an error on any
+/// rank ends the whole job, so no rank waits forever on another.
+#[cfg(feature = "mpi")]
+fn experiment_on(
+    cluster: &hgr_trainer::cluster::Cluster,
+    exp: &hgr_trainer::experiment::Experiment,
+    settings: &hgr_trainer::experiment::Settings,
+    runs: &[hgr_trainer::experiment::RunSpec],
+    out: &std::path::Path,
+) -> Result<()> {
+    use hgr_trainer::experiment;
+    let (rank, size) = (cluster.rank(), cluster.size());
+    eprintln!("rank {rank} of {size}: pid {}", std::process::id());
+    let mut what = format!("experiment {} in {}\n", exp.name, out.display());
+    for r in runs {
+        what.push_str(&format!("{}\n{}\n", r.folder, r.config.to_json()));
+    }
+    cluster
+        .agree("experiment (its runs' configs and --out)", &what)
+        .map_err(|e| anyhow!("rank {rank}: {e}"))?;
+    let go = || -> Result<Option<String>> {
+        if rank == 0 {
+            std::fs::create_dir_all(out.join("runs"))
+                .with_context(|| format!("could not create {}", out.display()))?;
+            eprintln!(
+                "experiment {}: {} runs on {size} ranks, {} at once on each with {} threads \
+                 each, in {}",
+                exp.name,
+                runs.len(),
+                settings.jobs,
+                settings.threads,
+                out.display()
+            );
+        }
+        // The folder exists before any rank opens a run in it.
+        cluster.barrier();
+        let t0 = std::time::Instant::now();
+        experiment::execute_on(
+            cluster,
+            runs,
+            &out.join("runs"),
+            settings.jobs,
+            settings.threads,
+        )?;
+        if rank != 0 {
+            return Ok(None);
+        }
+        let md = experiment::report(exp, settings, out)?;
+        eprintln!(
+            "experiment {} done in {:.0} s on {size} ranks",
+            exp.name,
+            t0.elapsed().as_secs_f64()
+        );
+        Ok(Some(md))
+    };
+    match go() {
+        Ok(Some(md)) => {
+            println!("{md}");
+            Ok(())
+        }
+        Ok(None) => Ok(()),
+        Err(e) => {
+            eprintln!("error (rank {rank}): {e:#}");
+            cluster.abort(1);
+        }
+    }
+}
+
 fn train(args: TrainArgs) -> Result<()> {
+    #[cfg(feature = "mpi")]
+    if let Some(cluster) = hgr_trainer::cluster::Cluster::join()?.filter(|c| c.size() > 1) {
+        bail!(
+            "rank {} of {}: one training run split over MPI ranks is not built yet; run \
+             `trainer train` as one process, or spread a table's runs over the ranks with \
+             `mpirun -np N trainer experiment NAME` (docs/cluster.md)",
+            cluster.rank(),
+            cluster.size()
+        );
+    }
     let threads = match args.threads {
         Some(n) => Some(thread_count("--threads", n)?),
         None => None,

@@ -11,6 +11,8 @@
 //! - [`experiment`]: `trainer experiment NAME`: the paper's tables, runs in parallel,
 //!   resumable; [`experiment::table`]: their statistics, Markdown and plots.
 pub mod algo;
+#[cfg(feature = "mpi")]
+pub mod cluster;
 pub mod config;
 pub mod config_doc;
 pub mod engine;

@@ -16,6 +16,8 @@ mod gae;
 mod game;
 mod gradcheck;
 mod hgr;
+#[cfg(feature = "mpi")]
+mod mpi;
 mod oracle;
 mod pins;
 mod ppo;

@@ -239,6 +239,8 @@ fn ci() -> Result<()> {
                 "clippy",
                 "--workspace",
                 "--all-targets",
+                "--features",
+                "hgr-trainer/mpi",
                 "--",
                 "-D",
                 "warnings",
@@ -279,7 +281,12 @@ fn ci() -> Result<()> {
     // Tests last, closing with one total over every test binary, so that the log's last
     // line says how many tests ran (cargo's own last line is often a doc-test binary's
     // "0 passed").
-    let (mut passed, mut failed) = t.time("tests", || run_tests(&["test", "--workspace"], &[]))?;
+    let (mut passed, mut failed) = t.time("tests", || {
+        run_tests(
+            &["test", "--workspace", "--features", "hgr-trainer/mpi"],
+            &[],
+        )
+    })?;
     (passed, failed) = (passed + web.passed, failed + web.failed);
     // The trainer without its `ant` feature, on a machine without MuJoCo: its library
     // folder points at an empty one, so anything that still linked MuJoCo would fail.
@@ -644,28 +651,32 @@ fn demo(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Installs the system packages the tests need, those not present: `qemu-system-arm` (the
-/// thumbv7em golden rollouts), `chromium` and `chromium-driver` (the web page's browser
-/// test).
+/// Installs the system packages the tests need, those not installed yet: `qemu-system-arm`
+/// (the thumbv7em golden rollouts), `chromium` and `chromium-driver` (the web page's
+/// browser test), `libopenmpi-dev`, `openmpi-bin` and `libclang-dev` (the trainer's `mpi`
+/// feature: rsmpi's bindings are generated against OpenMPI's headers with libclang).
 fn setup_system_packages() -> Result<()> {
-    let present = |program: &str| {
-        Command::new(program)
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    // (program, package, whether its recommended packages are wanted: Chromium's fonts are)
+    // (package, whether its recommended packages are wanted: Chromium's fonts are)
     let wanted = [
-        ("qemu-system-arm", "qemu-system-arm", false),
-        ("chromium", "chromium", true),
-        ("chromedriver", "chromium-driver", true),
+        ("qemu-system-arm", false),
+        ("chromium", true),
+        ("chromium-driver", true),
+        ("libopenmpi-dev", false),
+        ("openmpi-bin", false),
+        ("libclang-dev", false),
     ];
+    let installed = |package: &str| {
+        Command::new("dpkg-query")
+            .args(["-W", "-f=${Status}", package])
+            .output()
+            .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("install ok installed"))
+    };
     let missing: Vec<_> = wanted
         .into_iter()
-        .filter(|(program, ..)| {
-            let here = present(program);
+        .filter(|(package, _)| {
+            let here = installed(package);
             if here {
-                eprintln!("{program}: installed");
+                eprintln!("{package}: installed");
             }
             !here
         })
@@ -677,8 +688,8 @@ fn setup_system_packages() -> Result<()> {
     for recommends in [false, true] {
         let packages: Vec<&str> = missing
             .iter()
-            .filter(|m| m.2 == recommends)
-            .map(|m| m.1)
+            .filter(|m| m.1 == recommends)
+            .map(|m| m.0)
             .collect();
         if packages.is_empty() {
             continue;

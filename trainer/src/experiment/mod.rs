@@ -572,30 +572,239 @@ pub fn execute(runs: &[RunSpec], root: &Path, jobs: usize, threads: usize) -> Re
                     };
                     let t0 = Instant::now();
                     let r = execute_one(&runs[i], root, threads);
-                    match &r {
-                        Ok(Status::Skipped) => {
-                            eprintln!("{}: finished already, skipped", runs[i].folder)
-                        }
-                        Ok(s) => eprintln!(
-                            "{}: {} and finished in {:.0} s",
-                            runs[i].folder,
-                            if *s == Status::Resumed {
-                                "resumed"
-                            } else {
-                                "started"
-                            },
-                            t0.elapsed().as_secs_f64()
-                        ),
-                        Err(e) => {
-                            eprintln!("{}: failed: {e:#}", runs[i].folder);
-                            failed.store(true, std::sync::atomic::Ordering::Relaxed);
-                        }
+                    log_outcome(&runs[i], &r, t0.elapsed().as_secs_f64(), None);
+                    if r.is_err() {
+                        failed.store(true, std::sync::atomic::Ordering::Relaxed);
                     }
                     if let Ok(mut res) = results.lock() {
                         res[i] = Some(r);
                     }
                 }
             });
+        }
+    });
+    let results = results
+        .into_inner()
+        .map_err(|_| anyhow!("a run thread panicked"))?;
+    results
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.unwrap_or_else(|| {
+                Err(anyhow!(
+                    "{}: not run (an earlier run failed)",
+                    runs[i].folder
+                ))
+            })
+        })
+        .collect()
+}
+
+/// Tag of a worker's request to rank 0 (its thread number, and the outcome of its last
+/// run if it had one).
+#[cfg(feature = "mpi")]
+const REQUEST: i32 = 1;
+/// Tag of rank 0's answer: the run's index, or −1 for none left. A rank's requests are
+/// sent and answered one at a time by its main thread, so answers need no worker number.
+#[cfg(feature = "mpi")]
+const ANSWER: i32 = 1000;
+
+/// A worker's request: its thread number, then its last run's index and outcome (kind 0:
+/// none yet; 1 skipped, 2 resumed, 3 started, 4 failed, with the error's text).
+#[cfg(feature = "mpi")]
+fn request(worker: usize, last: Option<(usize, &Result<Status>)>) -> Vec<u8> {
+    let mut b = (worker as u32).to_le_bytes().to_vec();
+    match last {
+        None => b.push(0),
+        Some((i, r)) => {
+            b.push(match r {
+                Ok(Status::Skipped) => 1,
+                Ok(Status::Resumed) => 2,
+                Ok(Status::Started) => 3,
+                Err(_) => 4,
+            });
+            b.extend_from_slice(&(i as u64).to_le_bytes());
+            if let Err(e) = r {
+                b.extend_from_slice(format!("{e:#}").as_bytes());
+            }
+        }
+    }
+    b
+}
+
+/// A run's index and how it ended.
+#[cfg(feature = "mpi")]
+type Outcome = (usize, Result<Status>);
+
+/// The worker and the reported outcome of a [`request`].
+#[cfg(feature = "mpi")]
+fn parse_request(b: &[u8], rank: usize) -> Result<(usize, Option<Outcome>)> {
+    let bad = || anyhow!("a malformed request from rank {rank}");
+    let worker = u32::from_le_bytes(b.get(..4).ok_or_else(bad)?.try_into()?) as usize;
+    let kind = *b.get(4).ok_or_else(bad)?;
+    if kind == 0 {
+        return Ok((worker, None));
+    }
+    let index = u64::from_le_bytes(b.get(5..13).ok_or_else(bad)?.try_into()?) as usize;
+    let outcome = match kind {
+        1 => Ok(Status::Skipped),
+        2 => Ok(Status::Resumed),
+        3 => Ok(Status::Started),
+        4 => Err(anyhow!(
+            "on rank {rank}: {}",
+            String::from_utf8_lossy(b.get(13..).unwrap_or(&[]))
+        )),
+        _ => return Err(bad()),
+    };
+    Ok((worker, Some((index, outcome))))
+}
+
+/// Prints a finished run's line, as [`execute`] does, with the rank that ran it.
+fn log_outcome(run: &RunSpec, r: &Result<Status>, secs: f64, rank: Option<usize>) {
+    let on = rank.map(|k| format!(" (rank {k})")).unwrap_or_default();
+    match r {
+        Ok(Status::Skipped) => eprintln!("{}: finished already, skipped{on}", run.folder),
+        Ok(s) => eprintln!(
+            "{}: {} and finished in {secs:.0} s{on}",
+            run.folder,
+            if *s == Status::Resumed {
+                "resumed"
+            } else {
+                "started"
+            }
+        ),
+        Err(e) => eprintln!("{}: failed{on}: {e:#}", run.folder),
+    }
+}
+
+/// [`execute`] over the ranks of an MPI job: rank 0 keeps the queue and hands each run to
+/// the next worker that asks, whichever rank it is on (so runs of unequal length keep every
+/// rank busy); every rank runs `jobs` workers of `threads` threads (its own `--jobs`), rank
+/// 0's among them. Skip and resume are [`execute_one`]'s, on the shared run folder. Rank 0
+/// returns the statuses in `runs`' order (the first failure, on any rank, stops new runs
+/// and is returned once the running ones end); the other ranks return none.
+///
+/// Only each process's main thread talks MPI (the workers hand their outcomes to it over
+/// a channel), so the job needs no more than `MPI_THREAD_FUNNELED`.
+#[cfg(feature = "mpi")]
+pub fn execute_on(
+    cluster: &crate::cluster::Cluster,
+    runs: &[RunSpec],
+    root: &Path,
+    jobs: usize,
+    threads: usize,
+) -> Result<Vec<Status>> {
+    use std::sync::mpsc;
+    let jobs = jobs.max(1);
+    let rank = cluster.rank();
+    // How many workers each rank runs (its own --jobs, which may follow its cores).
+    let mut all_jobs = vec![0u64; cluster.size()];
+    cluster.all_gather(jobs as u64, &mut all_jobs);
+    if rank != 0 {
+        let (done_tx, done_rx) = mpsc::channel::<(usize, usize, Result<Status>)>();
+        let mut give: Vec<mpsc::Sender<usize>> = Vec::new();
+        std::thread::scope(|scope| {
+            for w in 0..jobs {
+                let (tx, rx) = mpsc::channel::<usize>();
+                give.push(tx);
+                let done_tx = done_tx.clone();
+                scope.spawn(move || {
+                    // A closed channel (the sender dropped) means nothing is left.
+                    while let Ok(i) = rx.recv() {
+                        let t0 = Instant::now();
+                        let r = execute_one(&runs[i], root, threads);
+                        log_outcome(&runs[i], &r, t0.elapsed().as_secs_f64(), Some(rank));
+                        if done_tx.send((w, i, r)).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+            drop(done_tx);
+            // Asks rank 0 for worker `w`'s next run, reporting its last; hands it over.
+            let ask = |w: usize, last: Option<(usize, &Result<Status>)>| -> bool {
+                cluster.send(0, REQUEST, &request(w, last));
+                let (_, answer) = cluster.receive(Some(0), ANSWER);
+                let next = answer
+                    .get(..8)
+                    .and_then(|b| b.try_into().ok())
+                    .map_or(-1, i64::from_le_bytes);
+                match usize::try_from(next).ok().filter(|&i| i < runs.len()) {
+                    Some(i) => give[w].send(i).is_ok(),
+                    None => false,
+                }
+            };
+            let mut busy = 0;
+            for w in 0..jobs {
+                busy += usize::from(ask(w, None));
+            }
+            while busy > 0 {
+                let Ok((w, i, r)) = done_rx.recv() else { break };
+                if !ask(w, Some((i, &r))) {
+                    busy -= 1;
+                }
+            }
+            // Dropping the senders ends the workers.
+            give.clear();
+        });
+        return Ok(Vec::new());
+    }
+    let remote: usize = all_jobs[1..].iter().map(|&j| j as usize).sum();
+    let queue: Mutex<VecDeque<usize>> = Mutex::new((0..runs.len()).collect());
+    let results: Mutex<Vec<Option<Result<Status>>>> =
+        Mutex::new((0..runs.len()).map(|_| None).collect());
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    let next = || -> Option<usize> {
+        if failed.load(std::sync::atomic::Ordering::Relaxed) {
+            return None;
+        }
+        queue.lock().map(|mut q| q.pop_front()).unwrap_or(None)
+    };
+    let record = |i: usize, r: Result<Status>| {
+        if r.is_err() {
+            failed.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        if let Ok(mut res) = results.lock()
+            && let Some(slot) = res.get_mut(i)
+        {
+            *slot = Some(r);
+        }
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                while let Some(i) = next() {
+                    let t0 = Instant::now();
+                    let r = execute_one(&runs[i], root, threads);
+                    log_outcome(&runs[i], &r, t0.elapsed().as_secs_f64(), Some(0));
+                    record(i, r);
+                }
+            });
+        }
+        // The dispatcher, on this (the main) thread: answers the other ranks' workers
+        // until each has been told that nothing is left.
+        let mut left = remote;
+        while left > 0 {
+            let (from, msg) = cluster.receive(None, REQUEST);
+            let (worker, outcome) = match parse_request(&msg, from) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    cluster.abort(1);
+                }
+            };
+            if let Some((i, r)) = outcome {
+                if let (Some(run), Err(_)) = (runs.get(i), &r) {
+                    log_outcome(run, &r, 0.0, Some(from));
+                }
+                record(i, r);
+            }
+            let answer = next().map_or(-1i64, |i| i as i64);
+            if answer < 0 {
+                left -= 1;
+            }
+            let _ = worker;
+            cluster.send(from, ANSWER, &answer.to_le_bytes());
         }
     });
     let results = results

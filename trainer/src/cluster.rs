@@ -1,0 +1,138 @@
+//! One process of an MPI job (cargo feature `mpi`, through `rsmpi` and the system's MPI,
+//! OpenMPI on Debian): which rank this is, how many there are, whether they agree on what
+//! they were asked to do, and the experiment queue that spreads a table's runs over them
+//! (docs/cluster.md).
+//!
+//! A process joins MPI only when an MPI launcher started it (`mpirun`, `srun`: their
+//! environment variables say so), so the same binary run by hand is an ordinary process.
+//! Every rank runs the same command line; [`Cluster::agree`] checks that they parsed the
+//! same settings before any rank writes anything, and a mismatch is an error on every rank
+//! (each sees every rank's digest), never a hang.
+use anyhow::{Context, Result, bail};
+use mpi::Threading;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use sha2::{Digest, Sha256};
+
+/// The environment variables an MPI launcher sets in every process it starts: OpenMPI's
+/// `mpirun`, PMIx (Slurm's `srun --mpi=pmix`) and PMI-2.
+const LAUNCHER_VARS: [&str; 3] = ["OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK"];
+
+/// This process's place in an MPI job.
+pub struct Cluster {
+    // Finalises MPI when dropped, after every communicator use.
+    _universe: mpi::environment::Universe,
+    world: SimpleCommunicator,
+    rank: usize,
+    size: usize,
+}
+
+impl std::fmt::Debug for Cluster {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Cluster {{ rank: {}, size: {} }}", self.rank, self.size)
+    }
+}
+
+impl Cluster {
+    /// Joins the MPI job this process was started in; `None` when no launcher started it.
+    /// Only the main thread calls MPI (rsmpi's communicators are not `Send`), so
+    /// `MPI_THREAD_FUNNELED` is all it asks for.
+    pub fn join() -> Result<Option<Cluster>> {
+        if !LAUNCHER_VARS.iter().any(|v| std::env::var_os(v).is_some()) {
+            return Ok(None);
+        }
+        let (universe, threading) = mpi::initialize_with_threading(Threading::Funneled)
+            .context("MPI was initialised already")?;
+        if threading < Threading::Funneled {
+            bail!("the MPI library gives thread support {threading:?}; hgr needs Funneled");
+        }
+        let world = universe.world();
+        let (rank, size) = (world.rank() as usize, world.size() as usize);
+        Ok(Some(Cluster {
+            _universe: universe,
+            world,
+            rank,
+            size,
+        }))
+    }
+
+    /// This process's rank, from 0.
+    pub fn rank(&self) -> usize {
+        self.rank
+    }
+
+    /// Ranks in the job.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// The cores this rank may use: the machine's, shared among the job's ranks on it
+    /// (`OMPI_COMM_WORLD_LOCAL_SIZE`, or `SLURM_NTASKS_PER_NODE`), at least 1.
+    pub fn cores(&self) -> usize {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let local = ["OMPI_COMM_WORLD_LOCAL_SIZE", "SLURM_NTASKS_PER_NODE"]
+            .iter()
+            .find_map(|v| std::env::var(v).ok()?.parse::<usize>().ok())
+            .unwrap_or(1);
+        (cores / local.max(1)).max(1)
+    }
+
+    /// Checks that every rank was given the same `what` (its canonical text): each rank's
+    /// SHA-256 goes to every rank, so a mismatch is the same error everywhere, naming the
+    /// ranks that differ from rank 0.
+    pub fn agree(&self, what: &str, text: &str) -> Result<()> {
+        let mine: [u8; 32] = Sha256::digest(text.as_bytes()).into();
+        let mut all = vec![0u8; 32 * self.size];
+        self.world.all_gather_into(&mine[..], &mut all[..]);
+        let differ: Vec<String> = all
+            .chunks_exact(32)
+            .enumerate()
+            .filter(|(_, d)| *d != &all[..32])
+            .map(|(r, _)| r.to_string())
+            .collect();
+        if !differ.is_empty() {
+            bail!(
+                "the ranks were not given the same {what}: rank(s) {} differ from rank 0 \
+                 (every rank must run the same command line with the same files)",
+                differ.join(", ")
+            );
+        }
+        Ok(())
+    }
+
+    /// Every rank's `value`, in rank order, into `out` (one entry per rank).
+    pub(crate) fn all_gather(&self, value: u64, out: &mut [u64]) {
+        self.world.all_gather_into(&value, out);
+    }
+
+    /// Waits until every rank gets here.
+    pub fn barrier(&self) {
+        self.world.barrier();
+    }
+
+    /// Ends the whole job (every rank) with `code`: what a rank does after an error that
+    /// the others may be waiting on, so that nothing hangs.
+    pub fn abort(&self, code: i32) -> ! {
+        self.world.abort(code)
+    }
+
+    /// Sends `bytes` to `rank` with `tag`.
+    pub(crate) fn send(&self, rank: usize, tag: i32, bytes: &[u8]) {
+        self.world
+            .process_at_rank(rank as i32)
+            .send_with_tag(bytes, tag);
+    }
+
+    /// Receives a message with `tag` from `rank` (any rank if `None`); returns the sender
+    /// and the bytes.
+    pub(crate) fn receive(&self, rank: Option<usize>, tag: i32) -> (usize, Vec<u8>) {
+        let (bytes, status) = match rank {
+            Some(r) => self
+                .world
+                .process_at_rank(r as i32)
+                .receive_vec_with_tag::<u8>(tag),
+            None => self.world.any_process().receive_vec_with_tag::<u8>(tag),
+        };
+        (status.source_rank() as usize, bytes)
+    }
+}
