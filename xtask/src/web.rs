@@ -139,6 +139,23 @@ fn serve(listener: TcpListener, dir: PathBuf) {
     }
 }
 
+/// The site file a request target names (`/` is `index.html`), or `None`: only plain
+/// names in the site's folder, no subfolders, no dot files, so nothing outside it.
+fn site_file(target: &str) -> Option<&str> {
+    let path = target.split('?').next().unwrap_or("/");
+    let name = if path == "/" {
+        "index.html"
+    } else {
+        path.strip_prefix('/')?
+    };
+    let plain = !name.is_empty()
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
+    plain.then_some(name)
+}
+
 fn answer(mut stream: TcpStream, dir: &Path) -> std::io::Result<()> {
     let mut reader = BufReader::new(stream.try_clone()?);
     let mut request = String::new();
@@ -152,21 +169,12 @@ fn answer(mut stream: TcpStream, dir: &Path) -> std::io::Result<()> {
     }
     let mut parts = request.split_whitespace();
     let (method, target) = (parts.next().unwrap_or(""), parts.next().unwrap_or("/"));
-    let path = target.split('?').next().unwrap_or("/");
-    let name = if path == "/" {
-        "index.html"
-    } else {
-        path.trim_start_matches('/')
-    };
-    let allowed = !name.is_empty()
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
-        && !name.starts_with('.');
-    let body = match (method, allowed) {
-        ("GET", true) => std::fs::read(dir.join(name)).ok(),
+    let name = site_file(target);
+    let body = match (method, name) {
+        ("GET", Some(name)) => std::fs::read(dir.join(name)).ok(),
         _ => None,
     };
+    let name = name.unwrap_or("");
     let kind = match name.rsplit('.').next() {
         Some("html") => "text/html; charset=utf-8",
         Some("js") => "text/javascript; charset=utf-8",
@@ -695,4 +703,34 @@ pub(crate) fn check(dir: &Path, bench: Option<usize>) -> Result<Checked> {
         failed,
         step_us,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_server_serves_plain_names_in_its_folder_only() {
+        assert_eq!(site_file("/"), Some("index.html"));
+        assert_eq!(site_file("/app.js?v=1"), Some("app.js"));
+        assert_eq!(site_file("/hgr_web.wasm"), Some("hgr_web.wasm"));
+        for bad in [
+            "/../Cargo.toml",
+            "/a/b.js",
+            "/.hidden",
+            "/%2e%2e/x",
+            "app.js",
+        ] {
+            assert_eq!(site_file(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn base64_decodes_what_chromedriver_sends() {
+        assert_eq!(base64_decode("aGdy").unwrap(), b"hgr");
+        assert_eq!(base64_decode("aGdyIQ==").unwrap(), b"hgr!");
+        assert_eq!(base64_decode("aGdyIQ").unwrap(), b"hgr!");
+        assert_eq!(base64_decode("iVBORw0KGgo=").unwrap(), b"\x89PNG\r\n\x1a\n");
+        assert!(base64_decode("a*b").is_err());
+    }
 }
