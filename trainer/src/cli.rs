@@ -713,7 +713,7 @@ fn experiment_on(
 ) -> Result<()> {
     use hgr_trainer::experiment;
     let (rank, size) = (cluster.rank(), cluster.size());
-    eprintln!("rank {rank} of {size}: pid {}", std::process::id());
+    say_pid(rank, size);
     let mut what = format!("experiment {} in {}\n", exp.name, out.display());
     for r in runs {
         what.push_str(&format!("{}\n{}\n", r.folder, r.config.to_json()));
@@ -769,16 +769,141 @@ fn experiment_on(
     }
 }
 
+/// Says which process this rank is, in one write, so that the ranks' lines do not
+/// interleave on the launcher's shared stderr.
+#[cfg(feature = "mpi")]
+fn say_pid(rank: usize, size: usize) {
+    use std::io::Write as _;
+    let line = format!("rank {rank} of {size}: pid {}\n", std::process::id());
+    let _ = std::io::stderr().write_all(line.as_bytes());
+}
+
+/// One training run on the ranks of an MPI job (feature `mpi`): every rank steps its share
+/// of the run's environments and all hold the whole batch (`algo::hgr`'s `across_ranks`),
+/// so the run is the one-process run bit for bit. The ranks agree on the config, the run
+/// folder and the checkpoint they resume from (a mismatch is an error on every rank);
+/// only rank 0 writes the run folder, the others write their copies of the run's files
+/// into a scratch folder they remove at the end. HGR, its variants and HRAC split; flat
+/// PPO and SNN4HRL are refused by name. After the agreement an error on any rank ends
+/// the job.
+#[cfg(feature = "mpi")]
+fn train_on(cluster: &hgr_trainer::cluster::Cluster, args: &TrainArgs) -> Result<()> {
+    let (rank, size) = (cluster.rank(), cluster.size());
+    say_pid(rank, size);
+    let threads = match args.threads {
+        Some(n) => thread_count("--threads", n)?,
+        None => cluster.cores(),
+    };
+    let (cfg, root, resuming) = match &args.resume {
+        Some(root) => {
+            let path = root.join(RunDir::CONFIG);
+            let text =
+                String::from_utf8(run::read_capped(&path, run::MAX_CONFIG_BYTES, "a config")?)
+                    .with_context(|| format!("{} is not UTF-8", path.display()))?;
+            let cfg =
+                RunConfig::parse(&text, true).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+            cfg.validate()
+                .map_err(|e| anyhow!("{}: invalid config value: {e}", path.display()))?;
+            (cfg, root.clone(), true)
+        }
+        None => {
+            let cfg = resolve(args)?;
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| Path::new("runs").join(cfg.run_name()));
+            (cfg, out, false)
+        }
+    };
+    if matches!(cfg.algo, Algo::Flat | Algo::Snn4hrl) {
+        bail!(
+            "rank {rank}: --algo {} does not split over MPI ranks (HGR, its variants and HRAC \
+             do); run it as one process, or spread runs over ranks with `trainer experiment`",
+            cfg.algo.name()
+        );
+    }
+    let envs = cfg.hgr.num_envs;
+    if envs % size != 0 {
+        bail!(
+            "rank {rank}: hgr.num_envs {envs} does not split over {size} ranks; use a number \
+             of ranks that divides it"
+        );
+    }
+    let checkpoint = if resuming {
+        let path = root.join(RunDir::CHECKPOINT);
+        match path.exists() {
+            true => Some(run::read_capped(
+                &path,
+                run::MAX_CHECKPOINT_BYTES,
+                "a checkpoint",
+            )?),
+            false => None,
+        }
+    } else {
+        None
+    };
+    let what = format!(
+        "train\n{}\n{}\n{:?}\n",
+        cfg.to_json(),
+        root.display(),
+        checkpoint.as_ref().map(|c| {
+            use sha2::Digest;
+            sha2::Sha256::digest(c)
+        })
+    );
+    cluster
+        .agree("run (its config, folder and checkpoint)", &what)
+        .map_err(|e| anyhow!("rank {rank}: {e}"))?;
+    cluster.split_training();
+    let go = || -> Result<()> {
+        let scratch = std::env::temp_dir().join(format!("hgr-rank{rank}-{}", std::process::id()));
+        let dir = if rank == 0 {
+            if resuming {
+                RunDir::resume(&root)?
+            } else {
+                let dir = RunDir::create(&root)?;
+                dir.write_config(&cfg.to_json())?;
+                dir
+            }
+        } else {
+            let dir = RunDir::create(&scratch)?;
+            dir.write_config(&cfg.to_json())?;
+            dir
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .context("could not start the worker threads")?;
+        let mut opts = hgr_trainer::launch::options(&cfg, rank == 0);
+        opts.quiet = rank != 0;
+        pool.install(|| {
+            hgr_trainer::launch::train(&cfg, &dir, checkpoint.as_deref(), &opts, |step| {
+                if rank == 0 {
+                    announce(&dir, &cfg, resuming, step);
+                }
+            })
+        })?;
+        if rank != 0 {
+            drop(dir);
+            let _ = std::fs::remove_dir_all(&scratch);
+        } else {
+            say_rollouts(&cfg);
+        }
+        Ok(())
+    };
+    match go() {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            eprintln!("error (rank {rank}): {e:#}");
+            cluster.abort(1);
+        }
+    }
+}
+
 fn train(args: TrainArgs) -> Result<()> {
     #[cfg(feature = "mpi")]
     if let Some(cluster) = hgr_trainer::cluster::Cluster::join()?.filter(|c| c.size() > 1) {
-        bail!(
-            "rank {} of {}: one training run split over MPI ranks is not built yet; run \
-             `trainer train` as one process, or spread a table's runs over the ranks with \
-             `mpirun -np N trainer experiment NAME` (docs/cluster.md)",
-            cluster.rank(),
-            cluster.size()
-        );
+        return train_on(&cluster, &args);
     }
     let threads = match args.threads {
         Some(n) => Some(thread_count("--threads", n)?),
@@ -825,7 +950,16 @@ fn train(args: TrainArgs) -> Result<()> {
             announce(&dir, &cfg, resuming, step)
         })
     })?;
+    say_rollouts(&cfg);
     Ok(())
+}
+
+/// HGR's rollout time of this process, after a run (what splits over MPI ranks).
+fn say_rollouts(cfg: &RunConfig) {
+    if matches!(cfg.algo, Algo::Hgr | Algo::Hrac) {
+        let ns = hgr_trainer::algo::hgr::ROLLOUT_NANOS.load(std::sync::atomic::Ordering::Relaxed);
+        eprintln!("rollouts: {:.3} s", ns as f64 * 1e-9);
+    }
 }
 
 fn announce(dir: &RunDir, cfg: &RunConfig, resuming: bool, step: u64) {

@@ -8,8 +8,11 @@
 //! Every rank runs the same command line; [`Cluster::agree`] checks that they parsed the
 //! same settings before any rank writes anything, and a mismatch is an error on every rank
 //! (each sees every rank's digest), never a hang.
+use std::sync::OnceLock;
+
 use anyhow::{Context, Result, bail};
 use mpi::Threading;
+use mpi::datatype::PartitionMut;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use sha2::{Digest, Sha256};
@@ -17,6 +20,48 @@ use sha2::{Digest, Sha256};
 /// The environment variables an MPI launcher sets in every process it starts: OpenMPI's
 /// `mpirun`, PMIx (Slurm's `srun --mpi=pmix`) and PMI-2.
 const LAUNCHER_VARS: [&str; 3] = ["OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK"];
+
+/// `(rank, size)` once this process's training run is split over the job's ranks.
+static JOB: OnceLock<(usize, usize)> = OnceLock::new();
+
+/// `(rank, size)` of the MPI job this process's training run is split over
+/// ([`Cluster::split_training`]), when it has more than one rank: what the trainers ask
+/// to split a run's environments. `None` in `trainer experiment`, whose ranks each train
+/// runs of their own.
+pub fn job() -> Option<(usize, usize)> {
+    JOB.get().copied().filter(|&(_, size)| size > 1)
+}
+
+/// Every rank's `mine`, in rank order; every rank of the job must call it, with its own.
+/// Callable from any thread (one at a time: `MPI_THREAD_SERIALIZED`).
+pub fn all_gather_bytes(mine: &[u8]) -> Vec<Vec<u8>> {
+    let world = SimpleCommunicator::world();
+    let n = world.size() as usize;
+    let mut lens = vec![0u64; n];
+    world.all_gather_into(&(mine.len() as u64), &mut lens[..]);
+    let counts: Vec<mpi::Count> = lens.iter().map(|&l| l as mpi::Count).collect();
+    let displs: Vec<mpi::Count> = counts
+        .iter()
+        .scan(0, |acc, &c| {
+            let d = *acc;
+            *acc += c;
+            Some(d)
+        })
+        .collect();
+    let total: usize = lens.iter().map(|&l| l as usize).sum();
+    let mut buf = vec![0u8; total];
+    {
+        let mut partition = PartitionMut::new(&mut buf[..], &counts[..], &displs[..]);
+        world.all_gather_varcount_into(mine, &mut partition);
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut at = 0;
+    for &l in &lens {
+        out.push(buf[at..at + l as usize].to_vec());
+        at += l as usize;
+    }
+    out
+}
 
 /// This process's place in an MPI job.
 pub struct Cluster {
@@ -35,16 +80,16 @@ impl std::fmt::Debug for Cluster {
 
 impl Cluster {
     /// Joins the MPI job this process was started in; `None` when no launcher started it.
-    /// Only the main thread calls MPI (rsmpi's communicators are not `Send`), so
-    /// `MPI_THREAD_FUNNELED` is all it asks for.
+    /// One thread at a time calls MPI (the experiment queue's main thread, or a training
+    /// run's iteration on its pool's thread), so it asks for `MPI_THREAD_SERIALIZED`.
     pub fn join() -> Result<Option<Cluster>> {
         if !LAUNCHER_VARS.iter().any(|v| std::env::var_os(v).is_some()) {
             return Ok(None);
         }
-        let (universe, threading) = mpi::initialize_with_threading(Threading::Funneled)
+        let (universe, threading) = mpi::initialize_with_threading(Threading::Serialized)
             .context("MPI was initialised already")?;
-        if threading < Threading::Funneled {
-            bail!("the MPI library gives thread support {threading:?}; hgr needs Funneled");
+        if threading < Threading::Serialized {
+            bail!("the MPI library gives thread support {threading:?}; hgr needs Serialized");
         }
         let world = universe.world();
         let (rank, size) = (world.rank() as usize, world.size() as usize);
@@ -54,6 +99,12 @@ impl Cluster {
             rank,
             size,
         }))
+    }
+
+    /// Makes this process's training runs split their environments over the job's ranks
+    /// ([`job`]): every rank must then train the same run.
+    pub fn split_training(&self) {
+        let _ = JOB.set((self.rank, self.size));
     }
 
     /// This process's rank, from 0.

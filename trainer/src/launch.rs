@@ -153,5 +153,6 @@ pub fn options(cfg: &RunConfig, progress: bool) -> RunOptions {
         },
         curve: if ant { Curve::REWARD } else { Curve::SUCCESS },
         progress,
+        quiet: false,
     }
 }

@@ -1,7 +1,10 @@
-//! `trainer experiment` on MPI ranks (feature `mpi`), through `mpirun --oversubscribe` on
-//! this one machine: two ranks write the tables, blobs and checkpoints of one process and
-//! both ranks run runs; ranks given different settings refuse on every rank; a killed rank
-//! ends the job with a message, and no rank hangs; one training run on two ranks is refused.
+//! The trainer on MPI ranks (feature `mpi`), through `mpirun --oversubscribe` on this one
+//! machine. `trainer experiment`: two ranks write the tables, blobs and checkpoints of one
+//! process and both ranks run runs; ranks given different settings refuse on every rank; a
+//! killed rank ends the job with a message, and no rank hangs. `trainer train`: one run on
+//! 1, 2 and 4 ranks is the one-process run bit for bit (MazeBase and AntGather HGR), a run
+//! stopped on 4 ranks resumes on 2 to the same bits, and mismatched ranks, a split that
+//! does not divide the environments and an algorithm that does not split are refused.
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -222,9 +225,12 @@ fn a_killed_rank_ends_the_job_with_a_message() {
     let t0 = Instant::now();
     while victim.is_none() && t0.elapsed() < Duration::from_secs(60) {
         if let Ok(line) = rx.recv_timeout(Duration::from_millis(200)) {
-            victim = line
-                .strip_prefix("rank 1 of 2: pid ")
-                .and_then(|p| p.trim().parse::<u32>().ok());
+            // Another rank's line may share this one.
+            victim = line.find("rank 1 of 2: pid ").and_then(|at| {
+                let rest = &line[at + "rank 1 of 2: pid ".len()..];
+                let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+                digits.parse::<u32>().ok()
+            });
             log.push_str(&line);
             log.push('\n');
         }
@@ -260,25 +266,187 @@ fn a_killed_rank_ends_the_job_with_a_message() {
     );
 }
 
+/// Runs `trainer train ARGS --out OUT` on `np` ranks (`None`: one process, no launcher).
+fn train(dir: &Path, np: Option<usize>, args: &[&str], out: &str) -> Output {
+    let mut c = match np {
+        None => {
+            let mut c = Command::new(TRAINER);
+            c.stdin(Stdio::null());
+            c
+        }
+        Some(n) => {
+            let mut c = mpirun();
+            c.args(["-np", &n.to_string(), TRAINER]);
+            c
+        }
+    };
+    let child = c
+        .arg("train")
+        .args(args)
+        .args(["--threads", "1", "--out", out])
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let done = wait_within(child, Duration::from_secs(900));
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    done
+}
+
+/// The run folders `a` and `b` hold the same run: checkpoint, blob and metrics but SPS.
+fn same_run(a: &Path, b: &Path) {
+    for f in ["checkpoint.bin", "agent.blob", "config.json"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{} against {}: {f}",
+            a.display(),
+            b.display()
+        );
+    }
+    assert_eq!(
+        metrics_without_speed(&a.join("metrics.csv")),
+        metrics_without_speed(&b.join("metrics.csv"))
+    );
+}
+
 #[test]
-fn one_training_run_on_two_ranks_is_refused_by_name() {
+fn one_maze_hgr_run_on_1_2_and_4_ranks_is_the_one_process_run() {
     let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
-    let child = mpirun()
+    // 60 000 steps: pretraining (the game, with relay and penalty) and fine-tuning.
+    let args = ["--steps", "60000"];
+    train(tmp.path(), None, &args, "one");
+    for np in [1, 2, 4] {
+        let out = format!("np{np}");
+        let done = train(tmp.path(), Some(np), &args, &out);
+        same_run(&tmp.path().join("one"), &tmp.path().join(&out));
+        // Rank 0 alone speaks, and only rank 0's folder exists.
+        let err = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(err.matches("done: ").count(), 1, "{err}");
+    }
+}
+
+#[cfg(feature = "ant")]
+#[test]
+fn one_ant_hgr_run_on_2_and_4_ranks_is_the_one_process_run() {
+    let _serial = one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let args = ["--env", "ant", "--steps", "20000"];
+    train(tmp.path(), None, &args, "one");
+    for np in [2, 4] {
+        let out = format!("np{np}");
+        train(tmp.path(), Some(np), &args, &out);
+        same_run(&tmp.path().join("one"), &tmp.path().join(&out));
+    }
+}
+
+#[test]
+fn a_run_stopped_on_4_ranks_resumes_on_2_to_the_one_process_bits() {
+    let _serial = one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let args = ["--steps", "200000"];
+    train(tmp.path(), None, &args, "one");
+    let mut job = mpirun()
+        .args(["-np", "4", TRAINER, "train"])
+        .args(args)
+        .args(["--threads", "1", "--out", "split"])
+        .current_dir(tmp.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Stop the job once it has written a checkpoint, before it ends.
+    let checkpoint = tmp.path().join("split/checkpoint.bin");
+    let t0 = Instant::now();
+    while !checkpoint.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no checkpoint within 120 s"
+        );
+        assert!(
+            job.try_wait().unwrap().is_none(),
+            "the run ended before it could be stopped"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    job.kill().unwrap();
+    job.wait().unwrap();
+    std::thread::sleep(Duration::from_secs(1));
+    let resumed = mpirun()
         .args([
-            "-np", "2", TRAINER, "train", "--steps", "20000", "--out", "run",
+            "-np",
+            "2",
+            TRAINER,
+            "train",
+            "--resume",
+            "split",
+            "--threads",
+            "1",
         ])
         .current_dir(tmp.path())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let out = wait_within(child, Duration::from_secs(60));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let resumed = wait_within(resumed, Duration::from_secs(900));
+    let err = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{err}");
+    assert!(err.contains("resuming"), "{err}");
+    same_run(&tmp.path().join("one"), &tmp.path().join("split"));
+}
+
+#[test]
+fn a_training_run_refuses_mismatched_ranks_and_splits_that_do_not_divide() {
+    let _serial = one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let child = mpirun()
+            .args(args)
+            .current_dir(tmp.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let out = wait_within(child, Duration::from_secs(60));
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // Another seed on rank 1: both ranks refuse.
+    let err = run(&[
+        "-np", "1", TRAINER, "train", "--steps", "20000", "--out", "a", ":", "-np", "1", TRAINER,
+        "train", "--steps", "20000", "--seed", "2", "--out", "a",
+    ]);
+    for rank in 0..2 {
+        assert!(
+            err.contains(&format!(
+                "rank {rank}: the ranks were not given the same run"
+            )),
+            "{err}"
+        );
+    }
+    // 64 environments over 3 ranks.
+    let err = run(&[
+        "-np", "3", TRAINER, "train", "--steps", "20000", "--out", "b",
+    ]);
     assert!(
-        err.contains("one training run split over MPI ranks is not built yet"),
+        err.contains("hgr.num_envs 64 does not split over 3 ranks"),
         "{err}"
     );
-    assert!(!tmp.path().join("run").exists());
+    // Flat PPO does not split.
+    let err = run(&[
+        "-np", "2", TRAINER, "train", "--algo", "flat", "--steps", "20000", "--out", "c",
+    ]);
+    assert!(
+        err.contains("--algo flat does not split over MPI ranks"),
+        "{err}"
+    );
+    for out in ["a", "b", "c"] {
+        assert!(!tmp.path().join(out).exists(), "{out} was written");
+    }
 }

@@ -380,14 +380,19 @@ fn run_tests(args: &[&str], env: &[(&str, &str)]) -> Result<(u64, u64)> {
 /// Runs the benchmarks (all, or those of the packages named with `-p`) and summarises the
 /// criterion results of this run into `target/bench/summary.json`.
 ///
+/// `cargo xtask bench mpi` measures the MPI speedups alone (`mpi_speedups`).
 /// `cargo xtask bench web` measures the web page alone: `web.wasm_bytes` (the module's
 /// size) and `web.step_us` (one agent step in headless Chromium, µs, the median of five
 /// batches of 2000); a full run adds them to the rest.
 fn bench(args: &[String]) -> Result<()> {
     let mut summary = BTreeMap::new();
-    let web_only = args.len() == 1 && args[0] == "web";
-    if !web_only {
+    let only = |name: &str| args.len() == 1 && args[0] == name;
+    let (web_only, mpi_only) = (only("web"), only("mpi"));
+    if !web_only && !mpi_only {
         criterion_summary(args, &mut summary)?;
+    }
+    if mpi_only || args.is_empty() {
+        mpi_speedups(&mut summary)?;
     }
     if web_only || args.is_empty() {
         let dir = web::build()?;
@@ -409,6 +414,88 @@ fn bench(args: &[String]) -> Result<()> {
         .with_context(|| format!("could not write {}", path.display()))?;
     println!("{json}");
     eprintln!("wrote {}", path.display());
+    Ok(())
+}
+
+/// One HGR run on 1 and on 2 MPI ranks of one thread each, in one sitting, for each
+/// environment: `mpi.maze_speedup_np2` (MazeBase Task 3 9×9, 2 M steps, whole run),
+/// `mpi.ant_speedup_np2` (AntGather, 200 000 steps, whole run) and
+/// `mpi.ant_rollout_speedup_np2` (the same runs' rollouts alone, from the `rollouts:` line
+/// rank 0 prints). Medians of three alternating pairs.
+fn mpi_speedups(summary: &mut BTreeMap<String, f64>) -> Result<()> {
+    run(
+        "cargo",
+        &[
+            "build",
+            "--release",
+            "-p",
+            "hgr-trainer",
+            "--features",
+            "mpi",
+            "--bin",
+            "trainer",
+        ],
+    )?;
+    let trainer = target_dir().join("release/trainer");
+    let scratch = target_dir().join("bench/mpi");
+    let time_run = |np: usize, args: &[&str], tag: &str| -> Result<(f64, f64)> {
+        let out = scratch.join(tag);
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&scratch)?;
+        let t0 = std::time::Instant::now();
+        let o = Command::new("mpirun")
+            .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+            .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+            .args(["--oversubscribe", "-np", &np.to_string()])
+            .arg(&trainer)
+            .arg("train")
+            .args(args)
+            .args(["--threads", "1", "--out"])
+            .arg(&out)
+            .output()
+            .context("could not start mpirun")?;
+        let wall = t0.elapsed().as_secs_f64();
+        let err = String::from_utf8_lossy(&o.stderr);
+        if !o.status.success() {
+            bail!("the MPI benchmark run failed: {err}");
+        }
+        let rollouts = err
+            .lines()
+            .find_map(|l| {
+                l.strip_prefix("rollouts: ")?
+                    .strip_suffix(" s")?
+                    .parse()
+                    .ok()
+            })
+            .context("no `rollouts:` line from the run")?;
+        Ok((wall, rollouts))
+    };
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    for (env, args) in [
+        ("maze", &["--steps", "2000000"][..]),
+        ("ant", &["--env", "ant", "--steps", "200000"][..]),
+    ] {
+        let (mut whole, mut rollout) = (Vec::new(), Vec::new());
+        for i in 0..3 {
+            let (w1, r1) = time_run(1, args, &format!("{env}-np1-{i}"))?;
+            let (w2, r2) = time_run(2, args, &format!("{env}-np2-{i}"))?;
+            eprintln!(
+                "mpi {env}: np 1 {w1:.1} s (rollouts {r1:.1} s), np 2 {w2:.1} s (rollouts {r2:.1} s)"
+            );
+            whole.push(w1 / w2);
+            rollout.push(r1 / r2);
+        }
+        summary.insert(format!("mpi.{env}_speedup_np2"), median(whole));
+        if env == "ant" {
+            summary.insert("mpi.ant_rollout_speedup_np2".to_string(), median(rollout));
+        } else {
+            summary.insert("mpi.maze_rollout_speedup_np2".to_string(), median(rollout));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
     Ok(())
 }
 

@@ -13,3 +13,4 @@ pub mod loss;
 pub mod optim;
 pub mod ppo;
 pub mod simd;
+pub mod wire;

@@ -16,6 +16,8 @@ pub struct SparseObs {
     len: u8,
 }
 
+crate::wire_struct!(SparseObs { active, len });
+
 impl SparseObs {
     /// Copies an observation; `None` if it has more than [`ACTIVE_CAP`] active indices.
     pub fn new(active: &[u16]) -> Option<SparseObs> {

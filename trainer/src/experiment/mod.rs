@@ -685,7 +685,8 @@ fn log_outcome(run: &RunSpec, r: &Result<Status>, secs: f64, rank: Option<usize>
 /// and is returned once the running ones end); the other ranks return none.
 ///
 /// Only each process's main thread talks MPI (the workers hand their outcomes to it over
-/// a channel), so the job needs no more than `MPI_THREAD_FUNNELED`.
+/// a channel), so the experiment queue itself needs no more than `MPI_THREAD_FUNNELED` (the job asks
+/// for SERIALIZED, which training needs).
 #[cfg(feature = "mpi")]
 pub fn execute_on(
     cluster: &crate::cluster::Cluster,

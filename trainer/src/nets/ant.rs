@@ -186,6 +186,33 @@ pub enum AntGoal {
     Code([f32; CODE]),
 }
 
+impl crate::engine::wire::Wire for AntGoal {
+    fn put(&self, out: &mut Vec<u8>) {
+        match self {
+            AntGoal::Target(o) => {
+                out.push(0);
+                o.put(out);
+            }
+            AntGoal::Code(z) => {
+                out.push(1);
+                z.put(out);
+            }
+        }
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, crate::engine::wire::WireError> {
+        use crate::engine::wire::{Wire, WireError};
+        Ok(match u8::take(inp)? {
+            0 => AntGoal::Target(Wire::take(inp)?),
+            1 => AntGoal::Code(Wire::take(inp)?),
+            _ => return Err(WireError("a goal tag no goal has")),
+        })
+    }
+}
+
+crate::wire_struct!(AntMonitorInput { obs, time, action });
+crate::wire_struct!(AntStudentInput { obs, goal, action });
+crate::wire_struct!(AntTeacherInput { obs, action });
+
 /// One student sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AntStudentInput {

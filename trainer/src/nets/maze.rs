@@ -246,6 +246,43 @@ impl Goal {
     }
 }
 
+impl crate::engine::wire::Wire for Goal {
+    fn put(&self, out: &mut Vec<u8>) {
+        match self {
+            Goal::Target(o) => {
+                out.push(0);
+                o.put(out);
+            }
+            Goal::Code(z) => {
+                out.push(1);
+                z.put(out);
+            }
+            Goal::TargetDiff(o) => {
+                out.push(2);
+                o.put(out);
+            }
+            Goal::CodeDiff(z) => {
+                out.push(3);
+                z.put(out);
+            }
+        }
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, crate::engine::wire::WireError> {
+        use crate::engine::wire::{Wire, WireError};
+        Ok(match u8::take(inp)? {
+            0 => Goal::Target(Wire::take(inp)?),
+            1 => Goal::Code(Wire::take(inp)?),
+            2 => Goal::TargetDiff(Wire::take(inp)?),
+            3 => Goal::CodeDiff(Wire::take(inp)?),
+            _ => return Err(WireError("a goal tag no goal has")),
+        })
+    }
+}
+
+crate::wire_struct!(MonitorInput { obs, time, action });
+crate::wire_struct!(StudentInput { obs, goal, action });
+crate::wire_struct!(TeacherInput { obs, action });
+
 /// One student sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StudentInput {

@@ -922,6 +922,8 @@ pub struct RunOptions {
     pub curve: Curve,
     /// Show a progress bar on stderr (it stays hidden when stderr is not a terminal).
     pub progress: bool,
+    /// Print nothing (an MPI rank other than 0, whose rank 0 says it all).
+    pub quiet: bool,
 }
 
 /// What a finished run reports.
@@ -961,7 +963,11 @@ pub fn train<A: Algorithm + ?Sized>(
     );
     bar.set_position(start_step.min(opts.total_steps));
     // Lines that must be seen even without a terminal (the bar is hidden then).
-    let say = |msg: String| bar.suspend(|| eprintln!("{msg}"));
+    let say = |msg: String| {
+        if !opts.quiet {
+            bar.suspend(|| eprintln!("{msg}"));
+        }
+    };
     let t0 = Instant::now();
     let mut summary = RunSummary {
         global_step: start_step,

@@ -33,6 +33,7 @@ pub mod ant;
 pub mod maze;
 pub mod settings;
 
+use crate::engine::wire::{Wire, WireError};
 use std::time::Instant;
 
 use hgr_core::maze as core_maze;
@@ -507,6 +508,96 @@ pub struct MonitorSample<I> {
     pub discount: Option<f32>,
 }
 
+impl<I: Wire> Wire for Sample<I> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.input.put(out);
+        self.logp.put(out);
+        self.value.put(out);
+        self.reward.put(out);
+        self.done.put(out);
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(Sample {
+            input: I::take(inp)?,
+            logp: Wire::take(inp)?,
+            value: Wire::take(inp)?,
+            reward: Wire::take(inp)?,
+            done: Wire::take(inp)?,
+        })
+    }
+}
+
+impl<I: Wire> Wire for MonitorSample<I> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.input.put(out);
+        self.logp.put(out);
+        self.value.put(out);
+        self.reward.put(out);
+        self.discount.put(out);
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(MonitorSample {
+            input: I::take(inp)?,
+            logp: Wire::take(inp)?,
+            value: Wire::take(inp)?,
+            reward: Wire::take(inp)?,
+            discount: Wire::take(inp)?,
+        })
+    }
+}
+
+impl<M: Wire, S: Wire> Wire for GameSamples<M, S> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.monitor.put(out);
+        self.student.put(out);
+        self.imitation.put(out);
+        for n in [
+            self.rounds,
+            self.wins,
+            self.penalties,
+            self.relays,
+            self.deaths,
+            self.steps,
+        ] {
+            n.put(out);
+        }
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(GameSamples {
+            monitor: Wire::take(inp)?,
+            student: Wire::take(inp)?,
+            imitation: Wire::take(inp)?,
+            rounds: Wire::take(inp)?,
+            wins: Wire::take(inp)?,
+            penalties: Wire::take(inp)?,
+            relays: Wire::take(inp)?,
+            deaths: Wire::take(inp)?,
+            steps: Wire::take(inp)?,
+        })
+    }
+}
+
+impl<S: Wire, T: Wire> Wire for EpisodeSamples<S, T> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.student.put(out);
+        self.teacher.put(out);
+        self.episodes.put(out);
+        self.successes.put(out);
+        self.deaths.put(out);
+        self.reward.put(out);
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(EpisodeSamples {
+            student: Wire::take(inp)?,
+            teacher: Wire::take(inp)?,
+            episodes: Wire::take(inp)?,
+            successes: Wire::take(inp)?,
+            deaths: Wire::take(inp)?,
+            reward: Wire::take(inp)?,
+        })
+    }
+}
+
 /// What one environment's games of one pretraining iteration gave.
 #[derive(Debug)]
 pub struct GameSamples<M, S> {
@@ -614,11 +705,11 @@ pub trait HgrEnv: Sized + 'static {
     /// The checkpoint's record of [`HgrEnv::Config`] (to refuse another run's checkpoint).
     type ConfigFile: Serialize + DeserializeOwned + std::fmt::Debug;
     /// The monitor network.
-    type Monitor: PpoModel<Input: Copy + Send> + std::fmt::Debug + Send + Sync;
+    type Monitor: PpoModel<Input: Copy + Send + Wire> + std::fmt::Debug + Send + Sync;
     /// The student with φ.
-    type Student: PpoModel<Input: Copy + Send> + Clone + std::fmt::Debug + Send + Sync;
+    type Student: PpoModel<Input: Copy + Send + Wire> + Clone + std::fmt::Debug + Send + Sync;
     /// The teacher.
-    type Teacher: PpoModel<Input: Copy + Send> + std::fmt::Debug + Send + Sync;
+    type Teacher: PpoModel<Input: Copy + Send + Wire> + std::fmt::Debug + Send + Sync;
     /// One environment with its streams (game and task state, sampling, seeds).
     type Slot: Send + std::fmt::Debug;
     /// What a checkpoint keeps of a slot between iterations.
@@ -990,21 +1081,36 @@ impl<E: HgrEnv> HgrTrainer<E> {
             student: &self.student,
             teacher: &*self.teacher,
         };
-        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> = self
-            .slots
-            .par_chunks_mut(E::ENV_GROUP)
-            .map(|slots| {
-                slots
-                    .iter_mut()
-                    .map(|slot| {
-                        crate::engine::simd::widest(
-                            #[inline(always)]
-                            || E::play_games(cfg, nets, slot),
-                        )
-                    })
-                    .collect()
-            })
-            .collect();
+        #[cfg(feature = "mpi")]
+        let job = crate::cluster::job();
+        #[cfg(not(feature = "mpi"))]
+        let job: Option<(usize, usize)> = None;
+        let rollout = std::time::Instant::now();
+        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> = match job {
+            #[cfg(feature = "mpi")]
+            Some(job) => vec![across_ranks::<E, _>(cfg, &mut self.slots, job, |slot| {
+                E::play_games(cfg, nets, slot)
+            })],
+            _ => self
+                .slots
+                .par_chunks_mut(E::ENV_GROUP)
+                .map(|slots| {
+                    slots
+                        .iter_mut()
+                        .map(|slot| {
+                            crate::engine::simd::widest(
+                                #[inline(always)]
+                                || E::play_games(cfg, nets, slot),
+                            )
+                        })
+                        .collect()
+                })
+                .collect(),
+        };
+        ROLLOUT_NANOS.fetch_add(
+            rollout.elapsed().as_nanos() as u64,
+            std::sync::atomic::Ordering::Relaxed,
+        );
 
         let gamma_m = cfg.monitor_ppo.gamma;
         let (mut m_inputs, mut m_targets) = (Vec::new(), Vec::new());
@@ -1114,21 +1220,36 @@ impl<E: HgrEnv> HgrTrainer<E> {
             .student_finetune
             .temperature_at(done as f64 / budget.max(1) as f64);
         let inv_temp = 1.0 / student_ppo.temperature;
-        let results: Vec<Result<Vec<EpisodeSamples<_, _>>, TrainError>> = self
-            .slots
-            .par_chunks_mut(E::ENV_GROUP)
-            .map(|slots| {
-                slots
-                    .iter_mut()
-                    .map(|slot| {
-                        crate::engine::simd::widest(
-                            #[inline(always)]
-                            || E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
-                        )
-                    })
-                    .collect()
-            })
-            .collect();
+        #[cfg(feature = "mpi")]
+        let job = crate::cluster::job();
+        #[cfg(not(feature = "mpi"))]
+        let job: Option<(usize, usize)> = None;
+        let rollout = std::time::Instant::now();
+        let results: Vec<Result<Vec<EpisodeSamples<_, _>>, TrainError>> = match job {
+            #[cfg(feature = "mpi")]
+            Some(job) => vec![across_ranks::<E, _>(cfg, &mut self.slots, job, |slot| {
+                E::run_episodes(cfg, nets, code_map, train, inv_temp, slot)
+            })],
+            _ => self
+                .slots
+                .par_chunks_mut(E::ENV_GROUP)
+                .map(|slots| {
+                    slots
+                        .iter_mut()
+                        .map(|slot| {
+                            crate::engine::simd::widest(
+                                #[inline(always)]
+                                || E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
+                            )
+                        })
+                        .collect()
+                })
+                .collect(),
+        };
+        ROLLOUT_NANOS.fetch_add(
+            rollout.elapsed().as_nanos() as u64,
+            std::sync::atomic::Ordering::Relaxed,
+        );
         let (mut s_inputs, mut s_targets) = (Vec::new(), Vec::new());
         let (mut t_inputs, mut t_targets) = (Vec::new(), Vec::new());
         let (mut n_episodes, mut successes, mut deaths, mut reward, mut steps) =
@@ -1196,6 +1317,100 @@ impl<E: HgrEnv> HgrTrainer<E> {
         })
     }
 }
+
+/// One iteration's slots on the ranks of an MPI job (feature `mpi`): rank `r` of `n` steps
+/// slots `r·m .. (r+1)·m` (`m` = slots / n), then the ranks all-gather, slot by slot, what
+/// each gave (its samples, or its error's text) and its state afterwards
+/// (`HgrEnv::slot_file`, as a checkpoint keeps it). Every rank puts the others' states
+/// into its own slots, so all ranks hold every slot's samples, in slot order, and every
+/// slot's state, as one process stepping all of them would: the update that follows is
+/// the same on every rank and the same as one process's. The first error in slot order
+/// is every rank's error.
+#[cfg(feature = "mpi")]
+fn across_ranks<E: HgrEnv, R: Wire + Send>(
+    cfg: &HgrConfig<E::Config>,
+    slots: &mut [E::Slot],
+    (rank, size): (usize, usize),
+    step: impl Fn(&mut E::Slot) -> Result<R, TrainError> + Sync,
+) -> Result<Vec<R>, TrainError> {
+    let n = slots.len();
+    if n % size != 0 {
+        return Err(TrainError::Game(format!(
+            "{n} environments do not split evenly over {size} ranks"
+        )));
+    }
+    let share = n / size;
+    let mine = &mut slots[rank * share..(rank + 1) * share];
+    let results: Vec<Result<R, TrainError>> = mine
+        .par_chunks_mut(E::ENV_GROUP)
+        .flat_map_iter(|group| {
+            group
+                .iter_mut()
+                .map(|slot| {
+                    crate::engine::simd::widest(
+                        #[inline(always)]
+                        || step(slot),
+                    )
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let mut bytes = Vec::new();
+    for (slot, r) in mine.iter().zip(&results) {
+        match r {
+            Ok(v) => {
+                bytes.push(0);
+                v.put(&mut bytes);
+            }
+            Err(e) => {
+                bytes.push(1);
+                e.to_string().put(&mut bytes);
+            }
+        }
+        // A state that does not encode is sent as none, and fails on every rank below.
+        postcard::to_stdvec(&E::slot_file(slot))
+            .ok()
+            .put(&mut bytes);
+    }
+    let all = crate::cluster::all_gather_bytes(&bytes);
+    let wire = |e: WireError| TrainError::Game(e.to_string());
+    let mut out = Vec::with_capacity(n);
+    let mut first_err = None;
+    for (r, msg) in all.iter().enumerate() {
+        let mut inp = &msg[..];
+        for k in 0..share {
+            let i = r * share + k;
+            match u8::take(&mut inp).map_err(wire)? {
+                0 => out.push(R::take(&mut inp).map_err(wire)?),
+                _ => {
+                    let m = String::take(&mut inp).map_err(wire)?;
+                    first_err.get_or_insert(TrainError::Game(format!(
+                        "environment {i}, on rank {r}: {m}"
+                    )));
+                }
+            }
+            let file: Option<Vec<u8>> = Wire::take(&mut inp).map_err(wire)?;
+            if r != rank {
+                let file = file.ok_or_else(|| {
+                    TrainError::Game(format!("rank {r} could not encode environment {i}'s state"))
+                })?;
+                let saved: E::SlotFile = postcard::from_bytes(&file).map_err(|e| {
+                    TrainError::Game(format!("environment {i}'s state from rank {r}: {e}"))
+                })?;
+                E::set_slot(cfg, &mut slots[i], saved, i).map_err(TrainError::Game)?;
+            }
+        }
+    }
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(out),
+    }
+}
+
+/// Wall-clock nanoseconds this process has spent in HGR's rollouts (the slots' games and
+/// episodes, and on MPI their exchange), for `trainer train`'s closing line: the part of a
+/// run that splits over MPI ranks (docs/cluster.md).
+pub static ROLLOUT_NANOS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// Appends the PPO targets of a sequence of whole episodes (GAE with `ppo`'s γ and λ; the
 /// sequence ends an episode, so nothing is bootstrapped).
