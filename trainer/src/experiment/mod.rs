@@ -583,6 +583,12 @@ pub fn execute(runs: &[RunSpec], root: &Path, jobs: usize, threads: usize) -> Re
             });
         }
     });
+    statuses(runs, results)
+}
+
+/// The runs' statuses in order from the workers' results: a run no worker reached is an
+/// error (an earlier run failed).
+fn statuses(runs: &[RunSpec], results: Mutex<Vec<Option<Result<Status>>>>) -> Result<Vec<Status>> {
     let results = results
         .into_inner()
         .map_err(|_| anyhow!("a run thread panicked"))?;
@@ -600,8 +606,7 @@ pub fn execute(runs: &[RunSpec], root: &Path, jobs: usize, threads: usize) -> Re
         .collect()
 }
 
-/// Tag of a worker's request to rank 0 (its thread number, and the outcome of its last
-/// run if it had one).
+/// Tag of a worker's request to rank 0 (with the outcome of its last run if it had one).
 #[cfg(feature = "mpi")]
 const REQUEST: i32 = 1;
 /// Tag of rank 0's answer: the run's index, or −1 for none left. A rank's requests are
@@ -609,11 +614,11 @@ const REQUEST: i32 = 1;
 #[cfg(feature = "mpi")]
 const ANSWER: i32 = 1000;
 
-/// A worker's request: its thread number, then its last run's index and outcome (kind 0:
-/// none yet; 1 skipped, 2 resumed, 3 started, 4 failed, with the error's text).
+/// A worker's request: its last run's index and outcome (kind 0: none yet; 1 skipped,
+/// 2 resumed, 3 started, 4 failed, with the error's text).
 #[cfg(feature = "mpi")]
-fn request(worker: usize, last: Option<(usize, &Result<Status>)>) -> Vec<u8> {
-    let mut b = (worker as u32).to_le_bytes().to_vec();
+fn request(last: Option<(usize, &Result<Status>)>) -> Vec<u8> {
+    let mut b = Vec::new();
     match last {
         None => b.push(0),
         Some((i, r)) => {
@@ -636,27 +641,26 @@ fn request(worker: usize, last: Option<(usize, &Result<Status>)>) -> Vec<u8> {
 #[cfg(feature = "mpi")]
 type Outcome = (usize, Result<Status>);
 
-/// The worker and the reported outcome of a [`request`].
+/// The reported outcome of a [`request`].
 #[cfg(feature = "mpi")]
-fn parse_request(b: &[u8], rank: usize) -> Result<(usize, Option<Outcome>)> {
+fn parse_request(b: &[u8], rank: usize) -> Result<Option<Outcome>> {
     let bad = || anyhow!("a malformed request from rank {rank}");
-    let worker = u32::from_le_bytes(b.get(..4).ok_or_else(bad)?.try_into()?) as usize;
-    let kind = *b.get(4).ok_or_else(bad)?;
+    let kind = *b.first().ok_or_else(bad)?;
     if kind == 0 {
-        return Ok((worker, None));
+        return Ok(None);
     }
-    let index = u64::from_le_bytes(b.get(5..13).ok_or_else(bad)?.try_into()?) as usize;
+    let index = u64::from_le_bytes(b.get(1..9).ok_or_else(bad)?.try_into()?) as usize;
     let outcome = match kind {
         1 => Ok(Status::Skipped),
         2 => Ok(Status::Resumed),
         3 => Ok(Status::Started),
         4 => Err(anyhow!(
             "on rank {rank}: {}",
-            String::from_utf8_lossy(b.get(13..).unwrap_or(&[]))
+            String::from_utf8_lossy(b.get(9..).unwrap_or(&[]))
         )),
         _ => return Err(bad()),
     };
-    Ok((worker, Some((index, outcome))))
+    Ok(Some((index, outcome)))
 }
 
 /// Prints a finished run's line, as [`execute`] does, with the rank that ran it.
@@ -724,7 +728,7 @@ pub fn execute_on(
             drop(done_tx);
             // Asks rank 0 for worker `w`'s next run, reporting its last; hands it over.
             let ask = |w: usize, last: Option<(usize, &Result<Status>)>| -> bool {
-                cluster.send(0, REQUEST, &request(w, last));
+                cluster.send(0, REQUEST, &request(last));
                 let (_, answer) = cluster.receive(Some(0), ANSWER);
                 let next = answer
                     .get(..8)
@@ -787,7 +791,7 @@ pub fn execute_on(
         let mut left = remote;
         while left > 0 {
             let (from, msg) = cluster.receive(None, REQUEST);
-            let (worker, outcome) = match parse_request(&msg, from) {
+            let outcome = match parse_request(&msg, from) {
                 Ok(p) => p,
                 Err(e) => {
                     eprintln!("error: {e:#}");
@@ -804,25 +808,10 @@ pub fn execute_on(
             if answer < 0 {
                 left -= 1;
             }
-            let _ = worker;
             cluster.send(from, ANSWER, &answer.to_le_bytes());
         }
     });
-    let results = results
-        .into_inner()
-        .map_err(|_| anyhow!("a run thread panicked"))?;
-    results
-        .into_iter()
-        .enumerate()
-        .map(|(i, r)| {
-            r.unwrap_or_else(|| {
-                Err(anyhow!(
-                    "{}: not run (an earlier run failed)",
-                    runs[i].folder
-                ))
-            })
-        })
-        .collect()
+    statuses(runs, results)
 }
 
 /// Writes every table's Markdown, CSV and plot from the finished runs, and the experiment's
