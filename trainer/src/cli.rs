@@ -778,14 +778,13 @@ fn say_pid(rank: usize, size: usize) {
     let _ = std::io::stderr().write_all(line.as_bytes());
 }
 
-/// One training run on the ranks of an MPI job (feature `mpi`): every rank steps its share
-/// of the run's environments and all hold the whole batch (`algo::hgr`'s `across_ranks`),
-/// so the run is the one-process run bit for bit. The ranks agree on the config, the run
-/// folder and the checkpoint they resume from (a mismatch is an error on every rank);
-/// only rank 0 writes the run folder, the others write their copies of the run's files
-/// into a scratch folder they remove at the end. HGR, its variants and HRAC split; flat
-/// PPO and SNN4HRL are refused by name. After the agreement an error on any rank ends
-/// the job.
+/// One training run on the ranks of an MPI job (feature `mpi`), any algorithm: the ranks
+/// step the run's environments, group by group as each frees up, and all hold the whole
+/// batch (`algo::ranks`), so the run is the one-process run bit for bit, on any number of
+/// ranks. The ranks agree on the config, the run folder and the checkpoint they resume
+/// from (a mismatch is an error on every rank); only rank 0 writes the run folder, the
+/// others write their copies of the run's files into a scratch folder they remove at the
+/// end. After the agreement an error on any rank ends the job.
 #[cfg(feature = "mpi")]
 fn train_on(cluster: &hgr_trainer::cluster::Cluster, args: &TrainArgs) -> Result<()> {
     let (rank, size) = (cluster.rank(), cluster.size());
@@ -815,20 +814,6 @@ fn train_on(cluster: &hgr_trainer::cluster::Cluster, args: &TrainArgs) -> Result
             (cfg, out, false)
         }
     };
-    if matches!(cfg.algo, Algo::Flat | Algo::Snn4hrl) {
-        bail!(
-            "rank {rank}: --algo {} does not split over MPI ranks (HGR, its variants and HRAC \
-             do); run it as one process, or spread runs over ranks with `trainer experiment`",
-            cfg.algo.name()
-        );
-    }
-    let envs = cfg.hgr.num_envs;
-    if envs % size != 0 {
-        bail!(
-            "rank {rank}: hgr.num_envs {envs} does not split over {size} ranks; use a number \
-             of ranks that divides it"
-        );
-    }
     let checkpoint = if resuming {
         let path = root.join(RunDir::CHECKPOINT);
         match path.exists() {

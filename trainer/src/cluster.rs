@@ -8,7 +8,7 @@
 //! Every rank runs the same command line; [`Cluster::agree`] checks that they parsed the
 //! same settings before any rank writes anything, and a mismatch is an error on every rank
 //! (each sees every rank's digest), never a hang.
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock};
 
 use anyhow::{Context, Result, bail};
 use mpi::Threading;
@@ -32,6 +32,87 @@ pub fn job() -> Option<(usize, usize)> {
     JOB.get().copied().filter(|&(_, size)| size > 1)
 }
 
+/// The job's work counter: one `u64` in rank 0's memory that every rank advances with an
+/// atomic fetch-and-add (MPI one-sided, `MPI_Fetch_and_op` in a passive-target epoch that
+/// lasts the whole run), so a rank that finishes its rollouts early takes the next ones
+/// without rank 0 having to answer. On one node OpenMPI's `osc/sm` adds in shared memory;
+/// between nodes the network's atomics (UCX) do it.
+struct Counter {
+    win: mpi::ffi::MPI_Win,
+    /// The counter's value when the current batch of work began (the same on every rank).
+    base: u64,
+}
+
+// SAFETY: an `MPI_Win` is a handle; the mutex below makes its calls one at a time, as
+// `MPI_THREAD_SERIALIZED` asks.
+#[allow(unsafe_code)]
+unsafe impl Send for Counter {}
+
+/// The counter of a split training run ([`Cluster::split_training`]); `None` otherwise.
+static COUNTER: Mutex<Option<Counter>> = Mutex::new(None);
+
+/// Panics with the MPI call's name when it did not succeed (the default error handler ends
+/// the job first, so this is a last resort).
+fn check(code: std::os::raw::c_int, call: &str) {
+    if code != mpi::ffi::MPI_SUCCESS as std::os::raw::c_int {
+        panic!("{call} failed with MPI error code {code}");
+    }
+}
+
+/// One batch of units shared out over the ranks: [`Units::next`] gives each unit index in
+/// `0..units` to exactly one caller on one rank, and then `None` to every further call.
+/// Every rank must open the same batches in the same order, and close each
+/// ([`Units::close`]) with the number of callers that saw `None` on every rank.
+pub(crate) struct Units {
+    units: u64,
+}
+
+impl Units {
+    /// Opens the next batch of `units` units; `None` when no training run is split.
+    pub(crate) fn open(units: usize) -> Option<Units> {
+        COUNTER.lock().ok()?.as_ref()?;
+        Some(Units {
+            units: units as u64,
+        })
+    }
+
+    /// The next unit no caller on any rank has had, or `None` when all are taken.
+    pub(crate) fn next(&self) -> Option<usize> {
+        let mut guard = COUNTER.lock().unwrap_or_else(|e| e.into_inner());
+        let c = guard.as_mut()?;
+        let (one, mut old) = (1u64, 0u64);
+        #[allow(unsafe_code)]
+        // SAFETY: `one` and `old` outlive the call, which the flush completes; the window
+        // holds one u64 on rank 0 and lives until `Cluster` is dropped.
+        unsafe {
+            check(
+                mpi::ffi::MPI_Fetch_and_op(
+                    (&one as *const u64).cast(),
+                    (&mut old as *mut u64).cast(),
+                    mpi::ffi::RSMPI_UINT64_T,
+                    0,
+                    0,
+                    mpi::ffi::RSMPI_SUM,
+                    c.win,
+                ),
+                "MPI_Fetch_and_op",
+            );
+            check(mpi::ffi::MPI_Win_flush(0, c.win), "MPI_Win_flush");
+        }
+        let k = old.wrapping_sub(c.base);
+        (k < self.units).then_some(k as usize)
+    }
+
+    /// Closes the batch: `misses` is how many calls of [`Units::next`] returned `None`, over
+    /// all ranks (each added one to the counter past the batch).
+    pub(crate) fn close(self, misses: u64) {
+        let mut guard = COUNTER.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(c) = guard.as_mut() {
+            c.base = c.base.wrapping_add(self.units).wrapping_add(misses);
+        }
+    }
+}
+
 /// Every rank's `mine`, in rank order; every rank of the job must call it, with its own.
 /// Callable from any thread (one at a time: `MPI_THREAD_SERIALIZED`).
 pub fn all_gather_bytes(mine: &[u8]) -> Vec<Vec<u8>> {
@@ -49,6 +130,10 @@ pub fn all_gather_bytes(mine: &[u8]) -> Vec<Vec<u8>> {
         })
         .collect();
     let total: usize = lens.iter().map(|&l| l as usize).sum();
+    if total == 0 {
+        // MPI refuses a gather of nothing at all.
+        return vec![Vec::new(); n];
+    }
     let mut buf = vec![0u8; total];
     {
         let mut partition = PartitionMut::new(&mut buf[..], &counts[..], &displs[..]);
@@ -70,6 +155,21 @@ pub struct Cluster {
     world: SimpleCommunicator,
     rank: usize,
     size: usize,
+}
+
+impl Drop for Cluster {
+    /// Frees the work counter (collective, like its making) before MPI is finalised.
+    fn drop(&mut self) {
+        let counter = COUNTER.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(mut c) = counter {
+            #[allow(unsafe_code)]
+            // SAFETY: the window was made by `split_training` and is freed once.
+            unsafe {
+                check(mpi::ffi::MPI_Win_unlock_all(c.win), "MPI_Win_unlock_all");
+                check(mpi::ffi::MPI_Win_free(&mut c.win), "MPI_Win_free");
+            }
+        }
+    }
 }
 
 impl std::fmt::Debug for Cluster {
@@ -102,9 +202,63 @@ impl Cluster {
     }
 
     /// Makes this process's training runs split their environments over the job's ranks
-    /// ([`job`]): every rank must then train the same run.
+    /// ([`job`]): every rank must then train the same run. Collective: every rank calls it
+    /// once; it makes the job's work counter.
     pub fn split_training(&self) {
-        let _ = JOB.set((self.rank, self.size));
+        if JOB.set((self.rank, self.size)).is_err() {
+            return;
+        }
+        use mpi::raw::AsRaw;
+        let mut win = mpi::ffi::MPI_Win(std::ptr::null_mut());
+        let mut base_ptr: *mut u64 = std::ptr::null_mut();
+        let bytes = if self.rank == 0 { 8 } else { 0 };
+        #[allow(unsafe_code)]
+        // SAFETY: MPI allocates the window's memory (8 bytes on rank 0) and writes its
+        // address and handle into the two locals; the epoch opened here ends in `drop`.
+        unsafe {
+            check(
+                mpi::ffi::MPI_Win_allocate(
+                    bytes,
+                    8,
+                    mpi::ffi::RSMPI_INFO_NULL,
+                    self.world.as_raw(),
+                    (&mut base_ptr as *mut *mut u64).cast(),
+                    &mut win,
+                ),
+                "MPI_Win_allocate",
+            );
+            check(
+                mpi::ffi::MPI_Win_lock_all(mpi::ffi::MPI_MODE_NOCHECK as i32, win),
+                "MPI_Win_lock_all",
+            );
+        }
+        let mut counter = Counter { win, base: 0 };
+        // The memory starts as whatever it held: rank 0 reads it (adding 0) and every rank
+        // takes that as the first batch's base.
+        let mut base = 0u64;
+        if self.rank == 0 {
+            let zero = 0u64;
+            #[allow(unsafe_code)]
+            // SAFETY: as in `Units::next`.
+            unsafe {
+                check(
+                    mpi::ffi::MPI_Fetch_and_op(
+                        (&zero as *const u64).cast(),
+                        (&mut base as *mut u64).cast(),
+                        mpi::ffi::RSMPI_UINT64_T,
+                        0,
+                        0,
+                        mpi::ffi::RSMPI_SUM,
+                        win,
+                    ),
+                    "MPI_Fetch_and_op",
+                );
+                check(mpi::ffi::MPI_Win_flush(0, win), "MPI_Win_flush");
+            }
+        }
+        self.world.process_at_rank(0).broadcast_into(&mut base);
+        counter.base = base;
+        *COUNTER.lock().unwrap_or_else(|e| e.into_inner()) = Some(counter);
     }
 
     /// This process's rank, from 0.

@@ -2,9 +2,10 @@
 //! machine. `trainer experiment`: two ranks write the tables, blobs and checkpoints of one
 //! process and both ranks run runs; ranks given different settings refuse on every rank; a
 //! killed rank ends the job with a message, and no rank hangs. `trainer train`: one run on
-//! 1, 2 and 4 ranks is the one-process run bit for bit (MazeBase and AntGather HGR), a run
-//! stopped on 4 ranks resumes on 2 to the same bits, and mismatched ranks, a split that
-//! does not divide the environments and an algorithm that does not split are refused.
+//! 1, 2, 3 and 4 ranks is the one-process run bit for bit (MazeBase and AntGather HGR; flat
+//! PPO, SNN4HRL and HRAC on 3 ranks, also where the groups do not split evenly), a run
+//! stopped on 4 ranks resumes on 2 to the same bits, and mismatched ranks are refused on
+//! every rank.
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -298,16 +299,13 @@ fn train(dir: &Path, np: Option<usize>, args: &[&str], out: &str) -> Output {
     done
 }
 
-/// The run folders `a` and `b` hold the same run: checkpoint, blob and metrics but SPS.
+/// The run folders `a` and `b` hold the same run: checkpoint, blob (for the algorithms
+/// that export one) and metrics but SPS.
 fn same_run(a: &Path, b: &Path) {
     for f in ["checkpoint.bin", "agent.blob", "config.json"] {
-        assert_eq!(
-            std::fs::read(a.join(f)).unwrap(),
-            std::fs::read(b.join(f)).unwrap(),
-            "{} against {}: {f}",
-            a.display(),
-            b.display()
-        );
+        let (x, y) = (std::fs::read(a.join(f)).ok(), std::fs::read(b.join(f)).ok());
+        assert!(f == "agent.blob" || x.is_some(), "{}: no {f}", a.display());
+        assert_eq!(x, y, "{} against {}: {f}", a.display(), b.display());
     }
     assert_eq!(
         metrics_without_speed(&a.join("metrics.csv")),
@@ -316,13 +314,14 @@ fn same_run(a: &Path, b: &Path) {
 }
 
 #[test]
-fn one_maze_hgr_run_on_1_2_and_4_ranks_is_the_one_process_run() {
+fn one_maze_hgr_run_on_1_2_3_and_4_ranks_is_the_one_process_run() {
     let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
-    // 60 000 steps: pretraining (the game, with relay and penalty) and fine-tuning.
+    // 60 000 steps: pretraining (the game, with relay and penalty) and fine-tuning. Its 16
+    // groups of 4 environments do not split evenly over 3 ranks.
     let args = ["--steps", "60000"];
     train(tmp.path(), None, &args, "one");
-    for np in [1, 2, 4] {
+    for np in [1, 2, 3, 4] {
         let out = format!("np{np}");
         let done = train(tmp.path(), Some(np), &args, &out);
         same_run(&tmp.path().join("one"), &tmp.path().join(&out));
@@ -334,15 +333,42 @@ fn one_maze_hgr_run_on_1_2_and_4_ranks_is_the_one_process_run() {
 
 #[cfg(feature = "ant")]
 #[test]
-fn one_ant_hgr_run_on_2_and_4_ranks_is_the_one_process_run() {
+fn one_ant_hgr_run_on_1_2_and_4_ranks_is_the_one_process_run() {
     let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let args = ["--env", "ant", "--steps", "20000"];
     train(tmp.path(), None, &args, "one");
-    for np in [2, 4] {
+    for np in [1, 2, 4] {
         let out = format!("np{np}");
         train(tmp.path(), Some(np), &args, &out);
         same_run(&tmp.path().join("one"), &tmp.path().join(&out));
+    }
+}
+
+#[test]
+fn flat_snn4hrl_and_hrac_runs_on_3_ranks_are_their_one_process_runs() {
+    let _serial = one_at_a_time();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut runs: Vec<(&str, Vec<&str>)> = vec![
+        ("flat", vec!["--algo", "flat", "--steps", "60000"]),
+        ("snn4hrl", vec!["--algo", "snn4hrl", "--steps", "60000"]),
+        ("hrac", vec!["--algo", "hrac", "--steps", "60000"]),
+    ];
+    if cfg!(feature = "ant") {
+        runs.push((
+            "ant-snn4hrl",
+            vec!["--env", "ant", "--algo", "snn4hrl", "--steps", "20000"],
+        ));
+        runs.push((
+            "ant-hrac",
+            vec!["--env", "ant", "--algo", "hrac", "--steps", "20000"],
+        ));
+    }
+    for (name, args) in runs {
+        let (one, split) = (format!("{name}-one"), format!("{name}-np3"));
+        train(tmp.path(), None, &args, &one);
+        train(tmp.path(), Some(3), &args, &split);
+        same_run(&tmp.path().join(&one), &tmp.path().join(&split));
     }
 }
 
@@ -402,7 +428,7 @@ fn a_run_stopped_on_4_ranks_resumes_on_2_to_the_one_process_bits() {
 }
 
 #[test]
-fn a_training_run_refuses_mismatched_ranks_and_splits_that_do_not_divide() {
+fn a_training_run_refuses_mismatched_ranks_on_every_rank() {
     let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
     let run = |args: &[&str]| {
@@ -430,23 +456,5 @@ fn a_training_run_refuses_mismatched_ranks_and_splits_that_do_not_divide() {
             "{err}"
         );
     }
-    // 64 environments over 3 ranks.
-    let err = run(&[
-        "-np", "3", TRAINER, "train", "--steps", "20000", "--out", "b",
-    ]);
-    assert!(
-        err.contains("hgr.num_envs 64 does not split over 3 ranks"),
-        "{err}"
-    );
-    // Flat PPO does not split.
-    let err = run(&[
-        "-np", "2", TRAINER, "train", "--algo", "flat", "--steps", "20000", "--out", "c",
-    ]);
-    assert!(
-        err.contains("--algo flat does not split over MPI ranks"),
-        "{err}"
-    );
-    for out in ["a", "b", "c"] {
-        assert!(!tmp.path().join(out).exists(), "{out} was written");
-    }
+    assert!(!tmp.path().join("a").exists(), "a was written");
 }

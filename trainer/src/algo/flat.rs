@@ -94,6 +94,36 @@ impl Env {
     fn time(&self) -> f32 {
         f32::from(self.state.steps()) / f32::from(self.state.step_limit().max(1))
     }
+
+    /// What a checkpoint keeps of the environment, as bytes for another MPI rank.
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    fn to_bytes(&self) -> Vec<u8> {
+        use crate::engine::wire::Wire;
+        let mut out = Vec::new();
+        self.state.to_bytes().to_vec().put(&mut out);
+        self.rng.to_parts().0.put(&mut out);
+        self.rng.to_parts().1.put(&mut out);
+        self.episode_reward.put(&mut out);
+        out
+    }
+
+    /// Puts [`Env::to_bytes`]'s bytes back (the same maze's environment).
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    fn set_bytes(&mut self, mut bytes: &[u8]) -> Result<(), String> {
+        use crate::engine::wire::Wire;
+        let inp = &mut bytes;
+        let e = |e: crate::engine::wire::WireError| e.to_string();
+        let state =
+            State::from_bytes(&Vec::<u8>::take(inp).map_err(e)?).map_err(|e| e.to_string())?;
+        if state.config() != self.state.config() {
+            return Err("a different maze than the config's".into());
+        }
+        let (s, i) = (u64::take(inp).map_err(e)?, u64::take(inp).map_err(e)?);
+        self.rng = Pcg32::from_parts(s, i).map_err(|e| e.to_string())?;
+        self.episode_reward = f32::take(inp).map_err(e)?;
+        self.state = state;
+        Ok(())
+    }
 }
 
 /// What one rollout step recorded.
@@ -105,6 +135,27 @@ struct Step {
     reward: f32,
     done: bool,
 }
+crate::wire_struct!(Step {
+    input,
+    logp,
+    value,
+    reward,
+    done
+});
+
+/// What one group of environments gave in a rollout split over MPI ranks: its episode
+/// counts, its bootstrap values and its steps (environment-major).
+#[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+struct GroupRollout {
+    stats: EpisodeStats,
+    bootstrap: Vec<f32>,
+    steps: Vec<Step>,
+}
+crate::wire_struct!(GroupRollout {
+    stats,
+    bootstrap,
+    steps
+});
 
 /// Episode counts of one rollout.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -118,6 +169,13 @@ pub struct EpisodeStats {
     /// Sum of their lengths.
     pub length: u64,
 }
+
+crate::wire_struct!(EpisodeStats {
+    episodes,
+    successes,
+    reward,
+    length
+});
 
 impl EpisodeStats {
     fn add(&mut self, o: &EpisodeStats) {
@@ -243,17 +301,54 @@ impl FlatTrainer {
         };
         self.steps.resize(self.batch_size(), placeholder);
         let net = &*self.net;
-        let results: Vec<Result<(EpisodeStats, Vec<f32>), TrainError>> = self
-            .envs
-            .par_chunks_mut(ENV_GROUP)
-            .zip(self.steps.par_chunks_mut(ENV_GROUP * n_steps))
-            .map(|(envs, steps)| {
-                crate::engine::simd::widest(
+        #[cfg(feature = "mpi")]
+        let split = crate::algo::ranks::over_ranks(
+            &mut self.envs,
+            ENV_GROUP,
+            &[],
+            |envs| {
+                let mut steps = vec![placeholder; envs.len() * n_steps];
+                let (stats, bootstrap) = crate::engine::simd::widest(
                     #[inline(always)]
-                    || rollout_group(net, envs, steps, n_steps),
-                )
-            })
-            .collect();
+                    || rollout_group(net, envs, &mut steps, n_steps),
+                )?;
+                Ok(GroupRollout {
+                    stats,
+                    bootstrap,
+                    steps,
+                })
+            },
+            |env| Some(env.to_bytes()),
+            |env, bytes, _| env.set_bytes(bytes),
+        );
+        #[cfg(not(feature = "mpi"))]
+        let split: Option<Result<Vec<GroupRollout>, TrainError>> = None;
+        let results: Vec<Result<(EpisodeStats, Vec<f32>), TrainError>> = match split {
+            // Split over MPI ranks: every group's steps, in group order, into the batch.
+            Some(groups) => {
+                let groups = groups?;
+                let mut at = 0;
+                groups
+                    .into_iter()
+                    .map(|g| {
+                        self.steps[at..at + g.steps.len()].copy_from_slice(&g.steps);
+                        at += g.steps.len();
+                        Ok((g.stats, g.bootstrap))
+                    })
+                    .collect()
+            }
+            None => self
+                .envs
+                .par_chunks_mut(ENV_GROUP)
+                .zip(self.steps.par_chunks_mut(ENV_GROUP * n_steps))
+                .map(|(envs, steps)| {
+                    crate::engine::simd::widest(
+                        #[inline(always)]
+                        || rollout_group(net, envs, steps, n_steps),
+                    )
+                })
+                .collect(),
+        };
         let mut episodes = EpisodeStats::default();
         let mut bootstrap = Vec::with_capacity(self.envs.len());
         for r in results {

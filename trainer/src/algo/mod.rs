@@ -8,6 +8,8 @@
 //! - [`oracle`]: the planner's codes and the diagnostics built on them.
 //! - [`ant_oracle`]: the same questions on AntGather (reach rate, random-code and scripted
 //!   subgoal rewards).
+//! - `ranks` (feature `mpi`): a rollout's slots over the ranks of an MPI job, for every
+//!   algorithm.
 //! - [`variants`]: the paper's algorithms and ablations by name (`hsp`, `hgr-relay-only`, ...).
 #[cfg(feature = "ant")]
 pub mod ant_oracle;
@@ -16,5 +18,7 @@ pub mod game;
 pub mod hgr;
 pub mod hrac;
 pub mod oracle;
+#[cfg(feature = "mpi")]
+pub(crate) mod ranks;
 pub mod snn4hrl;
 pub mod variants;

@@ -212,6 +212,8 @@ impl crate::engine::wire::Wire for AntGoal {
 crate::wire_struct!(AntMonitorInput { obs, time, action });
 crate::wire_struct!(AntStudentInput { obs, goal, action });
 crate::wire_struct!(AntTeacherInput { obs, action });
+crate::wire_struct!(AntManagerInput { obs, time, skill });
+crate::wire_struct!(AntSkillInput { obs, skill, action });
 
 /// One student sample.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -68,9 +68,14 @@ pub type CodeFn = dyn Fn(&[f32; CODE], &[f32; CODE]) -> [f32; CODE] + Send + Syn
 /// A map applied to every code the teacher proposes in fine-tuning, before the student acts
 /// on it: `map(proposed, φ(s_t))`. HRAC ([`crate::algo::hrac`]) projects the proposal onto the
 /// k-step adjacent region of the current state with it. The teacher still learns from its
-/// raw action: the map is part of its environment.
+/// raw action: the map is part of its environment. The second field lists the tallies the
+/// map adds to (HRAC's projection counts): a run split over MPI ranks sums each rollout's
+/// additions over the ranks, so they count what one process's would.
 #[derive(Clone)]
-pub struct CodeMap(pub std::sync::Arc<CodeFn>);
+pub struct CodeMap(
+    pub std::sync::Arc<CodeFn>,
+    pub Vec<std::sync::Arc<std::sync::atomic::AtomicU64>>,
+);
 
 impl std::fmt::Debug for CodeMap {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -1081,32 +1086,11 @@ impl<E: HgrEnv> HgrTrainer<E> {
             student: &self.student,
             teacher: &*self.teacher,
         };
-        #[cfg(feature = "mpi")]
-        let job = crate::cluster::job();
-        #[cfg(not(feature = "mpi"))]
-        let job: Option<(usize, usize)> = None;
         let rollout = std::time::Instant::now();
-        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> = match job {
-            #[cfg(feature = "mpi")]
-            Some(job) => vec![across_ranks::<E, _>(cfg, &mut self.slots, job, |slot| {
+        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> =
+            step_slots::<E, _>(cfg, &mut self.slots, &[], |slot| {
                 E::play_games(cfg, nets, slot)
-            })],
-            _ => self
-                .slots
-                .par_chunks_mut(E::ENV_GROUP)
-                .map(|slots| {
-                    slots
-                        .iter_mut()
-                        .map(|slot| {
-                            crate::engine::simd::widest(
-                                #[inline(always)]
-                                || E::play_games(cfg, nets, slot),
-                            )
-                        })
-                        .collect()
-                })
-                .collect(),
-        };
+            });
         ROLLOUT_NANOS.fetch_add(
             rollout.elapsed().as_nanos() as u64,
             std::sync::atomic::Ordering::Relaxed,
@@ -1220,32 +1204,13 @@ impl<E: HgrEnv> HgrTrainer<E> {
             .student_finetune
             .temperature_at(done as f64 / budget.max(1) as f64);
         let inv_temp = 1.0 / student_ppo.temperature;
-        #[cfg(feature = "mpi")]
-        let job = crate::cluster::job();
-        #[cfg(not(feature = "mpi"))]
-        let job: Option<(usize, usize)> = None;
         let rollout = std::time::Instant::now();
-        let results: Vec<Result<Vec<EpisodeSamples<_, _>>, TrainError>> = match job {
-            #[cfg(feature = "mpi")]
-            Some(job) => vec![across_ranks::<E, _>(cfg, &mut self.slots, job, |slot| {
-                E::run_episodes(cfg, nets, code_map, train, inv_temp, slot)
-            })],
-            _ => self
-                .slots
-                .par_chunks_mut(E::ENV_GROUP)
-                .map(|slots| {
-                    slots
-                        .iter_mut()
-                        .map(|slot| {
-                            crate::engine::simd::widest(
-                                #[inline(always)]
-                                || E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
-                            )
-                        })
-                        .collect()
-                })
-                .collect(),
-        };
+        let results: Vec<Result<Vec<EpisodeSamples<_, _>>, TrainError>> = step_slots::<E, _>(
+            cfg,
+            &mut self.slots,
+            code_map.map_or(&[], |m| &m.1),
+            |slot| E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
+        );
         ROLLOUT_NANOS.fetch_add(
             rollout.elapsed().as_nanos() as u64,
             std::sync::atomic::Ordering::Relaxed,
@@ -1318,93 +1283,52 @@ impl<E: HgrEnv> HgrTrainer<E> {
     }
 }
 
-/// One iteration's slots on the ranks of an MPI job (feature `mpi`): rank `r` of `n` steps
-/// slots `r·m .. (r+1)·m` (`m` = slots / n), then the ranks all-gather, slot by slot, what
-/// each gave (its samples, or its error's text) and its state afterwards
-/// (`HgrEnv::slot_file`, as a checkpoint keeps it). Every rank puts the others' states
-/// into its own slots, so all ranks hold every slot's samples, in slot order, and every
-/// slot's state, as one process stepping all of them would: the update that follows is
-/// the same on every rank and the same as one process's. The first error in slot order
-/// is every rank's error.
-#[cfg(feature = "mpi")]
-fn across_ranks<E: HgrEnv, R: Wire + Send>(
+/// `step` on every slot, in parallel groups of `E::ENV_GROUP` compiled for the widest
+/// vectors this CPU has; each group's results in slot order (a group stops at its first
+/// error). In a training run split over MPI ranks (feature `mpi`), the slots are dealt
+/// out over the ranks one by one and every rank gets every slot's results and state
+/// afterwards (`algo::ranks`): the same results, in slot order.
+fn step_slots<E: HgrEnv, R: Wire + Send>(
     cfg: &HgrConfig<E::Config>,
     slots: &mut [E::Slot],
-    (rank, size): (usize, usize),
+    tallies: &[std::sync::Arc<std::sync::atomic::AtomicU64>],
     step: impl Fn(&mut E::Slot) -> Result<R, TrainError> + Sync,
-) -> Result<Vec<R>, TrainError> {
-    let n = slots.len();
-    if n % size != 0 {
-        return Err(TrainError::Game(format!(
-            "{n} environments do not split evenly over {size} ranks"
-        )));
+) -> Vec<Result<Vec<R>, TrainError>> {
+    let group = |slots: &mut [E::Slot]| -> Result<Vec<R>, TrainError> {
+        slots
+            .iter_mut()
+            .map(|slot| {
+                crate::engine::simd::widest(
+                    #[inline(always)]
+                    || step(slot),
+                )
+            })
+            .collect()
+    };
+    // On MPI ranks each slot is dealt out on its own: the results are joined in slot order
+    // either way, and single slots balance the ranks best.
+    #[cfg(feature = "mpi")]
+    if let Some(split) = crate::algo::ranks::over_ranks(
+        slots,
+        1,
+        tallies,
+        |one| {
+            crate::engine::simd::widest(
+                #[inline(always)]
+                || step(&mut one[0]),
+            )
+        },
+        |slot| postcard::to_stdvec(&E::slot_file(slot)).ok(),
+        |slot, bytes, i| {
+            let saved: E::SlotFile = postcard::from_bytes(bytes).map_err(|e| e.to_string())?;
+            E::set_slot(cfg, slot, saved, i)
+        },
+    ) {
+        return vec![split];
     }
-    let share = n / size;
-    let mine = &mut slots[rank * share..(rank + 1) * share];
-    let results: Vec<Result<R, TrainError>> = mine
-        .par_chunks_mut(E::ENV_GROUP)
-        .flat_map_iter(|group| {
-            group
-                .iter_mut()
-                .map(|slot| {
-                    crate::engine::simd::widest(
-                        #[inline(always)]
-                        || step(slot),
-                    )
-                })
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    let mut bytes = Vec::new();
-    for (slot, r) in mine.iter().zip(&results) {
-        match r {
-            Ok(v) => {
-                bytes.push(0);
-                v.put(&mut bytes);
-            }
-            Err(e) => {
-                bytes.push(1);
-                e.to_string().put(&mut bytes);
-            }
-        }
-        // A state that does not encode is sent as none, and fails on every rank below.
-        postcard::to_stdvec(&E::slot_file(slot))
-            .ok()
-            .put(&mut bytes);
-    }
-    let all = crate::cluster::all_gather_bytes(&bytes);
-    let wire = |e: WireError| TrainError::Game(e.to_string());
-    let mut out = Vec::with_capacity(n);
-    let mut first_err = None;
-    for (r, msg) in all.iter().enumerate() {
-        let mut inp = &msg[..];
-        for k in 0..share {
-            let i = r * share + k;
-            match u8::take(&mut inp).map_err(wire)? {
-                0 => out.push(R::take(&mut inp).map_err(wire)?),
-                _ => {
-                    let m = String::take(&mut inp).map_err(wire)?;
-                    first_err.get_or_insert(TrainError::Game(format!(
-                        "environment {i}, on rank {r}: {m}"
-                    )));
-                }
-            }
-            let file: Option<Vec<u8>> = Wire::take(&mut inp).map_err(wire)?;
-            if r != rank {
-                let file = file.ok_or_else(|| {
-                    TrainError::Game(format!("rank {r} could not encode environment {i}'s state"))
-                })?;
-                let saved: E::SlotFile = postcard::from_bytes(&file).map_err(|e| {
-                    TrainError::Game(format!("environment {i}'s state from rank {r}: {e}"))
-                })?;
-                E::set_slot(cfg, &mut slots[i], saved, i).map_err(TrainError::Game)?;
-            }
-        }
-    }
-    match first_err {
-        Some(e) => Err(e),
-        None => Ok(out),
-    }
+    #[cfg(not(feature = "mpi"))]
+    let _ = (cfg, tallies);
+    slots.par_chunks_mut(E::ENV_GROUP).map(group).collect()
 }
 
 /// Wall-clock nanoseconds this process has spent in HGR's rollouts (the slots' games and

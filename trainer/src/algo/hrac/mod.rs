@@ -312,14 +312,18 @@ pub fn project_code(p: &[f32; CODE], c: &[f32; CODE], r: f32) -> [f32; CODE] {
 /// radius `r` around φ(s_t) intersected with the code box; `moved` counts the proposals
 /// the projection changed and `total` all of them.
 pub(crate) fn code_map(r: f32, moved: Arc<AtomicU64>, total: Arc<AtomicU64>) -> CodeMap {
-    CodeMap(Arc::new(move |p: &[f32; CODE], c: &[f32; CODE]| {
-        let out = project_code(p, c, r);
-        total.fetch_add(1, Ordering::Relaxed);
-        if out != *p {
-            moved.fetch_add(1, Ordering::Relaxed);
-        }
-        out
-    }))
+    let tallies = vec![moved.clone(), total.clone()];
+    CodeMap(
+        Arc::new(move |p: &[f32; CODE], c: &[f32; CODE]| {
+            let out = project_code(p, c, r);
+            total.fetch_add(1, Ordering::Relaxed);
+            if out != *p {
+                moved.fetch_add(1, Ordering::Relaxed);
+            }
+            out
+        }),
+        tallies,
+    )
 }
 
 /// The `q`-quantile (nearest rank) of `values` (sorted in place; NaN-free input).

@@ -73,6 +73,7 @@ use crate::engine::grad::{Tensors, load_tensors, tensors_of};
 use crate::engine::loss::Target;
 use crate::engine::optim::RmsProp;
 use crate::engine::ppo::{self, PpoConfig, PpoModel, TrainError, UpdateStats};
+use crate::engine::wire::{Wire, WireError};
 use crate::nets::maze::CODE;
 use crate::run::metrics::Row;
 
@@ -116,9 +117,9 @@ pub trait SnnEnv: Sized + Sync + Debug {
     /// The config's own section, saved in checkpoints to refuse another run's.
     type Settings: Clone + Debug + PartialEq + Serialize + DeserializeOwned;
     /// The skills' network: the student on a skill's code.
-    type Skills: PpoModel<Input: Copy + Send> + Debug;
+    type Skills: PpoModel<Input: Copy + Send + Wire> + Debug;
     /// The manager: monitor-shaped, one logit per skill.
-    type Manager: PpoModel<Input: Copy + Send> + Debug;
+    type Manager: PpoModel<Input: Copy + Send + Wire> + Debug;
     /// One environment slot's world (the slot's random streams are [`Snn4hrl`]'s).
     type World: Send + Debug;
     /// A skill rollout in progress: its start and scratch.
@@ -473,6 +474,29 @@ struct SkillStep<I> {
     done: bool,
 }
 
+impl<I: Wire> Wire for SkillStep<I> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.input.put(out);
+        self.logp.put(out);
+        self.value.put(out);
+        self.reward.put(out);
+        self.skill.put(out);
+        self.cell.put(out);
+        self.done.put(out);
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(SkillStep {
+            input: Wire::take(inp)?,
+            logp: Wire::take(inp)?,
+            value: Wire::take(inp)?,
+            reward: Wire::take(inp)?,
+            skill: Wire::take(inp)?,
+            cell: Wire::take(inp)?,
+            done: Wire::take(inp)?,
+        })
+    }
+}
+
 /// One manager choice (a macro-step) as the manager's PPO update reads it.
 #[derive(Debug, Clone, Copy)]
 struct ManagerStep<I> {
@@ -481,6 +505,25 @@ struct ManagerStep<I> {
     value: f32,
     reward: f32,
     done: bool,
+}
+
+impl<I: Wire> Wire for ManagerStep<I> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.input.put(out);
+        self.logp.put(out);
+        self.value.put(out);
+        self.reward.put(out);
+        self.done.put(out);
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(ManagerStep {
+            input: Wire::take(inp)?,
+            logp: Wire::take(inp)?,
+            value: Wire::take(inp)?,
+            reward: Wire::take(inp)?,
+            done: Wire::take(inp)?,
+        })
+    }
 }
 
 /// What a group of slots played: its steps, and counts summed over groups in slot order.
@@ -496,6 +539,28 @@ struct Batch<S> {
     reward: f64,
     /// Summed proxy reward of the rollouts' steps.
     proxy: f64,
+}
+
+impl<S: Wire> Wire for Batch<S> {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.steps.put(out);
+        for v in [self.runs, self.env_steps, self.successes, self.deaths] {
+            v.put(out);
+        }
+        self.reward.put(out);
+        self.proxy.put(out);
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
+        Ok(Batch {
+            steps: Wire::take(inp)?,
+            runs: Wire::take(inp)?,
+            env_steps: Wire::take(inp)?,
+            successes: Wire::take(inp)?,
+            deaths: Wire::take(inp)?,
+            reward: Wire::take(inp)?,
+            proxy: Wire::take(inp)?,
+        })
+    }
 }
 
 impl<S> Default for Batch<S> {
@@ -636,31 +701,63 @@ fn skill_rollout<E: SnnEnv>(
 }
 
 /// Runs `run` `n` times on every slot, in parallel groups of `group` slots compiled for the
-/// widest vectors this CPU has; the groups' batches joined in slot order.
+/// widest vectors this CPU has; the groups' batches joined in slot order. In a training run
+/// split over MPI ranks (feature `mpi`) the groups are dealt out over the ranks, and every
+/// rank gets every group's batch and every slot's streams afterwards (`algo::ranks`).
 #[inline(always)]
-fn on_slots<W: Send, S: Send>(
+fn on_slots<W: Send, S: Send + Wire>(
     slots: &mut [Slot<W>],
     group: usize,
     n: usize,
     run: impl Fn(&mut Slot<W>, &mut Batch<S>) -> Result<(), TrainError> + Sync,
 ) -> Result<Batch<S>, TrainError> {
-    let groups: Vec<Result<Batch<S>, TrainError>> = slots
-        .par_chunks_mut(group)
-        .map(|slots| {
-            crate::engine::simd::widest(
-                #[inline(always)]
-                || {
-                    let mut batch = Batch::default();
-                    for slot in slots {
-                        for _ in 0..n {
-                            run(slot, &mut batch)?;
-                        }
+    let one_group = |slots: &mut [Slot<W>]| {
+        crate::engine::simd::widest(
+            #[inline(always)]
+            || {
+                let mut batch = Batch::default();
+                for slot in slots {
+                    for _ in 0..n {
+                        run(slot, &mut batch)?;
                     }
-                    Ok(batch)
-                },
-            )
-        })
-        .collect();
+                }
+                Ok(batch)
+            },
+        )
+    };
+    #[cfg(feature = "mpi")]
+    let split = crate::algo::ranks::over_ranks(
+        slots,
+        group,
+        &[],
+        one_group,
+        |slot| {
+            let mut out = Vec::new();
+            for (a, b) in [slot.rng.to_parts(), slot.episodes.to_parts()] {
+                a.put(&mut out);
+                b.put(&mut out);
+            }
+            Some(out)
+        },
+        |slot, mut bytes, _| {
+            let inp = &mut bytes;
+            let mut stream = || -> Result<Pcg32, String> {
+                let e = |e: WireError| e.to_string();
+                let (a, b) = (u64::take(inp).map_err(e)?, u64::take(inp).map_err(e)?);
+                Pcg32::from_parts(a, b).map_err(|e| e.to_string())
+            };
+            slot.rng = stream()?;
+            slot.episodes = stream()?;
+            Ok(())
+        },
+    );
+    #[cfg(not(feature = "mpi"))]
+    let split: Option<Result<Vec<Batch<S>>, TrainError>> = None;
+    let groups: Vec<Result<Batch<S>, TrainError>> = match split {
+        Some(Ok(groups)) => groups.into_iter().map(Ok).collect(),
+        Some(Err(e)) => vec![Err(e)],
+        None => slots.par_chunks_mut(group).map(one_group).collect(),
+    };
     let mut all = Batch::default();
     for g in groups {
         all.extend(g?);
