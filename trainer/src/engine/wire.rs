@@ -69,19 +69,19 @@ impl Wire for bool {
     }
 }
 
-impl<T: Wire, const N: usize> Wire for [T; N] {
+impl<T: Wire + Copy + Default, const N: usize> Wire for [T; N] {
     fn put(&self, out: &mut Vec<u8>) {
         for v in self {
             v.put(out);
         }
     }
     fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        let mut v = Vec::with_capacity(N);
-        for _ in 0..N {
-            v.push(T::take(inp)?);
+        // In place: an iteration's samples hold millions of these.
+        let mut out = [T::default(); N];
+        for v in &mut out {
+            *v = T::take(inp)?;
         }
-        v.try_into()
-            .map_err(|_| WireError("an array of the wrong length"))
+        Ok(out)
     }
 }
 
@@ -117,7 +117,11 @@ impl<T: Wire> Wire for Vec<T> {
         if n > inp.len() {
             return Err(WireError("a length past the end"));
         }
-        (0..n).map(|_| T::take(inp)).collect()
+        let mut out = Vec::with_capacity(n);
+        for _ in 0..n {
+            out.push(T::take(inp)?);
+        }
+        Ok(out)
     }
 }
 

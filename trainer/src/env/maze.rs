@@ -16,7 +16,31 @@ pub struct SparseObs {
     len: u8,
 }
 
-crate::wire_struct!(SparseObs { active, len });
+/// Its count, then only the active indices: the rest of the array is zeros (every
+/// constructor goes through [`SparseObs::new`]), and decodes as zeros.
+impl crate::engine::wire::Wire for SparseObs {
+    fn put(&self, out: &mut Vec<u8>) {
+        out.push(self.len);
+        for v in self.as_slice() {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    fn take(inp: &mut &[u8]) -> Result<Self, crate::engine::wire::WireError> {
+        use crate::engine::wire::WireError;
+        let (&len, rest) = inp.split_first().ok_or(WireError("it ends early"))?;
+        let n = usize::from(len);
+        if n > ACTIVE_CAP {
+            return Err(WireError("an observation with too many active indices"));
+        }
+        let body = rest.get(..2 * n).ok_or(WireError("it ends early"))?;
+        let mut active = [0u16; ACTIVE_CAP];
+        for (a, b) in active.iter_mut().zip(body.chunks_exact(2)) {
+            *a = u16::from_le_bytes([b[0], b[1]]);
+        }
+        *inp = &rest[2 * n..];
+        Ok(SparseObs { active, len })
+    }
+}
 
 impl SparseObs {
     /// Copies an observation; `None` if it has more than [`ACTIVE_CAP`] active indices.
@@ -177,5 +201,29 @@ impl MazeFile {
         maze::Config::new(self.width, self.height, self.task)
             .and_then(|c| c.with_step_limit(self.step_limit))
             .map_err(|e| e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::wire::Wire;
+
+    #[test]
+    fn a_sparse_observation_crosses_the_wire_bit_for_bit() {
+        for active in [&[][..], &[3, 17, 400], &[7; ACTIVE_CAP]] {
+            let obs = SparseObs::new(active).unwrap();
+            let mut bytes = Vec::new();
+            obs.put(&mut bytes);
+            assert_eq!(bytes.len(), 1 + 2 * active.len(), "only the active indices");
+            let mut inp = &bytes[..];
+            assert_eq!(SparseObs::take(&mut inp).unwrap(), obs);
+            assert!(inp.is_empty());
+            for cut in 0..bytes.len() {
+                assert!(SparseObs::take(&mut &bytes[..cut]).is_err(), "prefix {cut}");
+            }
+        }
+        // A count past the capacity is refused, not read.
+        assert!(SparseObs::take(&mut &[ACTIVE_CAP as u8 + 1, 0, 0][..]).is_err());
     }
 }
