@@ -718,9 +718,9 @@ fn experiment_on(
     for r in runs {
         what.push_str(&format!("{}\n{}\n", r.folder, r.config.to_json()));
     }
-    cluster
-        .agree("experiment (its runs' configs and --out)", &what)
-        .map_err(|e| anyhow!("rank {rank}: {e}"))?;
+    if let Err(e) = cluster.agree("experiment (its runs' configs and --out)", &what) {
+        return Err(refused(cluster, anyhow!("rank {rank}: {e}")));
+    }
     let go = || -> Result<Option<String>> {
         if rank == 0 {
             std::fs::create_dir_all(out.join("runs"))
@@ -767,6 +767,29 @@ fn experiment_on(
             cluster.abort(1);
         }
     }
+}
+
+/// An error this process has printed already (`main` prints nothing more for it).
+#[derive(Debug)]
+pub(crate) struct Reported;
+
+impl std::fmt::Display for Reported {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("reported above")
+    }
+}
+
+impl std::error::Error for Reported {}
+
+/// A refusal every rank reaches together (the ranks disagree on their settings): each
+/// prints its error, in one write, and waits for the others before it ends, so the
+/// launcher, which ends the job when the first rank exits, shows every rank's message.
+#[cfg(feature = "mpi")]
+fn refused(cluster: &hgr_trainer::cluster::Cluster, e: anyhow::Error) -> anyhow::Error {
+    use std::io::Write as _;
+    let _ = std::io::stderr().write_all(format!("error: {e:#}\n").as_bytes());
+    cluster.barrier();
+    anyhow::Error::new(Reported)
 }
 
 /// Says which process this rank is, in one write, so that the ranks' lines do not
@@ -836,9 +859,9 @@ fn train_on(cluster: &hgr_trainer::cluster::Cluster, args: &TrainArgs) -> Result
             sha2::Sha256::digest(c)
         })
     );
-    cluster
-        .agree("run (its config, folder and checkpoint)", &what)
-        .map_err(|e| anyhow!("rank {rank}: {e}"))?;
+    if let Err(e) = cluster.agree("run (its config, folder and checkpoint)", &what) {
+        return Err(refused(cluster, anyhow!("rank {rank}: {e}")));
+    }
     cluster.split_training();
     let go = || -> Result<()> {
         let scratch = std::env::temp_dir().join(format!("hgr-rank{rank}-{}", std::process::id()));
@@ -876,10 +899,16 @@ fn train_on(cluster: &hgr_trainer::cluster::Cluster, args: &TrainArgs) -> Result
         }
         Ok(())
     };
-    match go() {
-        Ok(()) => Ok(()),
-        Err(e) => {
+    // A panic ends the job too: unwinding would drop the `Cluster`, whose freeing of the
+    // work counter waits for every rank, while the others wait in an exchange.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(go)) {
+        Ok(Ok(())) => Ok(()),
+        Ok(Err(e)) => {
             eprintln!("error (rank {rank}): {e:#}");
+            cluster.abort(1);
+        }
+        Err(_) => {
+            eprintln!("error (rank {rank}): the run panicked (its message is above)");
             cluster.abort(1);
         }
     }

@@ -70,7 +70,7 @@ pub(crate) struct Units {
 impl Units {
     /// Opens the next batch of `units` units; `None` when no training run is split.
     pub(crate) fn open(units: usize) -> Option<Units> {
-        COUNTER.lock().ok()?.as_ref()?;
+        COUNTER.lock().unwrap_or_else(|e| e.into_inner()).as_ref()?;
         Some(Units {
             units: units as u64,
         })
@@ -160,6 +160,10 @@ pub struct Cluster {
 impl Drop for Cluster {
     /// Frees the work counter (collective, like its making) before MPI is finalised.
     fn drop(&mut self) {
+        if std::thread::panicking() {
+            // The other ranks may be in an exchange, not here: freeing would wait forever.
+            return;
+        }
         let counter = COUNTER.lock().unwrap_or_else(|e| e.into_inner()).take();
         if let Some(mut c) = counter {
             #[allow(unsafe_code)]
@@ -180,8 +184,9 @@ impl std::fmt::Debug for Cluster {
 
 impl Cluster {
     /// Joins the MPI job this process was started in; `None` when no launcher started it.
-    /// One thread at a time calls MPI (the experiment queue's main thread, or a training
-    /// run's iteration on its pool's thread), so it asks for `MPI_THREAD_SERIALIZED`.
+    /// One thread at a time calls MPI (the experiment queue's main thread, a training run's
+    /// iteration on its pool's thread, or its worker threads taking slots from the work
+    /// counter under the counter's mutex), so it asks for `MPI_THREAD_SERIALIZED`.
     pub fn join() -> Result<Option<Cluster>> {
         if !LAUNCHER_VARS.iter().any(|v| std::env::var_os(v).is_some()) {
             return Ok(None);

@@ -317,8 +317,8 @@ fn same_run(a: &Path, b: &Path) {
 fn one_maze_hgr_run_on_1_2_3_and_4_ranks_is_the_one_process_run() {
     let _serial = one_at_a_time();
     let tmp = tempfile::tempdir().unwrap();
-    // 60 000 steps: pretraining (the game, with relay and penalty) and fine-tuning. Its 16
-    // groups of 4 environments do not split evenly over 3 ranks.
+    // 60 000 steps: pretraining (the game, with relay and penalty) and fine-tuning. Its 64
+    // slots, dealt out one by one, do not split evenly over 3 ranks.
     let args = ["--steps", "60000"];
     train(tmp.path(), None, &args, "one");
     for np in [1, 2, 3, 4] {

@@ -1,7 +1,9 @@
 //! A rollout's environment slots over the ranks of an MPI job (cargo feature `mpi`,
 //! docs/cluster.md), for every algorithm: HGR and its variants, HRAC, SNN4HRL and flat PPO.
 //!
-//! The slots come in groups (the unit one task steps, as in one process). Each rank holds
+//! The slots come in groups, the unit one rank's worker steps at a time (one slot for HGR,
+//! whose slots step on their own; SNN4HRL's and flat PPO's groups, as in one process,
+//! since their counts are summed per group). Each rank holds
 //! every slot. The groups are dealt out as ranks free up: the job's counter
 //! ([`crate::cluster`]'s `Units`) gives each group to the first rank that asks, so a rank
 //! whose episodes ended early takes more groups and none waits on another's long episodes.
@@ -120,20 +122,26 @@ pub(crate) fn over_ranks<S: Send, R: Wire + Send>(
                     _ => {
                         let m = String::take(&mut inp).map_err(wire)?;
                         let (a, b) = (g * group, ((g + 1) * group).min(slots.len()) - 1);
-                        Err(TrainError::Game(format!(
-                            "environments {a}-{b}, on rank {r}: {m}"
-                        )))
+                        let which = if a == b {
+                            format!("environment {a}")
+                        } else {
+                            format!("environments {a}-{b}")
+                        };
+                        Err(TrainError::Game(format!("{which}, on rank {r}: {m}")))
                     }
                 };
                 results[g] = Some(result);
                 for i in g * group..((g + 1) * group).min(slots.len()) {
                     let file: Option<Vec<u8>> = Wire::take(&mut inp).map_err(wire)?;
+                    // Every rank, the sender too, fails on a state that did not encode.
+                    let file = file.ok_or_else(|| {
+                        TrainError::Game(format!(
+                            "rank {r} could not encode environment {i}'s state"
+                        ))
+                    })?;
+                    // A state that does not load fails on the ranks that read it, and
+                    // their error ends the job.
                     if r != rank {
-                        let file = file.ok_or_else(|| {
-                            TrainError::Game(format!(
-                                "rank {r} could not encode environment {i}'s state"
-                            ))
-                        })?;
                         load(&mut slots[i], &file, i).map_err(|e| {
                             TrainError::Game(format!("environment {i}'s state from rank {r}: {e}"))
                         })?;

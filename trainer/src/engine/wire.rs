@@ -117,7 +117,8 @@ impl<T: Wire> Wire for Vec<T> {
         if n > inp.len() {
             return Err(WireError("a length past the end"));
         }
-        let mut out = Vec::with_capacity(n);
+        // A corrupt length cannot ask for much more memory than the message's own size.
+        let mut out = Vec::with_capacity(n.min(inp.len() / std::mem::size_of::<T>().max(1)));
         for _ in 0..n {
             out.push(T::take(inp)?);
         }
