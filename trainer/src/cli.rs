@@ -495,6 +495,13 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
         hgr_trainer::env::ant::EPSILON,
         100.0 * d.reach_rate
     );
+    println!(
+        "of those targets, {:.1} % lie farther than {} m from their start (a student that \
+         stands still reaches the rest); the student reached {:.1} % of the farther ones",
+        100.0 * d.far_share,
+        hgr_trainer::env::ant::EPSILON,
+        100.0 * d.far_reach_rate
+    );
     Ok(())
 }
 

@@ -262,6 +262,7 @@ fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes()
         "| uniformly random codes |",
         "| scripted subgoals (nearest clear apple) |",
         "reach rate (monitor targets after 50 moves",
+        "lie farther than 0.25 m from their start",
     ] {
         assert!(text.contains(needle), "{needle}: {text}");
     }

@@ -299,6 +299,20 @@ fn ant_diagnostics_do_not_depend_on_the_thread_count() {
     assert!((0.0..=1.0).contains(&one.reach_rate), "{one:?}");
 }
 
+#[test]
+fn the_reach_rate_splits_into_targets_within_epsilon_and_the_farther_ones() {
+    // A target within ε of its start counts as reached before the student moves, so the
+    // reach rate is the near share plus the far share times the far reach rate.
+    let t = AntHgrTrainer::new(small(5)).unwrap();
+    let d = t.diagnostics(24, 1, 1_000_000).unwrap();
+    assert!((0.0..=1.0).contains(&d.far_share), "{d:?}");
+    assert!((0.0..=1.0).contains(&d.far_reach_rate), "{d:?}");
+    let split = (1.0 - d.far_share) + d.far_share * d.far_reach_rate;
+    assert!((d.reach_rate - split).abs() < 1e-12, "{d:?}: {split}");
+    // An untrained monitor's 50 moves leave some targets farther than ε (0.25 m).
+    assert!(d.far_share > 0.0, "{d:?}");
+}
+
 /// A tensor-by-tensor comparison of a batched gradient with the per-sample sum.
 fn assert_close<T: Tensors>(got: &T, want: &T, what: &str) {
     for (t, (x, y)) in got.tensors().iter().zip(want.tensors()).enumerate() {

@@ -43,6 +43,11 @@ pub struct AntDiagnostics {
     pub reach_rate: f64,
     /// `diag/target_distance`: mean x-y distance of those targets from their start (m).
     pub target_distance: f64,
+    /// Share of the targets that lie farther than ε from their start (the others a student
+    /// that stands still reaches).
+    pub far_share: f64,
+    /// Fraction of those farther targets the greedy student reached (0 when there are none).
+    pub far_reach_rate: f64,
     /// Task episodes with uniformly random codes (`diag/random_code_reward` is the mean
     /// reward).
     pub random: Summary,
@@ -82,13 +87,19 @@ pub fn diagnose(
         .map(|i| reach(student, monitor, model, s, seed(i)))
         .collect();
     let (mut targets, mut reached, mut dist) = (0u64, 0u64, 0.0f64);
+    let (mut far, mut far_reached) = (0u64, 0u64);
     for r in reaches {
         if let Some((ok, d)) = r? {
             targets += 1;
             reached += u64::from(ok);
             dist += f64::from(d);
+            if d > EPSILON {
+                far += 1;
+                far_reached += u64::from(ok);
+            }
         }
     }
+    let frac = |n: u64, of: u64| if of == 0 { 0.0 } else { n as f64 / of as f64 };
     let target_distance = if targets == 0 {
         f64::from(EPSILON)
     } else {
@@ -104,12 +115,10 @@ pub fn diagnose(
         )
     };
     Ok(AntDiagnostics {
-        reach_rate: if targets == 0 {
-            0.0
-        } else {
-            reached as f64 / targets as f64
-        },
+        reach_rate: frac(reached, targets),
         target_distance,
+        far_share: frac(far, targets),
+        far_reach_rate: frac(far_reached, far),
         random: summary(Goals::Random)?,
         oracle: summary(Goals::Oracle { step_limit })?,
     })
