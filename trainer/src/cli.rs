@@ -497,10 +497,12 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
     );
     println!(
         "of those targets, {:.1} % lie farther than {} m from their start (a student that \
-         stands still reaches the rest); the student reached {:.1} % of the farther ones",
+         stands still reaches the rest); the student reached {:.1} % of the farther ones, \
+         and its turn brought the torso {:+.3} m nearer them on average (negative: farther)",
         100.0 * d.far_share,
         hgr_trainer::env::ant::EPSILON,
-        100.0 * d.far_reach_rate
+        100.0 * d.far_reach_rate,
+        d.far_progress
     );
     Ok(())
 }

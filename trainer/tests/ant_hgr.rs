@@ -311,6 +311,11 @@ fn the_reach_rate_splits_into_targets_within_epsilon_and_the_farther_ones() {
     assert!((d.reach_rate - split).abs() < 1e-12, "{d:?}: {split}");
     // An untrained monitor's 50 moves leave some targets farther than ε (0.25 m).
     assert!(d.far_share > 0.0, "{d:?}");
+    // The torso moves under 2 m in a 70-step turn, so it cannot gain more than that.
+    assert!(
+        d.far_progress.is_finite() && d.far_progress.abs() < 2.0,
+        "{d:?}"
+    );
 }
 
 /// A tensor-by-tensor comparison of a batched gradient with the per-sample sum.

@@ -48,6 +48,10 @@ pub struct AntDiagnostics {
     pub far_share: f64,
     /// Fraction of those farther targets the greedy student reached (0 when there are none).
     pub far_reach_rate: f64,
+    /// How much nearer the farther targets the student's turn left the torso, on average
+    /// (m: the target's distance from the start minus its distance at the turn's end; about
+    /// 0 for a student that ignores its goal).
+    pub far_progress: f64,
     /// Task episodes with uniformly random codes (`diag/random_code_reward` is the mean
     /// reward).
     pub random: Summary,
@@ -82,20 +86,21 @@ pub fn diagnose(
     s: AntDiagSettings,
 ) -> Result<AntDiagnostics, String> {
     let seed = |i: u64| s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT;
-    let reaches: Vec<Result<Option<(bool, f32)>, String>> = (0..s.targets)
+    let reaches: Vec<Result<Option<Reach>, String>> = (0..s.targets)
         .into_par_iter()
         .map(|i| reach(student, monitor, model, s, seed(i)))
         .collect();
     let (mut targets, mut reached, mut dist) = (0u64, 0u64, 0.0f64);
-    let (mut far, mut far_reached) = (0u64, 0u64);
+    let (mut far, mut far_reached, mut progress) = (0u64, 0u64, 0.0f64);
     for r in reaches {
-        if let Some((ok, d)) = r? {
+        if let Some(Reach { ok, far: d, left }) = r? {
             targets += 1;
             reached += u64::from(ok);
             dist += f64::from(d);
             if d > EPSILON {
                 far += 1;
                 far_reached += u64::from(ok);
+                progress += f64::from(d - left);
             }
         }
     }
@@ -119,20 +124,30 @@ pub fn diagnose(
         target_distance,
         far_share: frac(far, targets),
         far_reach_rate: frac(far_reached, far),
+        far_progress: if far == 0 { 0.0 } else { progress / far as f64 },
         random: summary(Goals::Random)?,
         oracle: summary(Goals::Oracle { step_limit })?,
     })
 }
 
-/// One reach target on seed `seed`: `None` if the monitor's moves killed the ant, else
-/// whether the student reached it and the target's distance from the start.
+/// One reach target's outcome.
+struct Reach {
+    /// The student reached it.
+    ok: bool,
+    /// Its x-y distance from the start (m).
+    far: f32,
+    /// Its x-y distance from the torso when the student's turn ended (m).
+    left: f32,
+}
+
+/// One reach target on seed `seed`: `None` if the monitor's moves killed the ant.
 fn reach(
     student: &AntStudentModel,
     monitor: &AntMonitor,
     model: &AntModel,
     s: AntDiagSettings,
     seed: u64,
-) -> Result<Option<(bool, f32)>, String> {
+) -> Result<Option<Reach>, String> {
     let mut ant = Ant::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
     let start = ant.state();
     let mut start_obs = [0.0f32; crate::env::ant::OBS_ANT];
@@ -160,22 +175,30 @@ fn reach(
     let goal = AntGoal::Target(target);
     let mut acts = StudentActs::ZERO;
     let mut obs = start_obs;
+    let end = |ok: bool, obs: &[f32; crate::env::ant::OBS_ANT]| {
+        Ok(Some(Reach {
+            ok,
+            far,
+            left: distance(obs, &target),
+        }))
+    };
     if distance(&obs, &target) <= EPSILON {
-        return Ok(Some((true, far)));
+        return end(true, &obs);
     }
     for _ in 0..s.t_student {
         let bins = student
             .greedy_bins(&obs, &goal, &mut acts)
             .map_err(|e| e.to_string())?;
         if ant.step(&action_of(&bins)).map_err(|e| e.to_string())?.died {
-            return Ok(Some((false, far)));
+            ant.observe(&mut obs);
+            return end(false, &obs);
         }
         ant.observe(&mut obs);
         if distance(&obs, &target) <= EPSILON {
-            return Ok(Some((true, far)));
+            return end(true, &obs);
         }
     }
-    Ok(Some((false, far)))
+    end(false, &obs)
 }
 
 /// Who gives the student its codes in a task episode.
