@@ -504,6 +504,13 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
         100.0 * d.far_reach_rate,
         d.far_progress
     );
+    println!(
+        "told another target's goal instead (the next seed's), the student reached {:.1} % of \
+         the farther ones, {:+.3} m nearer on average: a student that ignores its goal scores \
+         the same",
+        100.0 * d.decoy_far_reach_rate,
+        d.decoy_far_progress
+    );
     Ok(())
 }
 

@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use crate::env::ant::deploy::{Outcome, Summary, count_caught};
 use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object};
 use crate::env::ant::{Ant, AntModel, EPSILON, OBS_QPOS, OBS_TORSO_POS, action_of, distance};
-use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntStudentModel, CODE};
+use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntObs, AntStudentModel, CODE};
 
 /// The PRNG stream of a seed's monitor moves (reach targets).
 const MONITOR_STREAM: u64 = 0xd1a6_0001;
@@ -52,6 +52,11 @@ pub struct AntDiagnostics {
     /// (m: the target's distance from the start minus its distance at the turn's end; about
     /// 0 for a student that ignores its goal).
     pub far_progress: f64,
+    /// `far_reach_rate` when the student is given another target's goal (the next live
+    /// seed's) instead of this one's: a student that ignores its goal scores the same.
+    pub decoy_far_reach_rate: f64,
+    /// `far_progress` under that other target's goal (m).
+    pub decoy_far_progress: f64,
     /// Task episodes with uniformly random codes (`diag/random_code_reward` is the mean
     /// reward).
     pub random: Summary,
@@ -86,22 +91,43 @@ pub fn diagnose(
     s: AntDiagSettings,
 ) -> Result<AntDiagnostics, String> {
     let seed = |i: u64| s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT;
-    let reaches: Vec<Result<Option<Reach>, String>> = (0..s.targets)
+    // The monitor's targets first, then the student's turns toward each: with the target's
+    // own goal, and with the next live target's goal (a decoy: what the student reaches of
+    // a target it was not told about).
+    let targets_of: Vec<Result<Option<AntObs>, String>> = (0..s.targets)
         .into_par_iter()
-        .map(|i| reach(student, monitor, model, s, seed(i)))
+        .map(|i| monitor_target(monitor, model, s, seed(i)))
+        .collect();
+    let mut live: Vec<(u64, AntObs)> = Vec::new();
+    for (i, t) in targets_of.into_iter().enumerate() {
+        if let Some(t) = t? {
+            live.push((i as u64, t));
+        }
+    }
+    let turns: Vec<Result<(Reach, Reach), String>> = (0..live.len())
+        .into_par_iter()
+        .map(|k| {
+            let (i, target) = &live[k];
+            let decoy = &live[(k + 1) % live.len()].1;
+            let own = student_turn(student, model, s, seed(*i), target, target)?;
+            let other = student_turn(student, model, s, seed(*i), target, decoy)?;
+            Ok((own, other))
+        })
         .collect();
     let (mut targets, mut reached, mut dist) = (0u64, 0u64, 0.0f64);
     let (mut far, mut far_reached, mut progress) = (0u64, 0u64, 0.0f64);
-    for r in reaches {
-        if let Some(Reach { ok, far: d, left }) = r? {
-            targets += 1;
-            reached += u64::from(ok);
-            dist += f64::from(d);
-            if d > EPSILON {
-                far += 1;
-                far_reached += u64::from(ok);
-                progress += f64::from(d - left);
-            }
+    let (mut decoy_reached, mut decoy_progress) = (0u64, 0.0f64);
+    for t in turns {
+        let (Reach { ok, far: d, left }, decoy) = t?;
+        targets += 1;
+        reached += u64::from(ok);
+        dist += f64::from(d);
+        if d > EPSILON {
+            far += 1;
+            far_reached += u64::from(ok);
+            progress += f64::from(d - left);
+            decoy_reached += u64::from(decoy.ok);
+            decoy_progress += f64::from(d - decoy.left);
         }
     }
     let frac = |n: u64, of: u64| if of == 0 { 0.0 } else { n as f64 / of as f64 };
@@ -125,6 +151,12 @@ pub fn diagnose(
         far_share: frac(far, targets),
         far_reach_rate: frac(far_reached, far),
         far_progress: if far == 0 { 0.0 } else { progress / far as f64 },
+        decoy_far_reach_rate: frac(decoy_reached, far),
+        decoy_far_progress: if far == 0 {
+            0.0
+        } else {
+            decoy_progress / far as f64
+        },
         random: summary(Goals::Random)?,
         oracle: summary(Goals::Oracle { step_limit })?,
     })
@@ -140,21 +172,19 @@ struct Reach {
     left: f32,
 }
 
-/// One reach target on seed `seed`: `None` if the monitor's moves killed the ant.
-fn reach(
-    student: &AntStudentModel,
+/// The monitor's target on seed `seed` (its observation after T_M sampled moves from the
+/// seed's fresh ant): `None` if the moves killed the ant.
+fn monitor_target(
     monitor: &AntMonitor,
     model: &AntModel,
     s: AntDiagSettings,
     seed: u64,
-) -> Result<Option<Reach>, String> {
+) -> Result<Option<AntObs>, String> {
     let mut ant = Ant::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
-    let start = ant.state();
-    let mut start_obs = [0.0f32; crate::env::ant::OBS_ANT];
-    ant.observe(&mut start_obs);
+    let mut obs = [0.0f32; crate::env::ant::OBS_ANT];
+    ant.observe(&mut obs);
     let mut rng = Pcg32::for_stream(seed, MONITOR_STREAM);
     let mut m_acts = MonitorActs::ZERO;
-    let mut obs = start_obs;
     for t in 0..s.t_monitor {
         let time = t as f32 / s.t_monitor as f32;
         monitor
@@ -169,36 +199,48 @@ fn reach(
         }
         ant.observe(&mut obs);
     }
-    let target = obs;
-    let far = distance(&start_obs, &target);
-    ant.restore(&start);
-    let goal = AntGoal::Target(target);
+    Ok(Some(obs))
+}
+
+/// The greedy student's turn from seed `seed`'s fresh ant toward `target`, steered by
+/// `g = φ(goal) − φ(s)` (`goal` is `target` but for the decoy): reached within ε in T_S
+/// steps (checked before its first step and after each; death fails).
+fn student_turn(
+    student: &AntStudentModel,
+    model: &AntModel,
+    s: AntDiagSettings,
+    seed: u64,
+    target: &AntObs,
+    goal: &AntObs,
+) -> Result<Reach, String> {
+    let mut ant = Ant::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
+    let mut obs = [0.0f32; crate::env::ant::OBS_ANT];
+    ant.observe(&mut obs);
+    let far = distance(&obs, target);
+    let goal = AntGoal::Target(*goal);
     let mut acts = StudentActs::ZERO;
-    let mut obs = start_obs;
-    let end = |ok: bool, obs: &[f32; crate::env::ant::OBS_ANT]| {
-        Ok(Some(Reach {
-            ok,
-            far,
-            left: distance(obs, &target),
-        }))
+    let end = |ok: bool, obs: &AntObs| Reach {
+        ok,
+        far,
+        left: distance(obs, target),
     };
-    if distance(&obs, &target) <= EPSILON {
-        return end(true, &obs);
+    if distance(&obs, target) <= EPSILON {
+        return Ok(end(true, &obs));
     }
     for _ in 0..s.t_student {
         let bins = student
             .greedy_bins(&obs, &goal, &mut acts)
             .map_err(|e| e.to_string())?;
-        if ant.step(&action_of(&bins)).map_err(|e| e.to_string())?.died {
-            ant.observe(&mut obs);
-            return end(false, &obs);
-        }
+        let died = ant.step(&action_of(&bins)).map_err(|e| e.to_string())?.died;
         ant.observe(&mut obs);
-        if distance(&obs, &target) <= EPSILON {
-            return end(true, &obs);
+        if died {
+            return Ok(end(false, &obs));
+        }
+        if distance(&obs, target) <= EPSILON {
+            return Ok(end(true, &obs));
         }
     }
-    end(false, &obs)
+    Ok(end(false, &obs))
 }
 
 /// Who gives the student its codes in a task episode.
