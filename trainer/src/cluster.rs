@@ -32,6 +32,31 @@ pub fn job() -> Option<(usize, usize)> {
     JOB.get().copied().filter(|&(_, size)| size > 1)
 }
 
+/// Adds `add` to the counter in rank 0's window `win` and returns what it held before
+/// (one atomic `MPI_Fetch_and_op`, completed by a flush before it returns).
+fn fetch_add(win: mpi::ffi::MPI_Win, add: u64) -> u64 {
+    let mut old = 0u64;
+    #[allow(unsafe_code)]
+    // SAFETY: `add` and `old` outlive the call, which the flush completes; the window
+    // holds one u64 on rank 0 and lives until `Cluster` is dropped.
+    unsafe {
+        check(
+            mpi::ffi::MPI_Fetch_and_op(
+                (&add as *const u64).cast(),
+                (&mut old as *mut u64).cast(),
+                mpi::ffi::RSMPI_UINT64_T,
+                0,
+                0,
+                mpi::ffi::RSMPI_SUM,
+                win,
+            ),
+            "MPI_Fetch_and_op",
+        );
+        check(mpi::ffi::MPI_Win_flush(0, win), "MPI_Win_flush");
+    }
+    old
+}
+
 /// The job's work counter: one `u64` in rank 0's memory that every rank advances with an
 /// atomic fetch-and-add (MPI one-sided, `MPI_Fetch_and_op` in a passive-target epoch that
 /// lasts the whole run), so a rank that finishes its rollouts early takes the next ones
@@ -80,25 +105,7 @@ impl Units {
     pub(crate) fn next(&self) -> Option<usize> {
         let mut guard = COUNTER.lock().unwrap_or_else(|e| e.into_inner());
         let c = guard.as_mut()?;
-        let (one, mut old) = (1u64, 0u64);
-        #[allow(unsafe_code)]
-        // SAFETY: `one` and `old` outlive the call, which the flush completes; the window
-        // holds one u64 on rank 0 and lives until `Cluster` is dropped.
-        unsafe {
-            check(
-                mpi::ffi::MPI_Fetch_and_op(
-                    (&one as *const u64).cast(),
-                    (&mut old as *mut u64).cast(),
-                    mpi::ffi::RSMPI_UINT64_T,
-                    0,
-                    0,
-                    mpi::ffi::RSMPI_SUM,
-                    c.win,
-                ),
-                "MPI_Fetch_and_op",
-            );
-            check(mpi::ffi::MPI_Win_flush(0, c.win), "MPI_Win_flush");
-        }
+        let old = fetch_add(c.win, 1);
         let k = old.wrapping_sub(c.base);
         (k < self.units).then_some(k as usize)
     }
@@ -240,27 +247,7 @@ impl Cluster {
         let mut counter = Counter { win, base: 0 };
         // The memory starts as whatever it held: rank 0 reads it (adding 0) and every rank
         // takes that as the first batch's base.
-        let mut base = 0u64;
-        if self.rank == 0 {
-            let zero = 0u64;
-            #[allow(unsafe_code)]
-            // SAFETY: as in `Units::next`.
-            unsafe {
-                check(
-                    mpi::ffi::MPI_Fetch_and_op(
-                        (&zero as *const u64).cast(),
-                        (&mut base as *mut u64).cast(),
-                        mpi::ffi::RSMPI_UINT64_T,
-                        0,
-                        0,
-                        mpi::ffi::RSMPI_SUM,
-                        win,
-                    ),
-                    "MPI_Fetch_and_op",
-                );
-                check(mpi::ffi::MPI_Win_flush(0, win), "MPI_Win_flush");
-            }
-        }
+        let mut base = if self.rank == 0 { fetch_add(win, 0) } else { 0 };
         self.world.process_at_rank(0).broadcast_into(&mut base);
         counter.base = base;
         *COUNTER.lock().unwrap_or_else(|e| e.into_inner()) = Some(counter);

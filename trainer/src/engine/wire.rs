@@ -138,6 +138,16 @@ impl Wire for String {
 /// `impl Wire` for a struct by its fields, in the order listed (all of them).
 #[macro_export]
 macro_rules! wire_struct {
+    ($t:ident < $($g:ident),+ > { $($f:ident),* $(,)? }) => {
+        impl<$($g: $crate::engine::wire::Wire),+> $crate::engine::wire::Wire for $t<$($g),+> {
+            fn put(&self, out: &mut Vec<u8>) {
+                $( $crate::engine::wire::Wire::put(&self.$f, out); )*
+            }
+            fn take(inp: &mut &[u8]) -> Result<Self, $crate::engine::wire::WireError> {
+                Ok(Self { $( $f: $crate::engine::wire::Wire::take(inp)?, )* })
+            }
+        }
+    };
     ($t:ty { $($f:ident),* $(,)? }) => {
         impl $crate::engine::wire::Wire for $t {
             fn put(&self, out: &mut Vec<u8>) {

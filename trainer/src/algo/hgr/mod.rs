@@ -33,7 +33,7 @@ pub mod ant;
 pub mod maze;
 pub mod settings;
 
-use crate::engine::wire::{Wire, WireError};
+use crate::engine::wire::Wire;
 use std::time::Instant;
 
 use hgr_core::maze as core_maze;
@@ -513,95 +513,17 @@ pub struct MonitorSample<I> {
     pub discount: Option<f32>,
 }
 
-impl<I: Wire> Wire for Sample<I> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.input.put(out);
-        self.logp.put(out);
-        self.value.put(out);
-        self.reward.put(out);
-        self.done.put(out);
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(Sample {
-            input: I::take(inp)?,
-            logp: Wire::take(inp)?,
-            value: Wire::take(inp)?,
-            reward: Wire::take(inp)?,
-            done: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(Sample<I> { input, logp, value, reward, done });
 
-impl<I: Wire> Wire for MonitorSample<I> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.input.put(out);
-        self.logp.put(out);
-        self.value.put(out);
-        self.reward.put(out);
-        self.discount.put(out);
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(MonitorSample {
-            input: I::take(inp)?,
-            logp: Wire::take(inp)?,
-            value: Wire::take(inp)?,
-            reward: Wire::take(inp)?,
-            discount: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(MonitorSample<I> { input, logp, value, reward, discount });
 
-impl<M: Wire, S: Wire> Wire for GameSamples<M, S> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.monitor.put(out);
-        self.student.put(out);
-        self.imitation.put(out);
-        for n in [
-            self.rounds,
-            self.wins,
-            self.penalties,
-            self.relays,
-            self.deaths,
-            self.steps,
-        ] {
-            n.put(out);
-        }
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(GameSamples {
-            monitor: Wire::take(inp)?,
-            student: Wire::take(inp)?,
-            imitation: Wire::take(inp)?,
-            rounds: Wire::take(inp)?,
-            wins: Wire::take(inp)?,
-            penalties: Wire::take(inp)?,
-            relays: Wire::take(inp)?,
-            deaths: Wire::take(inp)?,
-            steps: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(GameSamples<M, S> {
+    monitor, student, imitation, rounds, wins, penalties, relays, deaths, steps
+});
 
-impl<S: Wire, T: Wire> Wire for EpisodeSamples<S, T> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.student.put(out);
-        self.teacher.put(out);
-        self.episodes.put(out);
-        self.successes.put(out);
-        self.deaths.put(out);
-        self.reward.put(out);
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(EpisodeSamples {
-            student: Wire::take(inp)?,
-            teacher: Wire::take(inp)?,
-            episodes: Wire::take(inp)?,
-            successes: Wire::take(inp)?,
-            deaths: Wire::take(inp)?,
-            reward: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(EpisodeSamples<S, T> {
+    student, teacher, episodes, successes, deaths, reward
+});
 
 /// What one environment's games of one pretraining iteration gave.
 #[derive(Debug)]

@@ -73,7 +73,7 @@ use crate::engine::grad::{Tensors, load_tensors, tensors_of};
 use crate::engine::loss::Target;
 use crate::engine::optim::RmsProp;
 use crate::engine::ppo::{self, PpoConfig, PpoModel, TrainError, UpdateStats};
-use crate::engine::wire::{Wire, WireError};
+use crate::engine::wire::Wire;
 use crate::nets::maze::CODE;
 use crate::run::metrics::Row;
 
@@ -474,28 +474,7 @@ struct SkillStep<I> {
     done: bool,
 }
 
-impl<I: Wire> Wire for SkillStep<I> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.input.put(out);
-        self.logp.put(out);
-        self.value.put(out);
-        self.reward.put(out);
-        self.skill.put(out);
-        self.cell.put(out);
-        self.done.put(out);
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(SkillStep {
-            input: Wire::take(inp)?,
-            logp: Wire::take(inp)?,
-            value: Wire::take(inp)?,
-            reward: Wire::take(inp)?,
-            skill: Wire::take(inp)?,
-            cell: Wire::take(inp)?,
-            done: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(SkillStep<I> { input, logp, value, reward, skill, cell, done });
 
 /// One manager choice (a macro-step) as the manager's PPO update reads it.
 #[derive(Debug, Clone, Copy)]
@@ -507,24 +486,7 @@ struct ManagerStep<I> {
     done: bool,
 }
 
-impl<I: Wire> Wire for ManagerStep<I> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.input.put(out);
-        self.logp.put(out);
-        self.value.put(out);
-        self.reward.put(out);
-        self.done.put(out);
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(ManagerStep {
-            input: Wire::take(inp)?,
-            logp: Wire::take(inp)?,
-            value: Wire::take(inp)?,
-            reward: Wire::take(inp)?,
-            done: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(ManagerStep<I> { input, logp, value, reward, done });
 
 /// What a group of slots played: its steps, and counts summed over groups in slot order.
 #[derive(Debug)]
@@ -541,27 +503,9 @@ struct Batch<S> {
     proxy: f64,
 }
 
-impl<S: Wire> Wire for Batch<S> {
-    fn put(&self, out: &mut Vec<u8>) {
-        self.steps.put(out);
-        for v in [self.runs, self.env_steps, self.successes, self.deaths] {
-            v.put(out);
-        }
-        self.reward.put(out);
-        self.proxy.put(out);
-    }
-    fn take(inp: &mut &[u8]) -> Result<Self, WireError> {
-        Ok(Batch {
-            steps: Wire::take(inp)?,
-            runs: Wire::take(inp)?,
-            env_steps: Wire::take(inp)?,
-            successes: Wire::take(inp)?,
-            deaths: Wire::take(inp)?,
-            reward: Wire::take(inp)?,
-            proxy: Wire::take(inp)?,
-        })
-    }
-}
+crate::wire_struct!(Batch<S> {
+    steps, runs, env_steps, successes, deaths, reward, proxy
+});
 
 impl<S> Default for Batch<S> {
     fn default() -> Self {
@@ -742,7 +686,7 @@ fn on_slots<W: Send, S: Send + Wire>(
         |slot, mut bytes, _| {
             let inp = &mut bytes;
             let mut stream = || -> Result<Pcg32, String> {
-                let e = |e: WireError| e.to_string();
+                let e = |e: crate::engine::wire::WireError| e.to_string();
                 let (a, b) = (u64::take(inp).map_err(e)?, u64::take(inp).map_err(e)?);
                 Pcg32::from_parts(a, b).map_err(|e| e.to_string())
             };
