@@ -453,3 +453,123 @@ fn ant_batched_chunk_grads_match_the_per_sample_sum() {
         );
     }
 }
+
+/// Uniformly random bins for both players (their choices do not depend on rewards).
+struct RandomPlayers(Pcg32);
+
+impl<'a> hgr_trainer::algo::game::GamePlayers<hgr_trainer::env::ant::AntGame<'a>>
+    for RandomPlayers
+{
+    fn monitor(
+        &mut self,
+        _obs: &[f32; OBS_ANT],
+        _time: f32,
+    ) -> Result<hgr_trainer::algo::game::Decision<[u8; 8]>, String> {
+        Ok(self.decide())
+    }
+
+    fn student(
+        &mut self,
+        _obs: &[f32; OBS_ANT],
+        _target: &[f32; OBS_ANT],
+    ) -> Result<hgr_trainer::algo::game::Decision<[u8; 8]>, String> {
+        Ok(self.decide())
+    }
+}
+
+impl RandomPlayers {
+    fn decide(&mut self) -> hgr_trainer::algo::game::Decision<[u8; 8]> {
+        let action = core::array::from_fn(|_| self.0.below(5) as u8);
+        hgr_trainer::algo::game::Decision {
+            action,
+            logp: 0.0,
+            value: 0.0,
+        }
+    }
+}
+
+/// Two games of random play on the ant with the given progress reward.
+fn random_games(
+    progress_reward: f32,
+) -> hgr_trainer::algo::game::GameRecord<[f32; OBS_ANT], [u8; 8]> {
+    use hgr_trainer::algo::game::{GameConfig, GameRecord, RoundBook, play_game};
+    use hgr_trainer::env::GameEnv;
+    use hgr_trainer::env::ant::{Ant, AntGame};
+    let cfg = GameConfig {
+        t_monitor: 50,
+        t_student: 70,
+        progress_reward,
+        ..GameConfig::default()
+    };
+    cfg.validate_up_to(1000).unwrap();
+    let mut ant = Ant::new(load_model().unwrap(), 3).unwrap();
+    let mut seeds = Pcg32::for_stream(3, 1);
+    let mut env = AntGame {
+        ant: &mut ant,
+        seeds: &mut seeds,
+    };
+    let mut players = RandomPlayers(Pcg32::for_stream(3, 2));
+    let mut book = RoundBook::default();
+    let mut record = GameRecord::default();
+    for _ in 0..2 {
+        let start = env.fresh().unwrap();
+        play_game(&cfg, &mut book, &mut env, start, &mut players, &mut record).unwrap();
+    }
+    record
+}
+
+#[test]
+fn the_progress_reward_pays_each_move_the_torso_distance_it_gained() {
+    use hgr_trainer::env::ant::distance;
+    let c = 2.5f32;
+    let off = random_games(0.0);
+    let on = random_games(c);
+    // The reward does not change what is played.
+    assert_eq!(off.rounds.len(), on.rounds.len());
+    assert_eq!(off.student.len(), on.student.len());
+    assert!(
+        off.student.len() > 70,
+        "{} student steps",
+        off.student.len()
+    );
+    let mut paid = 0;
+    for (k, (a, b)) in off.student.iter().zip(&on.student).enumerate() {
+        assert_eq!((a.obs, a.target, a.decision), (b.obs, b.target, b.decision));
+        assert_eq!(a.done, b.done);
+        // Off, the reward is the paper's: R_S (0 or 1) plus the death reward.
+        assert!(
+            [0.0, 1.0, -10.0, -9.0].contains(&a.reward),
+            "step {k}: {}",
+            a.reward
+        );
+        if a.done {
+            continue;
+        }
+        // Within a turn the next step's observation is where this move ended.
+        let next = &on.student[k + 1];
+        let gained = distance(&b.obs, &b.target) - distance(&next.obs, &b.target);
+        assert_eq!(b.reward, a.reward + c * gained, "step {k}");
+        paid += usize::from(gained != 0.0);
+    }
+    assert!(paid > 70, "{paid} moves changed the distance");
+}
+
+#[test]
+fn the_progress_reward_is_refused_on_mazebase_and_when_negative_or_nan() {
+    use hgr_trainer::algo::game::GameConfig;
+    let with = |progress_reward| GameConfig {
+        progress_reward,
+        ..GameConfig::default()
+    };
+    let e = with(1.0).validate().unwrap_err();
+    assert!(
+        e.contains("progress_reward") && e.contains("MazeBase"),
+        "{e}"
+    );
+    assert!(with(0.0).validate().is_ok());
+    for bad in [-1.0, f32::NAN, f32::INFINITY] {
+        let e = with(bad).validate_up_to(1000).unwrap_err();
+        assert!(e.contains("progress_reward"), "{e}");
+    }
+    assert!(with(4.0).validate_up_to(1000).is_ok());
+}

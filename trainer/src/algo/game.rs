@@ -37,6 +37,11 @@
 //!   0.7 between rounds"): its last decision of round k has reward R'_M(k) and discount 0.7
 //!   to its first decision of round k + 1; the last round ends its episode. Each student turn
 //!   is an episode of its own.
+//! - **Progress reward** (not in the paper; off by default): with `progress_reward` c > 0,
+//!   each student move that does not kill the agent also earns c × (distance to the target
+//!   before − after), the environment's [`GameEnv::target_distance`]. Over a turn these sum
+//!   to c × (start distance − final distance), a shaping term that tells the student which
+//!   way its target lies where R_S alone only says whether it arrived.
 //! - Imitation (α1): every monitor move (not STOP) of a round is also a student sample, on
 //!   the monitor's state with the round's target, trained toward the monitor's action.
 use hgr_core::maze::{self, State};
@@ -67,6 +72,10 @@ pub struct GameConfig {
     pub penalty: f32,
     /// Discount of the monitor's return between rounds (paper: 0.7).
     pub round_discount: f32,
+    /// Reward per unit of distance the student's move brings it nearer its target, on top
+    /// of R_S (the ant: per metre of torso x-y; 0, the paper's sparse R_S, by default;
+    /// MazeBase's exact-match test has no distance, so it must stay 0 there).
+    pub progress_reward: f32,
 }
 
 impl Default for GameConfig {
@@ -80,14 +89,24 @@ impl Default for GameConfig {
             penalty_after: 4,
             penalty: 2.0,
             round_discount: 0.7,
+            progress_reward: 0.0,
         }
     }
 }
 
 impl GameConfig {
-    /// Checks every value, naming the first bad one (MazeBase: turns of at most 64).
+    /// Checks every value, naming the first bad one (MazeBase: turns of at most 64, and no
+    /// progress reward, since its success test is an exact match).
     pub fn validate(&self) -> Result<(), String> {
-        self.validate_up_to(64)
+        self.validate_up_to(64)?;
+        if self.progress_reward != 0.0 {
+            return Err(format!(
+                "progress_reward must be 0 on MazeBase (its success test is an exact match, \
+                 with no distance to make progress on), got {}",
+                self.progress_reward
+            ));
+        }
+        Ok(())
     }
 
     /// [`GameConfig::validate`] with turns (T_M, T_S) of at most `max_turn` steps (the ant's
@@ -121,6 +140,12 @@ impl GameConfig {
             return Err(format!(
                 "round_discount must be in [0, 1], got {}",
                 self.round_discount
+            ));
+        }
+        if !(self.progress_reward.is_finite() && self.progress_reward >= 0.0) {
+            return Err(format!(
+                "progress_reward must be finite and at least 0, got {}",
+                self.progress_reward
             ));
         }
         Ok(())
@@ -426,6 +451,12 @@ pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
         let mut success = env.reached(&target, &target_obs);
         let mut died = false;
         let mut steps = 0;
+        // The progress reward's distance before each move (none when it is off).
+        let mut dist = if cfg.progress_reward != 0.0 {
+            env.target_distance(&target, &target_obs)
+        } else {
+            None
+        };
         while !success && steps < cfg.t_student {
             let obs = env.observe()?;
             let d = players.student(&obs, &target_obs)?;
@@ -439,6 +470,10 @@ pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
             let mut reward = if success { 1.0 } else { 0.0 };
             if died {
                 reward += E::DEATH_REWARD;
+            } else if let Some(before) = dist {
+                let after = env.target_distance(&target, &target_obs).unwrap_or(before);
+                reward += cfg.progress_reward * (before - after);
+                dist = Some(after);
             }
             out.student.push(StudentStep {
                 obs,

@@ -36,4 +36,10 @@ pub trait GameEnv {
     /// Whether the current state reaches the target (saved as `target`, observed as
     /// `target_obs`): exact match on MazeBase, torso x-y within ε on the ant.
     fn reached(&self, target: &Self::Snapshot, target_obs: &Self::Obs) -> bool;
+    /// How far the current state is from the target, in the success test's unit (the ant:
+    /// metres of torso x-y), for the game's progress reward; `None` where the test is an
+    /// exact match (MazeBase).
+    fn target_distance(&self, _target: &Self::Snapshot, _target_obs: &Self::Obs) -> Option<f32> {
+        None
+    }
 }

@@ -334,6 +334,19 @@ pub struct AntGame<'a> {
     pub seeds: &'a mut Pcg32,
 }
 
+impl AntGame<'_> {
+    /// The torso's x-y distance to the target observation's, in metres.
+    #[inline(always)]
+    fn torso_distance(&self, _target: &AntState, target_obs: &[f32; OBS_ANT]) -> f32 {
+        // The observation's torso values are these positions cast to f32.
+        let p = self.ant.torso_pos();
+        let mut now = [0.0f32; OBS_ANT];
+        now[OBS_TORSO_POS] = p[0] as f32;
+        now[OBS_TORSO_POS + 1] = p[1] as f32;
+        distance(&now, target_obs)
+    }
+}
+
 impl crate::env::GameEnv for AntGame<'_> {
     type Obs = [f32; OBS_ANT];
     type Action = [u8; N_HEADS];
@@ -380,13 +393,13 @@ impl crate::env::GameEnv for AntGame<'_> {
     }
 
     #[inline(always)]
-    fn reached(&self, _target: &AntState, target_obs: &[f32; OBS_ANT]) -> bool {
-        // The observation's torso values are these positions cast to f32.
-        let p = self.ant.torso_pos();
-        let mut now = [0.0f32; OBS_ANT];
-        now[OBS_TORSO_POS] = p[0] as f32;
-        now[OBS_TORSO_POS + 1] = p[1] as f32;
-        distance(&now, target_obs) <= EPSILON
+    fn reached(&self, target: &AntState, target_obs: &[f32; OBS_ANT]) -> bool {
+        self.torso_distance(target, target_obs) <= EPSILON
+    }
+
+    #[inline(always)]
+    fn target_distance(&self, target: &AntState, target_obs: &[f32; OBS_ANT]) -> Option<f32> {
+        Some(self.torso_distance(target, target_obs))
     }
 }
 
