@@ -171,7 +171,7 @@ fn pin_maze_snn4hrl() {
 fn pin_ant_hgr() {
     check(
         &ant(Variant::Hgr),
-        expect!["steps 4984 epochs 7 digest 044e11bad6dc0e63"],
+        expect!["steps 4043 epochs 9 digest 915cc5886a65b767"],
     );
 }
 
@@ -180,7 +180,7 @@ fn pin_ant_hgr() {
 fn pin_ant_hsp() {
     check(
         &ant(Variant::Hsp),
-        expect!["steps 4552 epochs 6 digest ce04bc846daea193"],
+        expect!["steps 4446 epochs 7 digest ff7ede9dd2d761e3"],
     );
 }
 
@@ -189,7 +189,7 @@ fn pin_ant_hsp() {
 fn pin_ant_hrac() {
     check(
         &ant(Variant::Hrac),
-        expect!["steps 4750 epochs 6 digest 0d9cb0db51026809"],
+        expect!["steps 4018 epochs 4 digest 45ced704a5d9d99e"],
     );
 }
 

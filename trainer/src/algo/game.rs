@@ -37,7 +37,8 @@
 //!   0.7 between rounds"): its last decision of round k has reward R'_M(k) and discount 0.7
 //!   to its first decision of round k + 1; the last round ends its episode. Each student turn
 //!   is an episode of its own.
-//! - **Progress reward** (not in the paper; off by default): with `progress_reward` c > 0,
+//! - **Progress reward** (not in the paper; the ant's default c = 5, off on MazeBase): with
+//!   `progress_reward` c > 0,
 //!   each student move that does not kill the agent also earns c × (distance to the target
 //!   before − after), the environment's [`GameEnv::target_distance`]. Over a turn these sum
 //!   to c × (start distance − final distance), a shaping term that tells the student which
@@ -73,8 +74,8 @@ pub struct GameConfig {
     /// Discount of the monitor's return between rounds (paper: 0.7).
     pub round_discount: f32,
     /// Reward per unit of distance the student's move brings it nearer its target, on top
-    /// of R_S (the ant: per metre of torso x-y; 0, the paper's sparse R_S, by default;
-    /// MazeBase's exact-match test has no distance, so it must stay 0 there).
+    /// of R_S (not in the paper). The ant: per metre of torso x-y, default 5. MazeBase: 0,
+    /// the paper's sparse R_S; its exact-match test has no distance, so it must stay 0.
     pub progress_reward: f32,
 }
 

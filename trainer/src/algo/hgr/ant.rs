@@ -70,7 +70,7 @@ pub fn ant_game() -> GameConfig {
 }
 
 impl HgrConfig<GatherConfig> {
-    /// The paper's settings ([`HgrSettings::ant`]) for a seed and budget; the pretraining
+    /// The ant's defaults ([`HgrSettings::ant`]) for a seed and budget; the pretraining
     /// budget is 40%.
     pub fn paper(seed: u64, total_steps: u64) -> Self {
         HgrSettings::ant().to_config(GatherConfig, seed, total_steps)

@@ -205,7 +205,9 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
 
 impl HgrSettings {
     /// AntGather's defaults (the paper's where it gives them): 16 environments, games of
-    /// T_M = 50 and T_S = 70, one game and one episode per environment per iteration,
+    /// T_M = 50 and T_S = 70 with a progress reward of 5 per metre (not the paper's; without
+    /// it the student ignores its goal, docs/experiments.md), one game and one episode per
+    /// environment per iteration,
     /// T_Tea = 50 over 20 decisions (1000-step episodes), 8 evaluation episodes, the
     /// difference encoder g = φ(s*) − φ(s), and every PPO section at [`PpoConfig::default`].
     /// Fine-tuning keeps the student's pretraining PPO (no optimiser restart, no fresh
@@ -219,6 +221,7 @@ impl HgrSettings {
             game: GameConfig {
                 t_monitor: 50,
                 t_student: 70,
+                progress_reward: 5.0,
                 ..GameConfig::default()
             },
             games_per_iteration: 1,
