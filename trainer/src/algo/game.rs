@@ -38,11 +38,11 @@
 //!   to its first decision of round k + 1; the last round ends its episode. Each student turn
 //!   is an episode of its own.
 //! - **Progress reward** (not in the paper; the ant's default c = 5, off on MazeBase): with
-//!   `progress_reward` c > 0,
-//!   each student move that does not kill the agent also earns c × (distance to the target
-//!   before − after), the environment's [`GameEnv::target_distance`]. Over a turn these sum
-//!   to c × (start distance − final distance), a shaping term that tells the student which
-//!   way its target lies where R_S alone only says whether it arrived.
+//!   `progress_reward` c > 0, each student move that does not kill the agent also earns
+//!   c × (distance to the target before − after), the environment's
+//!   [`GameEnv::target_distance`]. Over a turn these sum to c × (start distance − final
+//!   distance), a shaping term that tells the student which way its target lies where R_S
+//!   alone only says whether it arrived.
 //! - Imitation (α1): every monitor move (not STOP) of a round is also a student sample, on
 //!   the monitor's state with the round's target, trained toward the monitor's action.
 use hgr_core::maze::{self, State};

@@ -337,7 +337,7 @@ pub struct AntGame<'a> {
 impl AntGame<'_> {
     /// The torso's x-y distance to the target observation's, in metres.
     #[inline(always)]
-    fn torso_distance(&self, _target: &AntState, target_obs: &[f32; OBS_ANT]) -> f32 {
+    fn torso_distance(&self, target_obs: &[f32; OBS_ANT]) -> f32 {
         // The observation's torso values are these positions cast to f32.
         let p = self.ant.torso_pos();
         let mut now = [0.0f32; OBS_ANT];
@@ -393,13 +393,13 @@ impl crate::env::GameEnv for AntGame<'_> {
     }
 
     #[inline(always)]
-    fn reached(&self, target: &AntState, target_obs: &[f32; OBS_ANT]) -> bool {
-        self.torso_distance(target, target_obs) <= EPSILON
+    fn reached(&self, _target: &AntState, target_obs: &[f32; OBS_ANT]) -> bool {
+        self.torso_distance(target_obs) <= EPSILON
     }
 
     #[inline(always)]
-    fn target_distance(&self, target: &AntState, target_obs: &[f32; OBS_ANT]) -> Option<f32> {
-        Some(self.torso_distance(target, target_obs))
+    fn target_distance(&self, _target: &AntState, target_obs: &[f32; OBS_ANT]) -> Option<f32> {
+        Some(self.torso_distance(target_obs))
     }
 }
 
