@@ -4,13 +4,17 @@
 //! the game keeps its bookkeeping on the ant.
 use hgr_core::policy::Obs;
 use hgr_core::rng::Pcg32;
+use hgr_trainer::algo::game::{
+    Decision, GameConfig, GamePlayers, GameRecord, RoundBook, play_game,
+};
 use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrTrainer, GatherConfig, Stage};
 use hgr_trainer::algo::hgr::settings::HgrSettings;
 use hgr_trainer::engine::grad::Tensors;
 use hgr_trainer::engine::loss::{self, LossStats, Target};
 use hgr_trainer::engine::ppo::{PpoConfig, PpoModel};
+use hgr_trainer::env::GameEnv;
 use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
-use hgr_trainer::env::ant::{OBS_ANT, action_of, load_model};
+use hgr_trainer::env::ant::{Ant, AntGame, OBS_ANT, action_of, distance, load_model};
 use hgr_trainer::nets::ant::{AntGoal, AntStudentInput, AntStudentModel, CODE, action_layout};
 
 use crate::util::{check_all, randomise};
@@ -254,7 +258,6 @@ fn ant_switches_pick_the_stages_and_the_game_rules() {
 
 #[test]
 fn round_book_keeps_the_penalty_and_relay_rules() {
-    use hgr_trainer::algo::game::{GameConfig, RoundBook};
     let cfg = GameConfig::default();
     let mut book = RoundBook::default();
     book.start_game();
@@ -457,14 +460,8 @@ fn ant_batched_chunk_grads_match_the_per_sample_sum() {
 /// Uniformly random bins for both players (their choices do not depend on rewards).
 struct RandomPlayers(Pcg32);
 
-impl<'a> hgr_trainer::algo::game::GamePlayers<hgr_trainer::env::ant::AntGame<'a>>
-    for RandomPlayers
-{
-    fn monitor(
-        &mut self,
-        _obs: &[f32; OBS_ANT],
-        _time: f32,
-    ) -> Result<hgr_trainer::algo::game::Decision<[u8; 8]>, String> {
+impl<'a> GamePlayers<AntGame<'a>> for RandomPlayers {
+    fn monitor(&mut self, _obs: &[f32; OBS_ANT], _time: f32) -> Result<Decision<[u8; 8]>, String> {
         Ok(self.decide())
     }
 
@@ -472,15 +469,15 @@ impl<'a> hgr_trainer::algo::game::GamePlayers<hgr_trainer::env::ant::AntGame<'a>
         &mut self,
         _obs: &[f32; OBS_ANT],
         _target: &[f32; OBS_ANT],
-    ) -> Result<hgr_trainer::algo::game::Decision<[u8; 8]>, String> {
+    ) -> Result<Decision<[u8; 8]>, String> {
         Ok(self.decide())
     }
 }
 
 impl RandomPlayers {
-    fn decide(&mut self) -> hgr_trainer::algo::game::Decision<[u8; 8]> {
+    fn decide(&mut self) -> Decision<[u8; 8]> {
         let action = core::array::from_fn(|_| self.0.below(5) as u8);
-        hgr_trainer::algo::game::Decision {
+        Decision {
             action,
             logp: 0.0,
             value: 0.0,
@@ -489,12 +486,7 @@ impl RandomPlayers {
 }
 
 /// Two games of random play on the ant with the given progress reward.
-fn random_games(
-    progress_reward: f32,
-) -> hgr_trainer::algo::game::GameRecord<[f32; OBS_ANT], [u8; 8]> {
-    use hgr_trainer::algo::game::{GameConfig, GameRecord, RoundBook, play_game};
-    use hgr_trainer::env::GameEnv;
-    use hgr_trainer::env::ant::{Ant, AntGame};
+fn random_games(progress_reward: f32) -> GameRecord<[f32; OBS_ANT], [u8; 8]> {
     let cfg = GameConfig {
         t_monitor: 50,
         t_student: 70,
@@ -520,7 +512,6 @@ fn random_games(
 
 #[test]
 fn the_progress_reward_pays_each_move_the_torso_distance_it_gained() {
-    use hgr_trainer::env::ant::distance;
     let c = 2.5f32;
     let off = random_games(0.0);
     let on = random_games(c);
@@ -556,7 +547,6 @@ fn the_progress_reward_pays_each_move_the_torso_distance_it_gained() {
 
 #[test]
 fn the_progress_reward_is_refused_on_mazebase_and_when_negative_or_nan() {
-    use hgr_trainer::algo::game::GameConfig;
     let with = |progress_reward| GameConfig {
         progress_reward,
         ..GameConfig::default()

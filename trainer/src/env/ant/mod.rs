@@ -98,8 +98,14 @@ pub fn action_of(bins: &[u8; N_HEADS]) -> Action {
 /// observations.
 #[must_use]
 pub fn distance(a: &[f32], b: &[f32]) -> f32 {
-    let dx = a[OBS_TORSO_POS] - b[OBS_TORSO_POS];
-    let dy = a[OBS_TORSO_POS + 1] - b[OBS_TORSO_POS + 1];
+    xy_distance(a[OBS_TORSO_POS], a[OBS_TORSO_POS + 1], b)
+}
+
+/// The distance from the point (`x`, `y`) to the torso x-y of the observation `b`.
+#[must_use]
+fn xy_distance(x: f32, y: f32, b: &[f32]) -> f32 {
+    let dx = x - b[OBS_TORSO_POS];
+    let dy = y - b[OBS_TORSO_POS + 1];
     (dx * dx + dy * dy).sqrt()
 }
 
@@ -340,10 +346,7 @@ impl AntGame<'_> {
     fn torso_distance(&self, target_obs: &[f32; OBS_ANT]) -> f32 {
         // The observation's torso values are these positions cast to f32.
         let p = self.ant.torso_pos();
-        let mut now = [0.0f32; OBS_ANT];
-        now[OBS_TORSO_POS] = p[0] as f32;
-        now[OBS_TORSO_POS + 1] = p[1] as f32;
-        distance(&now, target_obs)
+        xy_distance(p[0] as f32, p[1] as f32, target_obs)
     }
 }
 
