@@ -252,11 +252,12 @@ struct TrainArgs {
     /// random codes and nothing more is trained.
     #[arg(long)]
     no_finetune: bool,
-    /// HGR on MazeBase: fine-tune the student and φ of the run in DIR (its checkpoint.bin:
-    /// the pretrained ones if DIR stopped at its pretraining, and the run says which) with
-    /// a new teacher instead of pretraining one; pretraining is then 0 steps
-    /// (--pretrain-steps, if given, must be 0). DIR's map size and encoder must be this
-    /// run's; its task may differ (a student pretrained once, fine-tuned per task).
+    /// HGR: fine-tune the student and φ of the run in DIR (its checkpoint.bin: the
+    /// pretrained ones if DIR stopped at its pretraining, and the run says which) with a
+    /// new teacher instead of pretraining one; pretraining is then 0 steps
+    /// (--pretrain-steps, if given, must be 0). DIR must be an HGR run on the same
+    /// environment with this run's encoder (on MazeBase its map size too; its task may
+    /// differ): a student pretrained once, fine-tuned many times.
     #[arg(long, value_name = "DIR")]
     student_from: Option<PathBuf>,
     /// Run folder; it must not hold a run already.
@@ -1019,7 +1020,12 @@ fn source_student(src: &str) -> Option<String> {
     use hgr_trainer::experiment::table::{Measure, RunCurve};
     let dir = RunDir::open(Path::new(src)).ok()?;
     let cfg = RunConfig::parse(&dir.read_config().ok()?, true).ok()?;
-    let curve = RunCurve::read(&dir.path(RunDir::METRICS), &Measure::MAZE).ok()?;
+    let measure = if cfg.env.name == EnvName::Ant {
+        &Measure::ANT
+    } else {
+        &Measure::MAZE
+    };
+    let curve = RunCurve::read(&dir.path(RunDir::METRICS), measure).ok()?;
     let pretrain = if cfg.hgr.pretrain {
         cfg.hgr.pretrain_steps.unwrap_or_else(|| {
             HgrConfig::<hgr_core::maze::Config>::default_pretrain_steps(cfg.total_steps)
@@ -1053,6 +1059,20 @@ fn source_student(src: &str) -> Option<String> {
              pretrained one)"
         )
     })
+}
+
+/// Whether the HGR checkpoint `bytes` holds a student an AntGather run with `cfg` can
+/// fine-tune.
+#[cfg(feature = "ant")]
+fn ant_student_fits(cfg: &RunConfig, bytes: &[u8]) -> Result<(), String> {
+    let hgr = cfg.ant_config()?;
+    hgr_trainer::algo::hgr::AntHgrTrainer::pretrained_student(&hgr, bytes).map(|_| ())
+}
+
+/// Without the ant there is no ant run to fit (validation has refused it already).
+#[cfg(not(feature = "ant"))]
+fn ant_student_fits(_: &RunConfig, _: &[u8]) -> Result<(), String> {
+    Err(hgr_trainer::config::NO_ANT.into())
 }
 
 /// Defaults, then the config file, then the options; each option checked by name, then the
@@ -1152,8 +1172,11 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
     cfg.hgr.pretrain &= !args.no_pretrain;
     cfg.hgr.finetune &= !args.no_finetune;
     if let Some(src) = &args.student_from {
-        if ant || cfg.algo != Algo::Hgr {
-            bail!("--student-from: for HGR on MazeBase only");
+        if cfg.algo != Algo::Hgr {
+            bail!(
+                "--student-from: for HGR only (this run is {})",
+                cfg.algo.name()
+            );
         }
         let ck = src.join(RunDir::CHECKPOINT);
         if !ck.is_file() {
@@ -1196,9 +1219,13 @@ fn resolve(args: &TrainArgs) -> Result<RunConfig> {
         }
         let bytes = run::read_capped(&ck, run::MAX_CHECKPOINT_BYTES, "a checkpoint")
             .with_context(|| format!("{key} {src}"))?;
-        let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
-        hgr_trainer::algo::hgr::MazeHgr::pretrained_student(&hgr, &bytes)
-            .map_err(|e| anyhow!("{key} {}: {e}", ck.display()))?;
+        let fits = if cfg.env.name == EnvName::Ant {
+            ant_student_fits(&cfg, &bytes)
+        } else {
+            let hgr = cfg.hgr_config().map_err(|e| anyhow!(e))?;
+            hgr_trainer::algo::hgr::MazeHgr::pretrained_student(&hgr, &bytes).map(|_| ())
+        };
+        fits.map_err(|e| anyhow!("{key} {}: {e}", ck.display()))?;
     }
     Ok(cfg)
 }

@@ -175,10 +175,11 @@ pub struct RunConfig {
     pub hrac: HracSettings,
     /// SNN4HRL settings (used when `algo = "snn4hrl"`).
     pub snn4hrl: SnnSettings,
-    /// HGR on MazeBase: start from the student and φ of another HGR run (the run folder's
-    /// `checkpoint.bin`) instead of pretraining one; `hgr.pretrain_steps` must be 0. The
-    /// source's map size and encoder must match this run's; its task may differ. Read once
-    /// when the run starts (a resumed run has the student in its own checkpoint).
+    /// HGR: start from the student and φ of another HGR run on the same environment (the
+    /// run folder's `checkpoint.bin`) instead of pretraining one; `hgr.pretrain_steps` must
+    /// be 0. The source's encoder (and on MazeBase its map size) must match this run's; its
+    /// task may differ. Read once when the run starts (a resumed run has the student in its
+    /// own checkpoint).
     pub student_from: Option<String>,
 }
 
@@ -370,29 +371,7 @@ impl RunConfig {
         if self.env.name == EnvName::Ant {
             return self.validate_ant();
         }
-        if let Some(src) = &self.student_from {
-            if self.algo != Algo::Hgr {
-                return Err(format!(
-                    "student_from: only for HGR on MazeBase (this run is {} on maze)",
-                    self.algo.name()
-                ));
-            }
-            if src.is_empty() {
-                return Err("student_from: empty path".into());
-            }
-            let pre = self.hgr_config()?.pretrain_steps;
-            if pre != 0 {
-                return Err(format!(
-                    "hgr.pretrain_steps {pre}: must be 0 with student_from (the student is \
-                     already pretrained)"
-                ));
-            }
-            if !self.hgr.finetune {
-                return Err("hgr.finetune false: with student_from there is nothing to \
-                            train"
-                    .into());
-            }
-        }
+        self.validate_student_from()?;
         // Every section, whichever algorithm runs; HGR's episode-length rules only where
         // HGR's episodes are the run's.
         self.flat_config()?;
@@ -414,6 +393,40 @@ impl RunConfig {
         Ok(())
     }
 
+    /// `student_from`'s rules on either environment: HGR only (its variants pretrain their
+    /// own student), no pretraining budget, and fine-tuning on.
+    fn validate_student_from(&self) -> Result<(), String> {
+        let Some(src) = &self.student_from else {
+            return Ok(());
+        };
+        if self.algo != Algo::Hgr {
+            return Err(format!(
+                "student_from: only for HGR (this run is {} on {})",
+                self.algo.name(),
+                self.env.name.name()
+            ));
+        }
+        if src.is_empty() {
+            return Err("student_from: empty path".into());
+        }
+        let pre = self
+            .hgr
+            .pretrain_steps
+            .unwrap_or_else(|| HgrConfig::<maze::Config>::default_pretrain_steps(self.total_steps));
+        if pre != 0 {
+            return Err(format!(
+                "hgr.pretrain_steps {pre}: must be 0 with student_from (the student is \
+                 already pretrained)"
+            ));
+        }
+        if !self.hgr.finetune {
+            return Err("hgr.finetune false: with student_from there is nothing to \
+                        train"
+                .into());
+        }
+        Ok(())
+    }
+
     /// Checks an AntGather run: every section the ant reads, for the ant; flat is refused.
     #[cfg(feature = "ant")]
     fn validate_ant(&self) -> Result<(), String> {
@@ -424,12 +437,7 @@ impl RunConfig {
                 self.algo.name()
             ));
         }
-        if self.student_from.is_some() {
-            return Err(format!(
-                "student_from: only for HGR on MazeBase (this run is {} on ant)",
-                self.algo.name()
-            ));
-        }
+        self.validate_student_from()?;
         self.ant_config()?;
         self.ant_hrac_config()?;
         self.ant_snn_config()?;

@@ -86,7 +86,11 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
             let c = cfg.ant_config().map_err(other)?;
             boxed(match checkpoint {
                 Some(b) => AntHgrTrainer::restore(c, b).map_err(BuildError::Checkpoint)?,
-                None => AntHgrTrainer::new(c).map_err(other)?,
+                None => {
+                    let mut t = AntHgrTrainer::new(c).map_err(other)?;
+                    load_student_from(cfg, |bytes| t.load_student(bytes))?;
+                    t
+                }
             })
         }
         Algo::Flat => {
@@ -102,17 +106,7 @@ pub fn build(cfg: &RunConfig, checkpoint: Option<&[u8]>) -> Result<Box<dyn Algor
                 Some(b) => MazeHgr::restore(c, b).map_err(BuildError::Checkpoint)?,
                 None => {
                     let mut t = MazeHgr::new(c).map_err(other)?;
-                    if let Some(src) = &cfg.student_from {
-                        let path = std::path::Path::new(src).join(RunDir::CHECKPOINT);
-                        let bytes = crate::run::read_capped(
-                            &path,
-                            crate::run::MAX_CHECKPOINT_BYTES,
-                            "a checkpoint",
-                        )
-                        .map_err(|e| other(format!("student_from: {e:#}")))?;
-                        t.load_student(&bytes)
-                            .map_err(|e| other(format!("student_from {}: {e}", path.display())))?;
-                    }
+                    load_student_from(cfg, |bytes| t.load_student(bytes))?;
                     t
                 }
             })
@@ -155,4 +149,19 @@ pub fn options(cfg: &RunConfig, progress: bool) -> RunOptions {
         progress,
         quiet: false,
     }
+}
+
+/// Reads `student_from`'s checkpoint, if the config names one, and hands it to `load` (a
+/// fresh trainer's `load_student`); errors name the source's checkpoint.
+fn load_student_from(
+    cfg: &RunConfig,
+    load: impl FnOnce(&[u8]) -> Result<(), String>,
+) -> Result<(), BuildError> {
+    let Some(src) = &cfg.student_from else {
+        return Ok(());
+    };
+    let path = std::path::Path::new(src).join(RunDir::CHECKPOINT);
+    let bytes = crate::run::read_capped(&path, crate::run::MAX_CHECKPOINT_BYTES, "a checkpoint")
+        .map_err(|e| BuildError::Other(anyhow!("student_from: {e:#}")))?;
+    load(&bytes).map_err(|e| BuildError::Other(anyhow!("student_from {}: {e}", path.display())))
 }

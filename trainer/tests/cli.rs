@@ -532,6 +532,114 @@ eval_every = 2
 eval_episodes = 1
 ";
 
+/// An AntGather run that only pretrains, for `--student-from`: 2 environments, 1500 steps.
+#[cfg(feature = "ant")]
+const ANT_SOURCE_CONFIG: &str = "\
+[hgr]
+num_envs = 2
+finetune = false
+eval_every = 1000
+eval_episodes = 1
+";
+
+#[cfg(feature = "ant")]
+#[test]
+fn student_from_fine_tunes_an_ant_runs_pretrained_student() {
+    let tmp = tempfile::tempdir().unwrap();
+    fs::write(tmp.path().join("src.toml"), ANT_SOURCE_CONFIG).unwrap();
+    let src = [
+        "train",
+        "--env",
+        "ant",
+        "--config",
+        "src.toml",
+        "--steps",
+        "1500",
+        "--pretrain-steps",
+        "1500",
+        "--out",
+        "src",
+    ];
+    let out = trainer(tmp.path(), &src);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // Fine-tuning only, the student frozen: two 1000-step episodes an epoch.
+    let ft_toml = "[hgr]\nnum_envs = 2\nfinetune_student = false\neval_every = 1000\n\
+                   eval_episodes = 1\n";
+    fs::write(tmp.path().join("ft.toml"), ft_toml).unwrap();
+    let ft = [
+        "train",
+        "--env",
+        "ant",
+        "--config",
+        "ft.toml",
+        "--steps",
+        "2000",
+        "--student-from",
+        "src",
+        "--out",
+        "ft",
+    ];
+    let out = trainer(tmp.path(), &ft);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("its pretrained student (1500 steps)"),
+        "{}",
+        stderr(&out)
+    );
+    let load = |run: &str| {
+        let dir = tmp.path().join(run);
+        let cfg =
+            RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
+        let ck = fs::read(dir.join(RunDir::CHECKPOINT)).unwrap();
+        (
+            cfg.clone(),
+            hgr_trainer::algo::hgr::AntHgrTrainer::restore(cfg.ant_config().unwrap(), &ck).unwrap(),
+        )
+    };
+    let (_, source) = load("src");
+    let (ft_cfg, tuned) = load("ft");
+    assert_eq!(ft_cfg.hgr.pretrain_steps, Some(0));
+    // The frozen student is the source's, bit for bit; the new teacher has trained.
+    use hgr_trainer::nets::maze::same_bits;
+    assert!(same_bits(tuned.student(), source.student()));
+    assert!(!same_bits(tuned.teacher(), source.teacher()));
+    let csv = fs::read_to_string(tmp.path().join("ft").join(RunDir::METRICS)).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let stage = header.iter().position(|c| *c == "stage").unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert!(!rows.is_empty());
+    assert!(rows.iter().all(|l| l.split(',').nth(stage) == Some("1")));
+
+    // A MazeBase run's checkpoint is not an ant student, and a pretraining budget is
+    // refused; neither makes a folder.
+    fs::write(tmp.path().join("maze.toml"), SOURCE_CONFIG).unwrap();
+    let out = trainer(
+        tmp.path(),
+        &["train", "--config", "maze.toml", "--out", "maze"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let cases: &[(&[&str], &str)] = &[
+        (&["--student-from", "maze"], "hgr-ant"),
+        (
+            &["--student-from", "src", "--pretrain-steps", "5"],
+            "hgr.pretrain_steps 5: must be 0",
+        ),
+        (
+            &["--student-from", "src", "--algo", "hrac"],
+            "--student-from: for HGR only (this run is hrac)",
+        ),
+    ];
+    for (extra, needle) in cases {
+        let mut all = vec!["train", "--env", "ant", "--config", "ft.toml"];
+        all.extend_from_slice(extra);
+        all.extend(["--out", "bad"]);
+        let out = trainer(tmp.path(), &all);
+        assert!(!out.status.success(), "{all:?} was accepted");
+        assert!(stderr(&out).contains(needle), "{all:?}: {}", stderr(&out));
+        assert!(!tmp.path().join("bad").exists(), "{all:?} made the folder");
+    }
+}
+
 #[cfg(feature = "ant")]
 #[test]
 fn ant_run_killed_with_sigkill_and_resumed_matches_an_uninterrupted_run() {
@@ -796,12 +904,8 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
             "hgr.pretrain_steps 5: must be 0",
         ),
         (
-            &["--env", "ant"],
-            "--student-from: for HGR on MazeBase only",
-        ),
-        (
             &["--algo", "flat"],
-            "--student-from: for HGR on MazeBase only",
+            "--student-from: for HGR only (this run is flat)",
         ),
     ];
     for (extra, needle) in cases {

@@ -356,6 +356,14 @@ impl HgrEnv for Gather {
         }
     }
 
+    /// Every ant run observes the same 125 values: any ant student fits.
+    fn student_fits(
+        _: &HgrConfig<GatherConfig>,
+        _: &HgrConfig<GatherConfig>,
+    ) -> Result<(), String> {
+        Ok(())
+    }
+
     fn check_blob(blob: &[u8]) -> Result<(), String> {
         hgr_runtime::AntGatherAgent::boxed()
             .load(blob)

@@ -359,6 +359,20 @@ impl HgrEnv for Maze {
         Ok(())
     }
 
+    fn student_fits(
+        saved: &HgrConfig<maze::Config>,
+        cfg: &HgrConfig<maze::Config>,
+    ) -> Result<(), String> {
+        let (w, h) = (cfg.env.width(), cfg.env.height());
+        let (sw, sh) = (saved.env.width(), saved.env.height());
+        if (sw, sh) != (w, h) {
+            return Err(format!(
+                "its map is {sw}x{sh}, this run's is {w}x{h} (the observation layouts differ)"
+            ));
+        }
+        Ok(())
+    }
+
     fn check_blob(blob: &[u8]) -> Result<(), String> {
         RuntimeAgent::boxed()
             .load(blob)
@@ -461,39 +475,6 @@ impl HgrEnv for Maze {
 }
 
 impl HgrTrainer<Maze> {
-    /// The student and φ of another HGR run's checkpoint (`bytes`), for a run with `cfg`
-    /// that fine-tunes a pretrained student (`student_from` in the run config). The source
-    /// must be on a map of the same size (the observation layout) with the same target
-    /// encoder; its task may differ. Errors name the mismatch.
-    pub fn pretrained_student(
-        cfg: &HgrConfig<maze::Config>,
-        bytes: &[u8],
-    ) -> Result<StudentModel, String> {
-        let (saved, student) = Self::checkpoint_student(bytes)?;
-        let (w, h) = (cfg.env.width(), cfg.env.height());
-        let (sw, sh) = (saved.env.width(), saved.env.height());
-        if (sw, sh) != (w, h) {
-            return Err(format!(
-                "its map is {sw}x{sh}, this run's is {w}x{h} (the observation layouts differ)"
-            ));
-        }
-        if saved.encoder != cfg.encoder {
-            return Err(format!(
-                "its student uses the {:?} encoder, this run's hgr.encoder is {:?}",
-                saved.encoder, cfg.encoder
-            ));
-        }
-        Ok(student)
-    }
-
-    /// Replaces the student and φ with [`HgrTrainer::pretrained_student`]'s and restarts
-    /// their optimiser.
-    pub fn load_student(&mut self, bytes: &[u8]) -> Result<(), String> {
-        self.student = Self::pretrained_student(&self.cfg, bytes)?;
-        self.begin_finetuning();
-        Ok(())
-    }
-
     /// `eval/success_rate`: the exported agent loaded into `hgr-runtime` and run as deployed
     /// (`Decoding::Effective`) for `episodes` layouts with seeds `seed_offset ..`, which
     /// training never uses (its layout seeds all have the top bit set).

@@ -705,6 +705,12 @@ pub trait HgrEnv: Sized + 'static {
     fn score(eval: &Self::Eval) -> f64;
     /// The metric name of [`HgrEnv::score`].
     const SCORE: &'static str;
+    /// Whether a student pretrained with `saved` can be fine-tuned in a run with `cfg`
+    /// (`student_from`), beyond the shared encoder check; the error names the mismatch.
+    fn student_fits(
+        saved: &HgrConfig<Self::Config>,
+        cfg: &HgrConfig<Self::Config>,
+    ) -> Result<(), String>;
     /// A checkpoint's best-agent blob loads into the runtime's agent of this environment.
     fn check_blob(blob: &[u8]) -> Result<(), String>;
     /// A checkpoint's evaluation is one a run can have produced.
@@ -1370,6 +1376,34 @@ impl<E: HgrEnv> HgrTrainer<E> {
             best: self.best.clone(),
         };
         crate::run::encode(E::ALGO, &ck)
+    }
+
+    /// The student and φ of another HGR run's checkpoint (`bytes`) on this environment, for a
+    /// run with `cfg` that fine-tunes a pretrained student (`student_from` in the run
+    /// config). The source must have the same target encoder and fit
+    /// ([`HgrEnv::student_fits`]: on MazeBase a map of the same size; its task may differ).
+    /// Errors name the mismatch.
+    pub fn pretrained_student(
+        cfg: &HgrConfig<E::Config>,
+        bytes: &[u8],
+    ) -> Result<E::Student, String> {
+        let (saved, student) = Self::checkpoint_student(bytes)?;
+        E::student_fits(&saved, cfg)?;
+        if saved.encoder != cfg.encoder {
+            return Err(format!(
+                "its student uses the {:?} encoder, this run's hgr.encoder is {:?}",
+                saved.encoder, cfg.encoder
+            ));
+        }
+        Ok(student)
+    }
+
+    /// Replaces the student and φ with [`HgrTrainer::pretrained_student`]'s and restarts
+    /// their optimiser.
+    pub fn load_student(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.student = Self::pretrained_student(&self.cfg, bytes)?;
+        self.begin_finetuning();
+        Ok(())
     }
 
     /// The student of a checkpoint and the config it was saved with (for `student_from`).
