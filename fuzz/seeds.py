@@ -11,7 +11,7 @@ checks that it does, with hgr-run's agent type `Agent<1008, 64, 8, 64>` (the fuz
 The valid blobs are encoded here from runtime/FORMAT.md alone, independently of the Rust
 encoder (the script first re-encodes fixtures/v1/tiny.hgrb and checks it gets the committed
 bytes), so the fuzz target's round-trip check is also a check of this second reading of the
-spec. They come in several shapes: both environments, both encoders, 1-, 2-, 3- and 5-byte
+spec. They come in several shapes: both environments, both encoders (absolute and relative codes), 1-, 2-, 3- and 5-byte
 varints, the largest observation and the full hidden, K and logit capacities of the agent
 type, 32 bin values, and special floats (-0.0, a subnormal, +-f32::MAX). Each refused blob is
 one edit of a valid one (checksum recomputed unless the checksum is the edit): one per error
@@ -140,6 +140,9 @@ def seeds():
         "ok-ant-32-bin-values": header(env=("ant", 3, 3), difference=False, hidden=2, k=2,
                                        t_teacher=3, heads=2, bins=32,
                                        values=[float(i) for i in range(32)]),
+        # Relative teacher codes (encoder tags 2 and 3).
+        "ok-tiny-difference-relative": tiny_with({"encoder": b"\x03"}),
+        "ok-tiny-target-only-relative": tiny_with({"encoder": b"\x02"}),
         # Refused, one edit each.
         "bad-Truncated-empty": b"",
         "bad-Truncated-header": tiny[:20],
@@ -148,7 +151,7 @@ def seeds():
         "bad-BadMagic-hgrc": tiny_with({"magic": b"HGRC"}),
         "bad-UnsupportedVersion-2": tiny_with({"version": varint(2)}),
         "bad-Malformed-env-tag-7": tiny_with({"env": b"\x07\x02\x03"}),
-        "bad-Malformed-encoder-tag-2": tiny_with({"encoder": b"\x02"}),
+        "bad-Malformed-encoder-tag-4": tiny_with({"encoder": b"\x04"}),
         "bad-Malformed-varint-6-bytes": tiny_with({"hidden": b"\x82\x80\x80\x80\x80\x00"}),
         "bad-Malformed-varint-fifth-byte-10": tiny_with({"hidden": b"\x82\x80\x80\x80\x10"}),
         "bad-Malformed-33-bin-values": tiny_with({"bin_values": varint(33) + f32s([0.0] * 33)}),

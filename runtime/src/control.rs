@@ -4,7 +4,9 @@
 //! proposes a code `z` (its Gaussian mean through HSP's mapping) on the first step and
 //! every T_Tea steps after; the student acts greedily on `g`, where `g = z` for
 //! [`EncoderForm::TargetOnly`] and `g_t = z − φ(s_t)`, recomputed every step, for
-//! [`EncoderForm::Difference`] (`z` plays the role of `φ(s*)`).
+//! [`EncoderForm::Difference`] (`z` plays the role of `φ(s*)`). With relative codes
+//! ([`crate::Spec::relative_codes`]) the teacher's code is an offset: `z = φ(s_d) + code`
+//! at each decision step `d`.
 use hgr_core::heads::HeadLayout;
 use hgr_core::policy::{EncoderForm, Obs, StudentActs};
 
@@ -305,9 +307,20 @@ impl<const K: usize, const A: usize> Control<K, A> {
             }
             Input::Sparse { student, .. } => Obs::Sparse(student),
         };
+        let relative = teacher_acted && self.spec.relative_codes();
+        let difference = self.spec.encoder() == EncoderForm::Difference;
+        let now = if relative || difference {
+            Some(agent.phi.embed(student)?)
+        } else {
+            None
+        };
+        if let (true, Some(now)) = (relative, &now) {
+            for (z, n) in self.z.iter_mut().zip(now) {
+                *z += n;
+            }
+        }
         self.g = self.z;
-        if self.spec.encoder() == EncoderForm::Difference {
-            let now = agent.phi.embed(student)?;
+        if let (true, Some(now)) = (difference, &now) {
             for (g, n) in self.g.iter_mut().zip(now) {
                 *g -= n;
             }

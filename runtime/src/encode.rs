@@ -34,9 +34,11 @@ fn header(spec: &Spec) -> Result<HeaderV1, Error> {
             teacher_obs,
         },
     };
-    let encoder = match spec.encoder() {
-        EncoderForm::TargetOnly => EncoderV1::TargetOnly,
-        EncoderForm::Difference => EncoderV1::Difference,
+    let encoder = match (spec.encoder(), spec.relative_codes()) {
+        (EncoderForm::TargetOnly, false) => EncoderV1::TargetOnly,
+        (EncoderForm::Difference, false) => EncoderV1::Difference,
+        (EncoderForm::TargetOnly, true) => EncoderV1::TargetOnlyRelative,
+        (EncoderForm::Difference, true) => EncoderV1::DifferenceRelative,
     };
     let wire = |n: usize| {
         u32::try_from(n).map_err(|_| Error::InvalidHeader {

@@ -139,6 +139,10 @@ pub(crate) enum EncoderV1 {
     TargetOnly,
     /// `g_t = z − φ(s_t)` (eq. 7).
     Difference,
+    /// [`EncoderV1::TargetOnly`] with relative codes: `z = φ(s_d) + code` at each decision.
+    TargetOnlyRelative,
+    /// [`EncoderV1::Difference`] with relative codes: `z = φ(s_d) + code` at each decision.
+    DifferenceRelative,
 }
 
 /// One layer's shape as the header records it.

@@ -126,6 +126,8 @@ impl<'a> Reader<'a> {
         let encoder = match self.varint("encoder", None)? {
             0 => EncoderV1::TargetOnly,
             1 => EncoderV1::Difference,
+            2 => EncoderV1::TargetOnlyRelative,
+            3 => EncoderV1::DifferenceRelative,
             _ => return Err(malformed),
         };
         let hidden = self.varint("hidden", None)?;
@@ -192,9 +194,11 @@ fn spec_from_header(header: &HeaderV1) -> Result<Spec, Error> {
             teacher_obs,
         },
     };
-    let encoder = match header.encoder {
-        EncoderV1::TargetOnly => EncoderForm::TargetOnly,
-        EncoderV1::Difference => EncoderForm::Difference,
+    let (encoder, relative) = match header.encoder {
+        EncoderV1::TargetOnly => (EncoderForm::TargetOnly, false),
+        EncoderV1::Difference => (EncoderForm::Difference, false),
+        EncoderV1::TargetOnlyRelative => (EncoderForm::TargetOnly, true),
+        EncoderV1::DifferenceRelative => (EncoderForm::Difference, true),
     };
     let size = |v: u32| {
         usize::try_from(v).map_err(|_| Error::InvalidHeader {
@@ -211,6 +215,7 @@ fn spec_from_header(header: &HeaderV1) -> Result<Spec, Error> {
         size(header.bins)?,
         &header.bin_values,
     )
+    .map(|spec| spec.with_relative_codes(relative))
 }
 
 /// Checks a blob completely without touching any agent (see the module docs for the order).

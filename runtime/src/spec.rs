@@ -59,6 +59,7 @@ pub struct Spec {
     bins: usize,
     bin_values: [f32; MAX_BIN_VALUES],
     n_bin_values: usize,
+    relative_codes: bool,
 }
 
 impl Spec {
@@ -81,6 +82,7 @@ impl Spec {
         bins: 0,
         bin_values: [0.0; MAX_BIN_VALUES],
         n_bin_values: 0,
+        relative_codes: false,
     };
 
     /// A spec from its parts, validated. `bin_values` is empty for discrete environments and
@@ -115,6 +117,7 @@ impl Spec {
             bins,
             bin_values: values,
             n_bin_values: bin_values.len(),
+            relative_codes: false,
         };
         spec.validate()?;
         Ok(spec)
@@ -224,6 +227,22 @@ impl Spec {
     #[must_use]
     pub const fn env(&self) -> Env {
         self.env
+    }
+
+    /// This spec with the teacher's codes absolute (`false`, the paper's: the student's
+    /// target is the code `z` itself) or relative (`true`: the target is `φ(s) + z`, with
+    /// `s` the state at the teacher's decision).
+    #[must_use]
+    pub const fn with_relative_codes(mut self, relative: bool) -> Spec {
+        self.relative_codes = relative;
+        self
+    }
+
+    /// Whether the teacher's codes are offsets from φ at its decision
+    /// ([`Spec::with_relative_codes`]).
+    #[must_use]
+    pub const fn relative_codes(&self) -> bool {
+        self.relative_codes
     }
 
     /// The target-encoder form.

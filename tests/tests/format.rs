@@ -188,6 +188,50 @@ fn tiny_agent_acts_as_computed_by_hand() {
     );
 }
 
+/// The tiny blob with encoder tag 3: the difference encoder with relative teacher codes.
+#[test]
+fn relative_codes_add_phi_at_each_teacher_decision() {
+    let mut blob = TINY_BYTES.to_vec();
+    assert_eq!(blob[8], 1, "the encoder tag");
+    blob[8] = 3;
+    fix_crc(&mut blob);
+    let mut agent = Tiny::ZERO;
+    let spec = *agent.load(&blob).unwrap();
+    assert!(spec.relative_codes() && !tiny_spec().relative_codes());
+    assert_eq!(spec, tiny_spec().with_relative_codes(true));
+    assert_eq!(agent.to_vec().unwrap(), blob);
+    let mut c = Controller::new(&agent).unwrap();
+    let (mut actions, mut values) = ([0u8; 1], [0.0f32; 1]);
+    // φ over the student's two values, padded to the storage's three.
+    let phi = |obs: &[f32]| agent.phi().embed(Obs::Dense(obs)).unwrap()[0];
+    // Step 0: the teacher's code 5 (as in the absolute test) is an offset from φ(s_0).
+    assert!(
+        c.act_continuous(&[1.0, 0.0, 0.0], &mut actions, &mut values)
+            .unwrap()
+            .teacher_acted
+    );
+    let z0 = 5.0 + phi(&[1.0, 0.0, 0.0]);
+    assert_eq!(c.code(), &[z0]);
+    assert_eq!(c.goal(), &[z0 - phi(&[1.0, 0.0, 0.0])]);
+    // Step 1 keeps z; the goal follows the new state.
+    c.act_continuous(&[0.0, 1.0, 0.0], &mut actions, &mut values)
+        .unwrap();
+    assert_eq!(c.code(), &[z0]);
+    assert_eq!(c.goal(), &[z0 - phi(&[0.0, 1.0, 0.0])]);
+    // Step 2: a new decision, relative to the state then.
+    c.act_continuous(&[0.0, 1.0, 0.0], &mut actions, &mut values)
+        .unwrap();
+    let code = agent
+        .teacher()
+        .greedy_code(Obs::Dense(&[0.0, 1.0, 0.0]))
+        .unwrap()[0];
+    assert_eq!(c.code(), &[code + phi(&[0.0, 1.0, 0.0])]);
+    // Tag 4 is no encoder.
+    blob[8] = 4;
+    fix_crc(&mut blob);
+    assert_eq!(load_tiny(&blob), Err(Error::Malformed { what: "header" }));
+}
+
 #[test]
 fn bad_magic_is_reported() {
     let mut blob = TINY_BYTES.to_vec();

@@ -118,11 +118,25 @@ fn ant_hgr_checkpoint_resumes_bit_for_bit() {
 
 #[test]
 fn exported_ant_blob_in_the_runtime_gives_the_trainers_greedy_actions() {
-    let trainer = two_iterations(small(9), 2);
+    let absolute = same_greedy_actions_in_the_runtime(small(9));
+    // Relative codes (z = φ(s_d) + code): the blob says so, and the runtime adds φ as the
+    // trainer does, bit for bit.
+    let mut cfg = small(9);
+    cfg.relative_codes = true;
+    let relative = same_greedy_actions_in_the_runtime(cfg);
+    assert_ne!(absolute, relative, "relative codes changed no teacher code");
+}
+
+/// Runs the runtime's controller on `cfg`'s trained agent beside the trainer's greedy rule
+/// for 300 steps, asserting the same bins and codes each step; returns the codes.
+fn same_greedy_actions_in_the_runtime(cfg: AntHgrConfig) -> Vec<u32> {
+    let relative = cfg.relative_codes;
+    let trainer = two_iterations(cfg, 2);
     let blob = trainer.export_blob().unwrap();
     let mut agent = hgr_runtime::AntGatherAgent::boxed();
     let spec = *agent.load(&blob).unwrap();
     assert_eq!(spec, trainer.spec().unwrap());
+    assert_eq!(spec.relative_codes(), relative);
     assert_eq!(spec.t_teacher(), 50);
     assert_eq!(spec.bin_values(), &[-150.0, -75.0, 0.0, 75.0, 150.0]);
     let mut controller = hgr_runtime::Controller::new(&*agent).unwrap();
@@ -131,6 +145,7 @@ fn exported_ant_blob_in_the_runtime_gives_the_trainers_greedy_actions() {
     let mut z = [0.0f32; CODE];
     let (mut runtime_bins, mut torques) = ([0u8; 8], [0.0f32; 8]);
     let mut distinct = std::collections::BTreeSet::new();
+    let mut codes = Vec::new();
     for step in 0..300 {
         if env.done() {
             break;
@@ -153,10 +168,14 @@ fn exported_ant_blob_in_the_runtime_gives_the_trainers_greedy_actions() {
             &z[..],
             "step {step}: teacher codes differ"
         );
+        if d.teacher_acted {
+            codes.extend(z.iter().map(|v| v.to_bits()));
+        }
         distinct.insert(ours);
         env.step(&action_of(&ours)).unwrap();
     }
     assert!(distinct.len() > 1, "the agent never changed its action");
+    codes
 }
 
 #[test]

@@ -254,8 +254,9 @@ fn runner(cases: u32) -> TestRunner {
 /// 12 logits.
 type Small = Agent<252, 6, 3, 12>;
 
-/// Valid specs of every shape: both environments (a MazeBase task or none), both encoders,
-/// small sizes, any T_Tea (varints of one to five bytes) and any finite bin values.
+/// Valid specs of every shape: both environments (a MazeBase task or none), both encoders
+/// (absolute or relative codes), small sizes, any T_Tea (varints of one to five bytes) and
+/// any finite bin values.
 fn specs() -> impl Strategy<Value = Spec> {
     let maze = (5u8..=6, 5u8..=6, proptest::option::of(1u8..=3)).prop_map(|(w, h, task)| {
         (
@@ -292,19 +293,23 @@ fn specs() -> impl Strategy<Value = Spec> {
         });
     (
         prop_oneof![maze, ant],
-        any::<bool>(),
+        (any::<bool>(), any::<bool>()),
         1usize..=6,
         1usize..=3,
         prop_oneof![1u32..=200, any::<u32>().prop_map(|t| t.max(1))],
     )
-        .prop_map(|((env, heads, bins, values), diff, hidden, k, t_teacher)| {
-            let encoder = if diff {
-                EncoderForm::Difference
-            } else {
-                EncoderForm::TargetOnly
-            };
-            Spec::new(env, encoder, hidden, k, t_teacher, heads, bins, &values).unwrap()
-        })
+        .prop_map(
+            |((env, heads, bins, values), (diff, relative), hidden, k, t_teacher)| {
+                let encoder = if diff {
+                    EncoderForm::Difference
+                } else {
+                    EncoderForm::TargetOnly
+                };
+                Spec::new(env, encoder, hidden, k, t_teacher, heads, bins, &values)
+                    .unwrap()
+                    .with_relative_codes(relative)
+            },
+        )
 }
 
 /// The blob of a seeded random agent for `spec`, with the first of phi.l1's weights set
@@ -455,7 +460,8 @@ fn varints(spec: &Spec) -> Vec<(usize, usize, &'static str, Option<usize>)> {
             push(&mut at, teacher_obs, "teacher_obs", None);
         }
     }
-    let encoder = u32::from(spec.encoder() == EncoderForm::Difference);
+    let encoder =
+        u32::from(spec.encoder() == EncoderForm::Difference) + 2 * u32::from(spec.relative_codes());
     push(&mut at, encoder, "encoder", None);
     let size = |n: usize| u32::try_from(n).unwrap();
     push(&mut at, size(spec.hidden()), "hidden", None);

@@ -285,6 +285,7 @@ impl HgrEnv for Gather {
                 nets.teacher,
                 cfg.t_teacher,
                 train,
+                cfg.relative_codes,
                 code_map,
                 slot,
                 inv_temp,
@@ -310,6 +311,7 @@ impl HgrEnv for Gather {
             N_BINS,
             &values,
         )
+        .map(|spec| spec.with_relative_codes(cfg.relative_codes))
     }
 
     fn export_blob(t: &HgrTrainer<Gather>) -> Result<Vec<u8>, hgr_runtime::Error> {
@@ -478,6 +480,7 @@ impl HgrTrainer<Gather> {
             student: self.student(),
             teacher: self.teacher(),
             t_teacher: self.config().t_teacher,
+            relative: self.config().relative_codes,
             code_map: self.code_map(),
         }
     }
@@ -575,6 +578,7 @@ struct GreedyParts<'a> {
     student: &'a AntStudentModel,
     teacher: &'a AntTeacher,
     t_teacher: usize,
+    relative: bool,
     code_map: Option<&'a CodeMap>,
 }
 
@@ -588,9 +592,14 @@ fn greedy_bins(
     let s = ant_part(obs);
     if step.is_multiple_of(p.t_teacher) {
         *z = p.teacher.greedy_code(Obs::Dense(obs))?;
-        if let Some(map) = p.code_map {
+        if p.relative || p.code_map.is_some() {
             let now = p.student.phi.embed(Obs::Dense(&s))?;
-            *z = (map.0)(z, &now);
+            if p.relative {
+                *z = core::array::from_fn(|k| z[k] + now[k]);
+            }
+            if let Some(map) = p.code_map {
+                *z = (map.0)(z, &now);
+            }
         }
     }
     let mut acts = StudentActs::ZERO;
@@ -688,8 +697,9 @@ impl GamePlayers<AntGame<'_>> for AntPlayers<'_> {
 }
 
 /// One AntGather episode: the teacher proposes a code every `t_teacher` steps (or, when
-/// nothing is trained, a uniformly random code in [−5, 5]^K), the proposal goes through
-/// `code_map` if one is set, and the student samples its actions on `g = z − φ(s)`.
+/// nothing is trained, a uniformly random code in [−5, 5]^K), with `relative` it is added
+/// to φ(s) of that step, the result goes through `code_map` if one is set, and the student
+/// samples its actions on `g = z − φ(s)`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn run_episode(
@@ -697,6 +707,7 @@ fn run_episode(
     teacher: &AntTeacher,
     t_teacher: usize,
     train: bool,
+    relative: bool,
     code_map: Option<&CodeMap>,
     slot: &mut Slot,
     inv_temp: f32,
@@ -711,19 +722,23 @@ fn run_episode(
     let mut died = false;
     slot.env.observe(&mut full);
     while !slot.env.done() {
-        let (raw, z) = if train {
+        let (raw, mut z) = if train {
             teacher.forward(Obs::Dense(&full), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            let mut z = code_from_action(&raw);
-            if let Some(map) = code_map {
-                let now = student.phi.embed(Obs::Dense(&ant_part(&full)))?;
-                z = (map.0)(&z, &now);
-            }
-            (raw, z)
+            (raw, code_from_action(&raw))
         } else {
             let z: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (z, z)
         };
+        if relative || (train && code_map.is_some()) {
+            let now = student.phi.embed(Obs::Dense(&ant_part(&full)))?;
+            if relative {
+                z = core::array::from_fn(|k| z[k] + now[k]);
+            }
+            if let (true, Some(map)) = (train, code_map) {
+                z = (map.0)(&z, &now);
+            }
+        }
         let teacher_obs = full;
         let mut macro_reward = 0.0f32;
         for _ in 0..t_teacher {

@@ -100,6 +100,7 @@ impl HgrConfig<maze::Config> {
             eval_seed_offset: 0,
             deploy_best: true,
             encoder: EncoderForm::TargetOnly,
+            relative_codes: false,
         }
     }
 
@@ -281,6 +282,7 @@ impl HgrEnv for Maze {
                 state,
                 cfg.t_teacher,
                 train,
+                cfg.relative_codes,
                 code_map,
                 inv_temp,
                 slot,
@@ -306,6 +308,7 @@ impl HgrEnv for Maze {
             maze::N_ACTIONS,
             &[],
         )
+        .map(|spec| spec.with_relative_codes(cfg.relative_codes))
     }
 
     fn export_blob(t: &HgrTrainer<Maze>) -> Result<Vec<u8>, hgr_runtime::Error> {
@@ -644,6 +647,7 @@ fn run_episode(
     mut state: State,
     t_teacher: usize,
     train_teacher: bool,
+    relative: bool,
     code_map: Option<&CodeMap>,
     inv_temp: f32,
     slot: &mut Slot,
@@ -656,19 +660,23 @@ fn run_episode(
     while !state.is_done() {
         state.observe_active(&mut slot.obs);
         let obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
-        let (raw, code) = if train_teacher {
+        let (raw, mut code) = if train_teacher {
             teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            let mut code = code_from_action(&raw);
-            if let Some(map) = code_map {
-                let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
-                code = (map.0)(&code, &current);
-            }
-            (raw, code)
+            (raw, code_from_action(&raw))
         } else {
             let code: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (code, code)
         };
+        if relative || (train_teacher && code_map.is_some()) {
+            let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
+            if relative {
+                code = core::array::from_fn(|k| code[k] + current[k]);
+            }
+            if let (true, Some(map)) = (train_teacher, code_map) {
+                code = (map.0)(&code, &current);
+            }
+        }
         let mut macro_reward = 0.0f32;
         for _ in 0..t_teacher {
             if state.is_done() {

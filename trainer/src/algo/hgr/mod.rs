@@ -241,6 +241,10 @@ pub struct HgrConfig<C = core_maze::Config> {
     /// [`EncoderForm::Difference`] the student gets g = φ(s*) − φ(s) in pretraining and
     /// g = z − φ(s) from the teacher's z, recomputed every step, as the runtime deploys it.
     pub encoder: EncoderForm,
+    /// The teacher's codes are offsets from φ at its decision, z = φ(s_d) + code (default
+    /// off, the paper's absolute codes); random codes in the no-fine-tuning ablation too.
+    /// The blob records it and the runtime deploys it.
+    pub relative_codes: bool,
 }
 
 impl<C> HgrConfig<C> {

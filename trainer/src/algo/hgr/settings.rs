@@ -71,6 +71,9 @@ pub struct HgrSettings {
     /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
     /// g = φ(s*)) or `difference` (g = φ(s*) − φ(s), the paper's AntGather choice).
     pub encoder: EncoderFile,
+    /// The teacher's codes as offsets from φ at its decision, z = φ(s_d) + code (default
+    /// false: the paper's absolute codes). The blob records it; see docs/config.md.
+    pub relative_codes: bool,
 }
 
 /// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
@@ -176,6 +179,7 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             eval_seed_offset,
             deploy_best,
             encoder,
+            relative_codes,
         } = *c;
         HgrSettings {
             num_envs,
@@ -199,6 +203,7 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
             encoder: encoder.into(),
+            relative_codes,
         }
     }
 }
@@ -253,6 +258,7 @@ impl HgrSettings {
             student_ppo: ppo.clone(),
             teacher_ppo: ppo,
             encoder: EncoderFile::Difference,
+            relative_codes: false,
         }
     }
 
@@ -280,6 +286,7 @@ impl HgrSettings {
             ref student_ppo,
             ref teacher_ppo,
             encoder,
+            relative_codes,
         } = *self;
         HgrConfig {
             env,
@@ -307,6 +314,7 @@ impl HgrSettings {
             student_ppo: student_ppo.clone(),
             teacher_ppo: teacher_ppo.clone(),
             encoder: encoder.into(),
+            relative_codes,
         }
     }
 }
