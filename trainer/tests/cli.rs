@@ -532,6 +532,37 @@ eval_every = 2
 eval_episodes = 1
 ";
 
+/// A run folder's resolved config and its checkpoint's bytes.
+fn run_files(dir: &Path) -> (RunConfig, Vec<u8>) {
+    let cfg =
+        RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
+    (cfg, fs::read(dir.join(RunDir::CHECKPOINT)).unwrap())
+}
+
+/// Every epoch of the run in `dir` is a fine-tuning epoch (stage 1), and there is one.
+fn assert_only_finetune_epochs(dir: &Path) {
+    let csv = fs::read_to_string(dir.join(RunDir::METRICS)).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let stage = header.iter().position(|c| *c == "stage").unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert!(!rows.is_empty());
+    assert!(rows.iter().all(|l| l.split(',').nth(stage) == Some("1")));
+}
+
+/// `base` with each case's options, then `--out bad`: refused with the case's message, and
+/// no folder made.
+fn refused_before_the_folder(dir: &Path, base: &[&str], cases: &[(&[&str], &str)]) {
+    for (extra, needle) in cases {
+        let mut all = base.to_vec();
+        all.extend_from_slice(extra);
+        all.extend(["--out", "bad"]);
+        let out = trainer(dir, &all);
+        assert!(!out.status.success(), "{all:?} was accepted");
+        assert!(stderr(&out).contains(needle), "{all:?}: {}", stderr(&out));
+        assert!(!dir.join("bad").exists(), "{all:?} made the folder");
+    }
+}
+
 /// An AntGather run that only pretrains, for `--student-from`: 2 environments, 1500 steps.
 #[cfg(feature = "ant")]
 const ANT_SOURCE_CONFIG: &str = "\
@@ -587,14 +618,9 @@ fn student_from_fine_tunes_an_ant_runs_pretrained_student() {
         stderr(&out)
     );
     let load = |run: &str| {
-        let dir = tmp.path().join(run);
-        let cfg =
-            RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
-        let ck = fs::read(dir.join(RunDir::CHECKPOINT)).unwrap();
-        (
-            cfg.clone(),
-            hgr_trainer::algo::hgr::AntHgrTrainer::restore(cfg.ant_config().unwrap(), &ck).unwrap(),
-        )
+        let (cfg, ck) = run_files(&tmp.path().join(run));
+        let t = hgr_trainer::algo::hgr::AntHgrTrainer::restore(cfg.ant_config().unwrap(), &ck);
+        (cfg, t.unwrap())
     };
     let (_, source) = load("src");
     let (ft_cfg, tuned) = load("ft");
@@ -603,12 +629,7 @@ fn student_from_fine_tunes_an_ant_runs_pretrained_student() {
     use hgr_trainer::nets::maze::same_bits;
     assert!(same_bits(tuned.student(), source.student()));
     assert!(!same_bits(tuned.teacher(), source.teacher()));
-    let csv = fs::read_to_string(tmp.path().join("ft").join(RunDir::METRICS)).unwrap();
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    let stage = header.iter().position(|c| *c == "stage").unwrap();
-    let rows: Vec<&str> = csv.lines().skip(1).collect();
-    assert!(!rows.is_empty());
-    assert!(rows.iter().all(|l| l.split(',').nth(stage) == Some("1")));
+    assert_only_finetune_epochs(&tmp.path().join("ft"));
 
     // A MazeBase run's checkpoint is not an ant student, and a pretraining budget is
     // refused; neither makes a folder.
@@ -629,15 +650,11 @@ fn student_from_fine_tunes_an_ant_runs_pretrained_student() {
             "--student-from: for HGR only (this run is hrac)",
         ),
     ];
-    for (extra, needle) in cases {
-        let mut all = vec!["train", "--env", "ant", "--config", "ft.toml"];
-        all.extend_from_slice(extra);
-        all.extend(["--out", "bad"]);
-        let out = trainer(tmp.path(), &all);
-        assert!(!out.status.success(), "{all:?} was accepted");
-        assert!(stderr(&out).contains(needle), "{all:?}: {}", stderr(&out));
-        assert!(!tmp.path().join("bad").exists(), "{all:?} made the folder");
-    }
+    refused_before_the_folder(
+        tmp.path(),
+        &["train", "--env", "ant", "--config", "ft.toml"],
+        cases,
+    );
 }
 
 #[cfg(feature = "ant")]
@@ -834,14 +851,9 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
     );
 
     let load = |run: &str| {
-        let dir = tmp.path().join(run);
-        let cfg =
-            RunConfig::parse(&fs::read_to_string(dir.join(RunDir::CONFIG)).unwrap(), true).unwrap();
-        let ck = fs::read(dir.join(RunDir::CHECKPOINT)).unwrap();
-        (
-            cfg.clone(),
-            MazeHgr::restore(cfg.hgr_config().unwrap(), &ck).unwrap(),
-        )
+        let (cfg, ck) = run_files(&tmp.path().join(run));
+        let t = MazeHgr::restore(cfg.hgr_config().unwrap(), &ck);
+        (cfg, t.unwrap())
     };
     let (src_cfg, src) = load("src");
     let (ft_cfg, ft) = load("ft");
@@ -859,12 +871,7 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
         src.teacher()
     ));
     // Every epoch is a fine-tuning epoch (stage 1).
-    let csv = fs::read_to_string(tmp.path().join("ft").join(RunDir::METRICS)).unwrap();
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    let stage = header.iter().position(|c| *c == "stage").unwrap();
-    let rows: Vec<&str> = csv.lines().skip(1).collect();
-    assert!(!rows.is_empty());
-    assert!(rows.iter().all(|l| l.split(',').nth(stage) == Some("1")));
+    assert_only_finetune_epochs(&tmp.path().join("ft"));
 
     // A source that went on to fine-tune holds its fine-tuned student, and the run says so.
     let longer = SOURCE_CONFIG.replace("total_steps = 6000", "total_steps = 8000");
@@ -908,15 +915,11 @@ fn student_from_fine_tunes_another_runs_pretrained_student() {
             "--student-from: for HGR only (this run is flat)",
         ),
     ];
-    for (extra, needle) in cases {
-        let mut all = vec!["train", "--config", "ft.toml", "--student-from", "src"];
-        all.extend_from_slice(extra);
-        all.extend(["--out", "bad"]);
-        let out = trainer(tmp.path(), &all);
-        assert!(!out.status.success(), "{all:?} was accepted");
-        assert!(stderr(&out).contains(needle), "{all:?}: {}", stderr(&out));
-        assert!(!tmp.path().join("bad").exists(), "{all:?} made the folder");
-    }
+    refused_before_the_folder(
+        tmp.path(),
+        &["train", "--config", "ft.toml", "--student-from", "src"],
+        cases,
+    );
     let diff = format!("{ft_toml}encoder = \"difference\"\n");
     fs::write(tmp.path().join("diff.toml"), diff).unwrap();
     let out = trainer(

@@ -40,7 +40,7 @@ pub use crate::algo::hgr::Stage;
 use crate::algo::hgr::settings::HgrSettings;
 use crate::algo::hgr::{
     CodeMap, EpisodeSamples, GameSamples, HgrConfig, HgrEnv, HgrStats, HgrTrainer, MonitorSample,
-    Nets, Sample, TRAINING_SEED_BIT, TaskDiagnostics,
+    Nets, Sample, TRAINING_SEED_BIT, TaskDiagnostics, place_code,
 };
 use crate::engine::loss;
 use crate::engine::ppo::TrainError;
@@ -591,16 +591,10 @@ fn greedy_bins(
 ) -> Result<Bins, hgr_core::Error> {
     let s = ant_part(obs);
     if step.is_multiple_of(p.t_teacher) {
-        *z = p.teacher.greedy_code(Obs::Dense(obs))?;
-        if p.relative || p.code_map.is_some() {
-            let now = p.student.phi.embed(Obs::Dense(&s))?;
-            if p.relative {
-                *z = core::array::from_fn(|k| z[k] + now[k]);
-            }
-            if let Some(map) = p.code_map {
-                *z = (map.0)(z, &now);
-            }
-        }
+        let code = p.teacher.greedy_code(Obs::Dense(obs))?;
+        *z = place_code(code, p.relative, p.code_map, || {
+            p.student.phi.embed(Obs::Dense(&s))
+        })?;
     }
     let mut acts = StudentActs::ZERO;
     p.student.greedy_bins(&s, &AntGoal::Code(*z), &mut acts)
@@ -722,7 +716,7 @@ fn run_episode(
     let mut died = false;
     slot.env.observe(&mut full);
     while !slot.env.done() {
-        let (raw, mut z) = if train {
+        let (raw, z) = if train {
             teacher.forward(Obs::Dense(&full), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
             (raw, code_from_action(&raw))
@@ -730,15 +724,10 @@ fn run_episode(
             let z: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (z, z)
         };
-        if relative || (train && code_map.is_some()) {
-            let now = student.phi.embed(Obs::Dense(&ant_part(&full)))?;
-            if relative {
-                z = core::array::from_fn(|k| z[k] + now[k]);
-            }
-            if let (true, Some(map)) = (train, code_map) {
-                z = (map.0)(&z, &now);
-            }
-        }
+        let map = code_map.filter(|_| train);
+        let z = place_code(z, relative, map, || {
+            student.phi.embed(Obs::Dense(&ant_part(&full)))
+        })?;
         let teacher_obs = full;
         let mut macro_reward = 0.0f32;
         for _ in 0..t_teacher {

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::algo::game::{Decision, GameConfig, GameRecord, GameRunner, Players};
 use crate::algo::hgr::{
     CodeMap, EpisodeSamples, GameSamples, HgrConfig, HgrEnv, HgrStats, HgrTrainer, MonitorSample,
-    Nets, Sample, StudentFinetune, TRAINING_SEED_BIT, clear_unused_columns,
+    Nets, Sample, StudentFinetune, TRAINING_SEED_BIT, clear_unused_columns, place_code,
 };
 use crate::engine::loss;
 use crate::engine::ppo::{PpoConfig, TrainError};
@@ -660,7 +660,7 @@ fn run_episode(
     while !state.is_done() {
         state.observe_active(&mut slot.obs);
         let obs = SparseObs::from_buffer(&slot.obs).map_err(TrainError::Game)?;
-        let (raw, mut code) = if train_teacher {
+        let (raw, code) = if train_teacher {
             teacher.forward(Obs::Sparse(obs.as_slice()), &mut t_acts)?;
             let raw = teacher.sample_action(&t_acts, &mut slot.rng);
             (raw, code_from_action(&raw))
@@ -668,15 +668,10 @@ fn run_episode(
             let code: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
             (code, code)
         };
-        if relative || (train_teacher && code_map.is_some()) {
-            let current = student.phi.embed(Obs::Sparse(obs.as_slice()))?;
-            if relative {
-                code = core::array::from_fn(|k| code[k] + current[k]);
-            }
-            if let (true, Some(map)) = (train_teacher, code_map) {
-                code = (map.0)(&code, &current);
-            }
-        }
+        let map = code_map.filter(|_| train_teacher);
+        let code = place_code(code, relative, map, || {
+            student.phi.embed(Obs::Sparse(obs.as_slice()))
+        })?;
         let mut macro_reward = 0.0f32;
         for _ in 0..t_teacher {
             if state.is_done() {

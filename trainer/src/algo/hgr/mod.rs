@@ -83,6 +83,29 @@ impl std::fmt::Debug for CodeMap {
     }
 }
 
+/// The code `z` the student acts on after a decision that proposed `code`: with `relative`
+/// it is `φ(s_d) + code` (`hgr.relative_codes`, as the runtime deploys it), then it goes
+/// through `map` if one is given. `phi` computes φ of the decision's state, and runs only
+/// when one of the two needs it.
+#[inline(always)]
+pub(crate) fn place_code<E>(
+    code: [f32; CODE],
+    relative: bool,
+    map: Option<&CodeMap>,
+    phi: impl FnOnce() -> Result<[f32; CODE], E>,
+) -> Result<[f32; CODE], E> {
+    if !relative && map.is_none() {
+        return Ok(code);
+    }
+    let now = phi()?;
+    let z = if relative {
+        core::array::from_fn(|k| code[k] + now[k])
+    } else {
+        code
+    };
+    Ok(map.map_or(z, |m| (m.0)(&z, &now)))
+}
+
 /// How fine-tuning trains the student on the task's reward, `[hgr.student_finetune]`; its
 /// other PPO and RMSProp settings are `student_ppo`'s. The paper leaves these open ("an
 /// external reward is used to fine-tune teacher's policy and train student"); what each
