@@ -582,3 +582,98 @@ fn the_progress_reward_is_refused_on_mazebase_and_when_negative_or_nan() {
     }
     assert!(with(4.0).validate_up_to(1000).is_ok());
 }
+
+#[test]
+fn teacher_imitation_pulls_the_teacher_toward_the_scripted_subgoals() {
+    use hgr_trainer::algo::hgr::TeacherImitation;
+    // Fine-tuning from the first iteration, the teacher imitating the scripted subgoal's
+    // code at every decision: −log π_T(a*) falls as its Gaussian narrows onto them.
+    let run = |imitation: TeacherImitation, iterations: usize| {
+        let mut cfg = small(5);
+        cfg.pretrain = false;
+        cfg.teacher_imitation = imitation;
+        let mut t = AntHgrTrainer::new(cfg).unwrap();
+        let losses: Vec<f64> = (0..iterations)
+            .map(|_| t.iterate().unwrap().teacher.imitation)
+            .collect();
+        let log_std = t.teacher().log_std.iter().sum::<f32>() / CODE as f32;
+        (losses, log_std)
+    };
+    let on = TeacherImitation {
+        coef: 1.0,
+        ..TeacherImitation::default()
+    };
+    let (losses, narrowed) = run(on, 8);
+    assert!(
+        losses.iter().all(|l| l.is_finite() && *l != 0.0),
+        "{losses:?}"
+    );
+    let (first, last) = (losses[0], losses[losses.len() - 1]);
+    assert!(
+        last < first - 0.3,
+        "imitation loss {first} -> {last}: {losses:?}"
+    );
+    // Off by default: no imitation samples, so no imitation loss, and PPO alone leaves the
+    // Gaussian wider.
+    let (off, wide) = run(TeacherImitation::default(), 8);
+    assert!(off.iter().all(|l| *l == 0.0), "{off:?}");
+    assert!(
+        narrowed < wide - 0.05,
+        "mean log-std {narrowed} imitating, {wide} not"
+    );
+    // `steps` ends it: 1 step of fine-tuning, so only the first iteration imitates.
+    let (once, _) = run(
+        TeacherImitation {
+            steps: Some(1),
+            ..on
+        },
+        2,
+    );
+    assert!(once[0] > 0.0 && once[1] == 0.0, "{once:?}");
+}
+
+#[test]
+fn teacher_imitation_is_refused_on_mazebase_and_with_bad_values() {
+    use hgr_trainer::algo::hgr::TeacherImitation;
+    let bad = |t: TeacherImitation, needle: &str| {
+        let s = HgrSettings {
+            teacher_imitation: t,
+            ..HgrSettings::ant()
+        };
+        let err = s.to_config(GatherConfig, 1, 1000).validate().unwrap_err();
+        assert!(err.contains(needle), "{needle:?} not in {err:?}");
+    };
+    let d = TeacherImitation::default();
+    bad(
+        TeacherImitation { coef: -1.0, ..d },
+        "teacher_imitation.coef",
+    );
+    bad(
+        TeacherImitation {
+            coef: f32::NAN,
+            ..d
+        },
+        "teacher_imitation.coef",
+    );
+    bad(
+        TeacherImitation { reach: 0.0, ..d },
+        "teacher_imitation.reach",
+    );
+    bad(
+        TeacherImitation {
+            reach: f32::INFINITY,
+            ..d
+        },
+        "teacher_imitation.reach",
+    );
+    let maze = HgrSettings {
+        teacher_imitation: TeacherImitation { coef: 0.5, ..d },
+        ..HgrSettings::default()
+    };
+    let cfg = maze.to_config(hgr_core::maze::Config::new(7, 7, 3).unwrap(), 1, 1000);
+    let err = cfg.validate().unwrap_err();
+    assert!(
+        err.contains("teacher_imitation.coef") && err.contains("MazeBase"),
+        "{err}"
+    );
+}

@@ -278,6 +278,25 @@ pub fn oracle_subgoal(x: f64, y: f64, objects: &[Object], step_limit: f64) -> [f
     [x + k * (apple.x - x), y + k * (apple.y - y)]
 }
 
+/// The scripted subgoal's code in `env` with the ant observing `obs`: φ of `obs` with the
+/// torso's x-y (in `qpos` and in the torso position) moved to [`oracle_subgoal`]'s point at
+/// most `step_limit` away (an absolute code, as the paper's teacher gives).
+pub fn oracle_code(
+    student: &AntStudentModel,
+    env: &AntGather,
+    obs: &AntObs,
+    step_limit: f64,
+) -> Result<[f32; CODE], hgr_core::Error> {
+    let [x, y, _] = env.ant().torso_pos();
+    let [gx, gy] = oracle_subgoal(x, y, env.objects(), step_limit);
+    let mut target = *obs;
+    for at in [OBS_QPOS, OBS_TORSO_POS] {
+        target[at] = gx as f32;
+        target[at + 1] = gy as f32;
+    }
+    student.phi.embed(Obs::Dense(&target))
+}
+
 /// The distance from `p` to the segment `a`–`b`.
 fn segment_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
@@ -314,17 +333,7 @@ fn episode(
             z = match goals {
                 Goals::Random => core::array::from_fn(|_| rng.next_f32() * 10.0 - 5.0),
                 Goals::Oracle { step_limit } => {
-                    let [x, y, _] = env.ant().torso_pos();
-                    let [gx, gy] = oracle_subgoal(x, y, env.objects(), step_limit);
-                    let mut target = obs;
-                    for at in [OBS_QPOS, OBS_TORSO_POS] {
-                        target[at] = gx as f32;
-                        target[at + 1] = gy as f32;
-                    }
-                    student
-                        .phi
-                        .embed(Obs::Dense(&target))
-                        .map_err(|e| e.to_string())?
+                    oracle_code(student, &env, &obs, step_limit).map_err(|e| e.to_string())?
                 }
             };
         }

@@ -223,8 +223,9 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// AntGather's) records `[hgr]`'s settings and the environment's record, its best agent a
 /// score, and a flat one the maze's record instead of the `[env]` section; 8, one config
 /// shape: an SNN4HRL checkpoint (either environment's) records `[snn4hrl]` with the ant's
-/// `cell_size`; 9, `[hgr.game]`'s `progress_reward`; 10, `hgr.relative_codes`.
-pub const CHECKPOINT_VERSION: u16 = 10;
+/// `cell_size`; 9, `[hgr.game]`'s `progress_reward`; 10, `hgr.relative_codes`; 11,
+/// `[hgr.teacher_imitation]`.
+pub const CHECKPOINT_VERSION: u16 = 11;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {

@@ -34,6 +34,7 @@ use hgr_core::policy::{EncoderForm, MonitorActs, Obs, StudentActs, TeacherActs, 
 use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
+use crate::algo::ant_oracle::oracle_code;
 pub use crate::algo::game::GameConfig;
 use crate::algo::game::{Decision, GamePlayers, GameRecord, RoundBook, play_game};
 pub use crate::algo::hgr::Stage;
@@ -289,6 +290,7 @@ impl HgrEnv for Gather {
                 code_map,
                 slot,
                 inv_temp,
+                (cfg.teacher_imitation.coef > 0.0).then_some(cfg.teacher_imitation.reach),
                 &mut batch,
             )?;
         }
@@ -402,6 +404,7 @@ impl HgrEnv for Gather {
             ("diag/target_distance", s.diag.target_distance),
             ("diag/random_code_reward", s.diag.random_code_reward),
             ("diag/oracle_reward", s.diag.oracle_reward),
+            ("teacher/losses/imitation", s.teacher.imitation),
         ]);
         row
     }
@@ -690,10 +693,19 @@ impl GamePlayers<AntGame<'_>> for AntPlayers<'_> {
     }
 }
 
+/// The teacher's raw action whose code ([`code_from_action`]) is `code` clipped to the
+/// codes' range [−5, 5].
+pub(crate) fn action_of_code(code: &[f32; CODE]) -> [f32; CODE] {
+    code.map(|c| c.clamp(-5.0, 5.0) / 1.5)
+}
+
 /// One AntGather episode: the teacher proposes a code every `t_teacher` steps (or, when
 /// nothing is trained, a uniformly random code in [−5, 5]^K), with `relative` it is added
 /// to φ(s) of that step, the result goes through `code_map` if one is set, and the student
 /// samples its actions on `g = z − φ(s)`.
+/// With `imitate` (the scripted subgoal's reach, m) and `train`, each decision also records
+/// the scripted subgoal's code as a teacher imitation input (relative to φ(s) with
+/// `relative`).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn run_episode(
@@ -705,8 +717,10 @@ fn run_episode(
     code_map: Option<&CodeMap>,
     slot: &mut Slot,
     inv_temp: f32,
+    imitate: Option<f32>,
     batch: &mut EpisodeSamples<AntStudentInput, AntTeacherInput>,
 ) -> Result<(), TrainError> {
+    let imitate = imitate.filter(|_| train);
     let seed = slot.next_seed();
     slot.env.reset(seed);
     let mut full = [0.0f32; OBS_GATHER];
@@ -729,6 +743,20 @@ fn run_episode(
             student.phi.embed(Obs::Dense(&ant_part(&full)))
         })?;
         let teacher_obs = full;
+        if let Some(reach) = imitate {
+            let obs = ant_part(&full);
+            let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
+            if relative {
+                let now = student.phi.embed(Obs::Dense(&obs))?;
+                for (c, n) in code.iter_mut().zip(now) {
+                    *c -= n;
+                }
+            }
+            batch.teacher_imitation.push(AntTeacherInput {
+                obs: teacher_obs,
+                action: action_of_code(&code),
+            });
+        }
         let mut macro_reward = 0.0f32;
         for _ in 0..t_teacher {
             if slot.env.done() {
@@ -777,4 +805,18 @@ fn run_episode(
     batch.deaths += u64::from(died);
     batch.reward += f64::from(total);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_of_code_inverts_the_teachers_code_map_on_its_range() {
+        let codes: [f32; CODE] = core::array::from_fn(|k| k as f32 * 1.6 - 6.0);
+        let back = code_from_action(&action_of_code(&codes));
+        for (c, b) in codes.iter().zip(back) {
+            assert!((c.clamp(-5.0, 5.0) - b).abs() < 1e-5, "{c} -> {b}");
+        }
+    }
 }

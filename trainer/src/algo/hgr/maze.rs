@@ -101,6 +101,7 @@ impl HgrConfig<maze::Config> {
             deploy_best: true,
             encoder: EncoderForm::TargetOnly,
             relative_codes: false,
+            teacher_imitation: super::TeacherImitation::default(),
         }
     }
 
@@ -141,6 +142,13 @@ impl HgrEnv for Maze {
             ));
         }
         cfg.game.validate().map_err(|e| format!("game.{e}"))?;
+        if cfg.teacher_imitation.coef != 0.0 {
+            return Err(format!(
+                "teacher_imitation.coef {}: the scripted subgoals are AntGather's; MazeBase \
+                 has none (leave it 0)",
+                cfg.teacher_imitation.coef
+            ));
+        }
         maze::Config::with_task(cfg.env.width(), cfg.env.height(), cfg.env.task())
             .and_then(|c| c.with_step_limit(cfg.episode_steps() as u16))
             .map_err(|e| {

@@ -190,6 +190,61 @@ impl StudentFinetune {
     }
 }
 
+/// The teacher's imitation of scripted subgoals in fine-tuning, `[hgr.teacher_imitation]`
+/// (AntGather only; not in the paper, off by default). At each teacher decision the
+/// scripted subgoal of `trainer diagnose` (toward the nearest apple clear of bombs, at most
+/// `reach` away) gives a code, and the teacher's update adds `coef · (−log π_T(a*))` for
+/// the raw action `a*` of that code, beside its PPO terms, as the student's α1 imitates the
+/// monitor. The subgoal sees the objects' true positions; the teacher sees its sensors.
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
+#[serde(default, deny_unknown_fields)]
+pub struct TeacherImitation {
+    /// Weight of the imitation term (default 0: off, the paper's teacher).
+    pub coef: f32,
+    /// Most distance of a scripted subgoal from the torso (m, default 0.5: about the
+    /// monitor's reach after T_M moves).
+    pub reach: f32,
+    /// Fine-tuning steps over which the term applies, from the start of fine-tuning
+    /// (absent: all of it); after them the teacher trains on PPO alone.
+    pub steps: Option<u64>,
+}
+
+impl Default for TeacherImitation {
+    fn default() -> Self {
+        TeacherImitation {
+            coef: 0.0,
+            reach: 0.5,
+            steps: None,
+        }
+    }
+}
+
+impl TeacherImitation {
+    /// Whether the term applies after `done` steps of fine-tuning.
+    pub fn applies_at(&self, done: u64) -> bool {
+        self.coef > 0.0 && self.steps.is_none_or(|n| done < n)
+    }
+
+    /// Checks the values, naming the first bad one (without the section's prefix).
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.coef >= 0.0 && self.coef.is_finite()) {
+            return Err(format!(
+                "coef must be finite and at least 0, got {}",
+                self.coef
+            ));
+        }
+        if !(self.reach > 0.0 && self.reach.is_finite()) {
+            return Err(format!(
+                "reach must be positive and finite (m), got {}",
+                self.reach
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Every setting of an HGR run, on the environment `C` describes (MazeBase: the map and
 /// task, [`maze::Config`]; AntGather: [`GatherConfig`]). Defaults are the paper's where it
 /// gives them, per environment ([`HgrConfig::new`]; [`ant`] for AntGather's).
@@ -268,6 +323,9 @@ pub struct HgrConfig<C = core_maze::Config> {
     /// off, the paper's absolute codes); random codes in the no-fine-tuning ablation too.
     /// The blob records it and the runtime deploys it.
     pub relative_codes: bool,
+    /// The teacher's imitation of scripted subgoals in fine-tuning (AntGather only; off by
+    /// default).
+    pub teacher_imitation: TeacherImitation,
 }
 
 impl<C> HgrConfig<C> {
@@ -359,6 +417,9 @@ impl<C> HgrConfig<C> {
                 "student_finetune.temperature_end must be positive and finite, got {end}"
             ));
         }
+        self.teacher_imitation
+            .validate()
+            .map_err(|e| format!("teacher_imitation.{e}"))?;
         Ok(())
     }
 }
@@ -549,7 +610,7 @@ crate::wire_struct!(GameSamples<M, S> {
 });
 
 crate::wire_struct!(EpisodeSamples<S, T> {
-    student, teacher, episodes, successes, deaths, reward
+    student, teacher, teacher_imitation, episodes, successes, deaths, reward
 });
 
 /// What one environment's games of one pretraining iteration gave.
@@ -598,6 +659,9 @@ pub struct EpisodeSamples<S, T> {
     pub student: Vec<Sample<S>>,
     /// Teacher macro-steps, in order (none when the teacher is not trained).
     pub teacher: Vec<Sample<T>>,
+    /// The scripted subgoals' teacher inputs, one per decision of `teacher`, when
+    /// `[hgr.teacher_imitation]` is on (imitation samples, outside the PPO sequence).
+    pub teacher_imitation: Vec<T>,
     /// Episodes played.
     pub episodes: u64,
     /// Episodes that completed the task.
@@ -613,6 +677,7 @@ impl<S, T> Default for EpisodeSamples<S, T> {
         EpisodeSamples {
             student: Vec::new(),
             teacher: Vec::new(),
+            teacher_imitation: Vec::new(),
             episodes: 0,
             successes: 0,
             deaths: 0,
@@ -1159,6 +1224,7 @@ impl<E: HgrEnv> HgrTrainer<E> {
             .student_finetune
             .temperature_at(done as f64 / budget.max(1) as f64);
         let inv_temp = 1.0 / student_ppo.temperature;
+        let imitate = train && cfg.teacher_imitation.applies_at(done);
         let rollout = std::time::Instant::now();
         let results: Vec<Result<Vec<EpisodeSamples<_, _>>, TrainError>> = step_slots::<E, _>(
             cfg,
@@ -1185,6 +1251,16 @@ impl<E: HgrEnv> HgrTrainer<E> {
                 s_inputs.extend(b.student.iter().map(|s| s.input));
                 push_episode_targets(&b.teacher, &cfg.teacher_ppo, &mut t_targets);
                 t_inputs.extend(b.teacher.iter().map(|s| s.input));
+                if imitate {
+                    for im in &b.teacher_imitation {
+                        t_inputs.push(*im);
+                        t_targets.push(Target {
+                            w_ppo: 0.0,
+                            w_bc: cfg.teacher_imitation.coef,
+                            ..Target::default()
+                        });
+                    }
+                }
             }
         }
         let (mut student_stats, mut teacher_stats) =

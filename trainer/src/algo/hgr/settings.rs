@@ -8,7 +8,7 @@ use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
 
 use crate::algo::game::GameConfig;
-use crate::algo::hgr::{HgrConfig, StudentFinetune};
+use crate::algo::hgr::{HgrConfig, StudentFinetune, TeacherImitation};
 use crate::engine::ppo::PpoConfig;
 
 /// HGR settings (`[hgr]`): [`HgrConfig`] without the environment, the seed and the step
@@ -74,6 +74,9 @@ pub struct HgrSettings {
     /// The teacher's codes as offsets from φ at its decision, z = φ(s_d) + code (default
     /// false: the paper's absolute codes). The blob records it; see docs/config.md.
     pub relative_codes: bool,
+    /// The teacher's imitation of scripted subgoals in fine-tuning (AntGather only; default
+    /// coef 0: off, the paper's teacher). See docs/config.md.
+    pub teacher_imitation: TeacherImitation,
 }
 
 /// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
@@ -180,6 +183,7 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             deploy_best,
             encoder,
             relative_codes,
+            teacher_imitation,
         } = *c;
         HgrSettings {
             num_envs,
@@ -204,6 +208,7 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             teacher_ppo: teacher_ppo.clone(),
             encoder: encoder.into(),
             relative_codes,
+            teacher_imitation,
         }
     }
 }
@@ -259,6 +264,7 @@ impl HgrSettings {
             teacher_ppo: ppo,
             encoder: EncoderFile::Difference,
             relative_codes: false,
+            teacher_imitation: TeacherImitation::default(),
         }
     }
 
@@ -287,6 +293,7 @@ impl HgrSettings {
             ref teacher_ppo,
             encoder,
             relative_codes,
+            teacher_imitation,
         } = *self;
         HgrConfig {
             env,
@@ -315,6 +322,7 @@ impl HgrSettings {
             teacher_ppo: teacher_ppo.clone(),
             encoder: encoder.into(),
             relative_codes,
+            teacher_imitation,
         }
     }
 }
