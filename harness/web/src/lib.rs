@@ -161,7 +161,8 @@ pub extern "C" fn code_ptr() -> *const f32 {
 }
 
 /// Loads the first `len` bytes of [`blob_buffer`] as the page's agent. On success the text
-/// describes it (`width=9 height=9 task=3 t_teacher=5 k=8 hidden=64 encoder=difference`,
+/// describes it (`width=9 height=9 task=3 t_teacher=5 k=8 hidden=64 encoder=difference
+/// codes=absolute`, the teacher's codes absolute or relative to φ at its decision,
 /// task 0 when the blob names none) and the episode is over (a new one must start); on
 /// an error the agent is unchanged and the text is the runtime's message.
 #[unsafe(no_mangle)]
@@ -204,7 +205,7 @@ pub extern "C" fn load(len: u32) -> u32 {
     text.clear();
     let _ = write!(
         *text,
-        "width={width} height={height} task={} t_teacher={} k={} hidden={} encoder={}",
+        "width={width} height={height} task={} t_teacher={} k={} hidden={} encoder={} codes={}",
         task.unwrap_or(0),
         spec.t_teacher(),
         spec.k(),
@@ -212,6 +213,11 @@ pub extern "C" fn load(len: u32) -> u32 {
         match spec.encoder() {
             EncoderForm::TargetOnly => "target",
             EncoderForm::Difference => "difference",
+        },
+        if spec.relative_codes() {
+            "relative"
+        } else {
+            "absolute"
         }
     );
     0
