@@ -155,6 +155,9 @@ struct DiagnoseArgs {
     /// First seed (seeds stay below 2^63, which training never uses).
     #[arg(long, value_name = "S", default_value_t = 0)]
     seed_offset: u64,
+    /// Worker threads (the figures are the same for any count). [default: the cores]
+    #[arg(long, value_name = "N")]
+    threads: Option<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -521,10 +524,20 @@ fn diagnose_ant(_: &DiagnoseArgs, _: &RunDir, _: &RunConfig) -> Result<()> {
 }
 
 fn diagnose(args: DiagnoseArgs) -> Result<()> {
-    use hgr_trainer::algo::oracle::{self, Proposer};
     if args.episodes == Some(0) {
         bail!("--episodes 0: must be at least 1");
     }
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.threads {
+        pool = pool.num_threads(thread_count("--threads", n)?);
+    }
+    let pool = pool.build().context("could not start the worker threads")?;
+    pool.install(|| diagnose_in_pool(args))
+}
+
+/// [`diagnose`] on the current thread pool.
+fn diagnose_in_pool(args: DiagnoseArgs) -> Result<()> {
+    use hgr_trainer::algo::oracle::{self, Proposer};
     let dir = RunDir::open(&args.dir)?;
     let path = dir.path(RunDir::CONFIG);
     let cfg = RunConfig::parse(&dir.read_config()?, true)

@@ -266,9 +266,17 @@ fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes()
     ] {
         assert!(text.contains(needle), "{needle}: {text}");
     }
+    // The figures do not depend on the thread count.
+    let one = crate::util::trainer(
+        tmp.path(),
+        &["diagnose", run_s, "--episodes", "2", "--threads", "1"],
+    );
+    assert!(one.status.success(), "{}", crate::util::stderr(&one));
+    assert_eq!(String::from_utf8(one.stdout).unwrap(), text);
     for (args, needle) in [
         (vec!["diagnose", run_s, "--task", "2"], "--task 2"),
         (vec!["diagnose", run_s, "--episodes", "0"], "--episodes 0"),
+        (vec!["diagnose", run_s, "--threads", "0"], "--threads 0"),
     ] {
         let out = crate::util::trainer(tmp.path(), &args);
         assert!(!out.status.success(), "{args:?}");
