@@ -197,7 +197,7 @@ pub fn svg(trace: &Trace, title: &str) -> String {
 <text x="{PAD}" y="18">{title}</text>
 <rect x="{PAD}" y="{PAD}" width="{w:.0}" height="{w:.0}" fill="#f4f4f4" stroke="#555" stroke-width="6"/>
 "##,
-        h = size + 24.0,
+        h = size + 40.0,
         w = 2.0 * WALL * PX,
     );
     for (o, caught) in &trace.objects {
@@ -257,9 +257,11 @@ pub fn svg(trace: &Trace, title: &str) -> String {
     }
     let _ = writeln!(
         s,
-        r##"<text x="{PAD}" y="{:.0}">path: torso (dot: start) · green apple, red bomb, crossed: caught (at step) · orange squares: nearest approach to each teacher subgoal</text>
+        r##"<text x="{PAD}" y="{:.0}">path: torso (dot: start) · green apple, red bomb, crossed: caught (at step)</text>
+<text x="{PAD}" y="{:.0}">orange squares: the torso's nearest approach to each teacher subgoal (numbered)</text>
 </svg>"##,
-        size + 12.0
+        size + 12.0,
+        size + 28.0
     );
     s
 }
