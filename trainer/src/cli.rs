@@ -28,6 +28,16 @@ fn thread_count(flag: &str, n: u64) -> Result<usize> {
     usize::try_from(n).map_err(|_| anyhow!("{flag} {n}: too large"))
 }
 
+/// A pool of `threads` worker threads (a count [`thread_count`] checked; `None`: one per
+/// core).
+fn worker_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        b = b.num_threads(n);
+    }
+    b.build().context("could not start the worker threads")
+}
+
 /// A `--config` file's text, read with the config cap.
 fn read_config_file(path: &Path) -> Result<String> {
     run::read_text_capped(path, run::MAX_CONFIG_BYTES, "a config")
@@ -373,11 +383,11 @@ fn eval_ant(args: EvalArgs) -> Result<()> {
     }
     let agent = load_ant_blob(&args.env, &args.blob)?;
     let model = load_model()?;
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.threads {
-        pool = pool.num_threads(thread_count("--threads", n)?);
-    }
-    let pool = pool.build().context("could not start the worker threads")?;
+    let pool = worker_pool(
+        args.threads
+            .map(|n| thread_count("--threads", n))
+            .transpose()?,
+    )?;
     let s = pool
         .install(|| deploy::evaluate(&agent, &model, args.episodes, args.seed_offset))
         .map_err(|e| anyhow!("{}: {e}", args.blob.display()))?;
@@ -527,11 +537,11 @@ fn diagnose(args: DiagnoseArgs) -> Result<()> {
     if args.episodes == Some(0) {
         bail!("--episodes 0: must be at least 1");
     }
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.threads {
-        pool = pool.num_threads(thread_count("--threads", n)?);
-    }
-    let pool = pool.build().context("could not start the worker threads")?;
+    let pool = worker_pool(
+        args.threads
+            .map(|n| thread_count("--threads", n))
+            .transpose()?,
+    )?;
     pool.install(|| diagnose_in_pool(args))
 }
 
@@ -908,10 +918,7 @@ fn train_on(cluster: &hgr_trainer::cluster::Cluster, args: &TrainArgs) -> Result
             dir.write_config(&cfg.to_json())?;
             dir
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .context("could not start the worker threads")?;
+        let pool = worker_pool(Some(threads))?;
         let mut opts = hgr_trainer::launch::options(&cfg, rank == 0);
         opts.quiet = rank != 0;
         pool.install(|| {
@@ -976,13 +983,7 @@ fn train(args: TrainArgs) -> Result<()> {
             (cfg, dir, false)
         }
     };
-    let pool = {
-        let mut b = rayon::ThreadPoolBuilder::new();
-        if let Some(n) = threads {
-            b = b.num_threads(n);
-        }
-        b.build().context("could not start the worker threads")?
-    };
+    let pool = worker_pool(threads)?;
     let opts = hgr_trainer::launch::options(&cfg, true);
     let checkpoint = if resuming {
         dir.read_checkpoint()?

@@ -739,15 +739,19 @@ fn run_episode(
             (z, z)
         };
         let map = code_map.filter(|_| train);
+        let obs = ant_part(&full);
+        // φ(s) of the decision, kept when `place_code` computes it.
+        let mut phi_now = None;
         let z = place_code(z, relative, map, || {
-            student.phi.embed(Obs::Dense(&ant_part(&full)))
+            let now = student.phi.embed(Obs::Dense(&obs))?;
+            phi_now = Some(now);
+            Ok::<_, hgr_core::Error>(now)
         })?;
         let teacher_obs = full;
         if let Some(reach) = imitate {
-            let obs = ant_part(&full);
             let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
-            if relative {
-                let now = student.phi.embed(Obs::Dense(&obs))?;
+            // Relative codes: `place_code` computed φ(s), and the target is the offset.
+            if let Some(now) = phi_now.filter(|_| relative) {
                 for (c, n) in code.iter_mut().zip(now) {
                     *c -= n;
                 }
