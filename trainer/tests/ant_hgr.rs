@@ -77,12 +77,16 @@ fn bits<T: Tensors + ?Sized>(net: &T) -> Vec<u32> {
 
 #[test]
 fn ant_hgr_weights_do_not_depend_on_the_thread_count() {
+    // The rollouts deal the slots' pieces (rounds, teacher decisions) to the threads as
+    // they free up: three threads for three slots as well as one and two.
     let one = two_iterations(small(4), 1);
-    let two = two_iterations(small(4), 2);
-    assert_eq!(bits(one.monitor()), bits(two.monitor()));
-    assert_eq!(bits(one.student()), bits(two.student()));
-    assert_eq!(bits(one.teacher()), bits(two.teacher()));
-    assert_eq!(one.global_step(), two.global_step());
+    for threads in [2, 3] {
+        let other = two_iterations(small(4), threads);
+        assert_eq!(bits(one.monitor()), bits(other.monitor()), "{threads}");
+        assert_eq!(bits(one.student()), bits(other.student()), "{threads}");
+        assert_eq!(bits(one.teacher()), bits(other.teacher()), "{threads}");
+        assert_eq!(one.global_step(), other.global_step(), "{threads}");
+    }
     // Training moved every network away from its initial weights.
     let fresh = AntHgrTrainer::new(small(4)).unwrap();
     assert_ne!(bits(one.monitor()), bits(fresh.monitor()));

@@ -377,17 +377,55 @@ pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
     cfg: &GameConfig,
     book: &mut RoundBook,
     env: &mut E,
-    mut start: E::Snapshot,
+    start: E::Snapshot,
     players: &mut P,
     out: &mut GameRecord<E::Obs, E::Action>,
 ) -> Result<(), String> {
-    let mut relayed = false;
-    book.start_game();
-    for round in 0..cfg.rounds {
-        let last_round = round + 1 == cfg.rounds;
-        let round_discount = if last_round { 0.0 } else { cfg.round_discount };
+    let mut game = GameProgress::begin(book, start);
+    while !game.play_round(cfg, book, env, players, out)? {}
+    Ok(())
+}
+
+/// A game between its rounds: [`play_game`] one round at a time, so a caller can interleave
+/// the rounds of several environments' games (the same decisions and records as
+/// [`play_game`]).
+#[derive(Debug, Clone)]
+pub struct GameProgress<S> {
+    round: usize,
+    relayed: bool,
+    start: S,
+}
+
+impl<S: Clone> GameProgress<S> {
+    /// A game whose first round starts at `start`.
+    pub fn begin(book: &mut RoundBook, start: S) -> Self {
+        book.start_game();
+        GameProgress {
+            round: 0,
+            relayed: false,
+            start,
+        }
+    }
+
+    /// Plays the game's next round (monitor's and student's turns) and returns whether
+    /// that was its last. `env` must be the environment the game began on.
+    #[inline(always)]
+    pub fn play_round<E: GameEnv<Snapshot = S>, P: GamePlayers<E>>(
+        &mut self,
+        cfg: &GameConfig,
+        book: &mut RoundBook,
+        env: &mut E,
+        players: &mut P,
+        out: &mut GameRecord<E::Obs, E::Action>,
+    ) -> Result<bool, String> {
+        self.round += 1;
+        // The game's last round: nothing is discounted past it.
+        let over = self.round >= cfg.rounds;
+        let relayed = self.relayed;
+        let start = &self.start;
+        let round_discount = if over { 0.0 } else { cfg.round_discount };
         // Monitor's turn from the round's start.
-        env.restore(&start);
+        env.restore(start);
         let first_monitor = out.monitor.len();
         let first_imitation = out.imitation.len();
         let mut moves = 0;
@@ -435,9 +473,9 @@ pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
                 died: true,
             });
             book.start_game();
-            start = env.fresh()?;
-            relayed = false;
-            continue;
+            self.start = env.fresh()?;
+            self.relayed = false;
+            return Ok(over);
         }
         let target = env.snapshot();
         let target_obs = env.observe()?;
@@ -447,7 +485,7 @@ pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
         }
 
         // Student's turn from the round's start.
-        env.restore(&start);
+        env.restore(start);
         // A target equal to the start is reached before the student acts.
         let mut success = env.reached(&target, &target_obs);
         let mut died = false;
@@ -503,10 +541,10 @@ pub fn play_game<E: GameEnv, P: GamePlayers<E>>(
             penalised,
             died,
         });
-        start = if relay { env.snapshot() } else { env.fresh()? };
-        relayed = relay;
+        self.start = if relay { env.snapshot() } else { env.fresh()? };
+        self.relayed = relay;
+        Ok(over)
     }
-    Ok(())
 }
 
 /// The game's bookkeeping between rounds, for MazeBase ([`GameRunner::play_from`]) and the

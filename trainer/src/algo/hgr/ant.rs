@@ -36,7 +36,7 @@ use rayon::prelude::*;
 
 use crate::algo::ant_oracle::oracle_code;
 pub use crate::algo::game::GameConfig;
-use crate::algo::game::{Decision, GamePlayers, GameRecord, RoundBook, play_game};
+use crate::algo::game::{Decision, GamePlayers, GameProgress, GameRecord, RoundBook};
 pub use crate::algo::hgr::Stage;
 use crate::algo::hgr::settings::HgrSettings;
 use crate::algo::hgr::{
@@ -48,7 +48,7 @@ use crate::engine::ppo::TrainError;
 use crate::env::GameEnv;
 pub use crate::env::ant::GatherConfig;
 use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
-use crate::env::ant::{AntGame, AntModel, BIN_TORQUES, N_BINS, N_HEADS, OBS_ANT};
+use crate::env::ant::{AntGame, AntModel, AntState, BIN_TORQUES, N_BINS, N_HEADS, OBS_ANT};
 use crate::nets::ant::{
     self as nets, AntGoal, AntMonitor, AntMonitorInput, AntObs, AntStudentInput, AntStudentModel,
     AntTeacher, AntTeacherInput, Bins, CODE, GatherObs, HIDDEN, LOGITS,
@@ -91,6 +91,44 @@ pub struct Slot {
     rng: Pcg32,
     seeds: Pcg32,
     book: RoundBook,
+    /// The iteration's work between its pieces ([`Gather::play_games_part`],
+    /// [`Gather::run_episodes_part`]); idle between iterations.
+    pending: Pending,
+}
+
+/// A slot's iteration between two of its pieces (a game's round, a teacher's decision).
+#[derive(Debug, Default)]
+enum Pending {
+    /// No iteration under way.
+    #[default]
+    Idle,
+    /// Pretraining: the games so far.
+    Games {
+        record: GameRecord<AntObs, Bins>,
+        /// Games finished.
+        games: usize,
+        /// The game under way.
+        game: Option<GameProgress<AntState>>,
+    },
+    /// Fine-tuning: the episodes so far.
+    Episodes {
+        batch: EpisodeSamples<AntStudentInput, AntTeacherInput>,
+        /// Episodes finished.
+        episodes: usize,
+        /// The episode under way.
+        episode: Option<EpisodeRun>,
+    },
+}
+
+/// An AntGather episode between two teacher decisions.
+#[derive(Debug)]
+struct EpisodeRun {
+    /// The latest 145-value observation.
+    full: GatherObs,
+    /// Reward so far.
+    total: f32,
+    /// Whether the ant has died.
+    died: bool,
 }
 
 impl Slot {
@@ -128,6 +166,60 @@ fn ant_part(full: &GatherObs) -> AntObs {
     let mut o = [0.0; OBS_ANT];
     o.copy_from_slice(&full[..OBS_ANT]);
     o
+}
+
+/// The samples of a slot's games.
+fn game_samples(
+    record: &GameRecord<AntObs, Bins>,
+) -> GameSamples<AntMonitorInput, AntStudentInput> {
+    let input = |obs: AntObs, target: AntObs, action: Bins| AntStudentInput {
+        obs,
+        goal: AntGoal::Target(target),
+        action,
+    };
+    let mut out = GameSamples {
+        monitor: record
+            .monitor
+            .iter()
+            .map(|m| MonitorSample {
+                input: AntMonitorInput {
+                    obs: m.obs,
+                    time: m.time,
+                    action: m.decision.action,
+                },
+                logp: m.decision.logp,
+                value: m.decision.value,
+                reward: m.reward,
+                discount: m.discount,
+            })
+            .collect(),
+        student: record
+            .student
+            .iter()
+            .map(|st| Sample {
+                input: input(st.obs, st.target, st.decision.action),
+                logp: st.decision.logp,
+                value: st.decision.value,
+                reward: st.reward,
+                done: st.done,
+            })
+            .collect(),
+        imitation: record
+            .imitation
+            .iter()
+            .map(|im| input(im.obs, im.target, im.action))
+            .collect(),
+        steps: record.decisions() as u64,
+        ..GameSamples::default()
+    };
+    for r in &record.rounds {
+        out.rounds += 1;
+        out.wins += u64::from(r.success);
+        out.penalties += u64::from(r.penalised);
+        out.relays += u64::from(r.relayed);
+        out.deaths += u64::from(r.died);
+    }
+    out
 }
 
 impl HgrEnv for Gather {
@@ -186,8 +278,11 @@ impl HgrEnv for Gather {
             rng: Pcg32::for_stream(cfg.seed, 2 + i as u64),
             seeds: Pcg32::for_stream(cfg.seed, 10_000 + i as u64),
             book: RoundBook::default(),
+            pending: Pending::Idle,
         })
     }
+
+    const PIECES: bool = true;
 
     #[inline(always)]
     fn play_games(
@@ -195,7 +290,31 @@ impl HgrEnv for Gather {
         nets: Nets<'_, Gather>,
         slot: &mut Slot,
     ) -> Result<GameSamples<AntMonitorInput, AntStudentInput>, TrainError> {
-        let mut record = GameRecord::default();
+        loop {
+            if let Some(samples) = Self::play_games_part(cfg, nets, slot)? {
+                return Ok(samples);
+            }
+        }
+    }
+
+    /// One round of the slot's games: a round is at most T_M + T_S steps, where a slot's
+    /// iteration (`games_per_iteration` games of K rounds) runs for hundreds.
+    #[inline(always)]
+    fn play_games_part(
+        cfg: &HgrConfig<GatherConfig>,
+        nets: Nets<'_, Gather>,
+        slot: &mut Slot,
+    ) -> Result<Option<GameSamples<AntMonitorInput, AntStudentInput>>, TrainError> {
+        let (mut record, mut games, game) = match std::mem::take(&mut slot.pending) {
+            Pending::Games {
+                record,
+                games,
+                game,
+            } => (record, games, game),
+            _ => (GameRecord::default(), 0, None),
+        };
+        // The players' caches (the target's code) hold within a round, and a round is
+        // played in one piece: fresh players each piece give the same decisions.
         let mut players = AntPlayers {
             monitor: nets.monitor,
             student: nets.student,
@@ -208,66 +327,31 @@ impl HgrEnv for Gather {
             ant: slot.env.ant_mut(),
             seeds: &mut slot.seeds,
         };
-        for _ in 0..cfg.games_per_iteration {
-            let start = env.fresh().map_err(TrainError::Game)?;
-            play_game(
+        let mut game = match game {
+            Some(game) => game,
+            None => GameProgress::begin(&mut slot.book, env.fresh().map_err(TrainError::Game)?),
+        };
+        let over = game
+            .play_round(
                 &cfg.game,
                 &mut slot.book,
                 &mut env,
-                start,
                 &mut players,
                 &mut record,
             )
             .map_err(TrainError::Game)?;
+        if over {
+            games += 1;
         }
-        let input = |obs: AntObs, target: AntObs, action: Bins| AntStudentInput {
-            obs,
-            goal: AntGoal::Target(target),
-            action,
-        };
-        let mut out = GameSamples {
-            monitor: record
-                .monitor
-                .iter()
-                .map(|m| MonitorSample {
-                    input: AntMonitorInput {
-                        obs: m.obs,
-                        time: m.time,
-                        action: m.decision.action,
-                    },
-                    logp: m.decision.logp,
-                    value: m.decision.value,
-                    reward: m.reward,
-                    discount: m.discount,
-                })
-                .collect(),
-            student: record
-                .student
-                .iter()
-                .map(|st| Sample {
-                    input: input(st.obs, st.target, st.decision.action),
-                    logp: st.decision.logp,
-                    value: st.decision.value,
-                    reward: st.reward,
-                    done: st.done,
-                })
-                .collect(),
-            imitation: record
-                .imitation
-                .iter()
-                .map(|im| input(im.obs, im.target, im.action))
-                .collect(),
-            steps: record.decisions() as u64,
-            ..GameSamples::default()
-        };
-        for r in &record.rounds {
-            out.rounds += 1;
-            out.wins += u64::from(r.success);
-            out.penalties += u64::from(r.penalised);
-            out.relays += u64::from(r.relayed);
-            out.deaths += u64::from(r.died);
+        if games < cfg.games_per_iteration {
+            slot.pending = Pending::Games {
+                record,
+                games,
+                game: (!over).then_some(game),
+            };
+            return Ok(None);
         }
-        Ok(out)
+        Ok(Some(game_samples(&record)))
     }
 
     #[inline(always)]
@@ -279,9 +363,40 @@ impl HgrEnv for Gather {
         inv_temp: f32,
         slot: &mut Slot,
     ) -> Result<EpisodeSamples<AntStudentInput, AntTeacherInput>, TrainError> {
-        let mut batch = EpisodeSamples::default();
-        for _ in 0..cfg.episodes_per_iteration {
-            run_episode(
+        loop {
+            if let Some(batch) =
+                Self::run_episodes_part(cfg, nets, code_map, train, inv_temp, slot)?
+            {
+                return Ok(batch);
+            }
+        }
+    }
+
+    /// One teacher decision (T_Tea steps) of the slot's episodes, of which there are 20
+    /// an episode.
+    #[inline(always)]
+    fn run_episodes_part(
+        cfg: &HgrConfig<GatherConfig>,
+        nets: Nets<'_, Gather>,
+        code_map: Option<&CodeMap>,
+        train: bool,
+        inv_temp: f32,
+        slot: &mut Slot,
+    ) -> Result<Option<EpisodeSamples<AntStudentInput, AntTeacherInput>>, TrainError> {
+        let (mut batch, mut episodes, episode) = match std::mem::take(&mut slot.pending) {
+            Pending::Episodes {
+                batch,
+                episodes,
+                episode,
+            } => (batch, episodes, episode),
+            _ => (EpisodeSamples::default(), 0, None),
+        };
+        let mut episode = match episode {
+            Some(run) => run,
+            None => begin_episode(slot),
+        };
+        if !slot.env.done() {
+            decide(
                 nets.student,
                 nets.teacher,
                 cfg.t_teacher,
@@ -291,10 +406,26 @@ impl HgrEnv for Gather {
                 slot,
                 inv_temp,
                 (cfg.teacher_imitation.coef > 0.0).then_some(cfg.teacher_imitation.reach),
+                &mut episode,
                 &mut batch,
             )?;
         }
-        Ok(batch)
+        let over = slot.env.done();
+        if over {
+            batch.episodes += 1;
+            batch.deaths += u64::from(episode.died);
+            batch.reward += f64::from(episode.total);
+            episodes += 1;
+        }
+        if episodes < cfg.episodes_per_iteration {
+            slot.pending = Pending::Episodes {
+                batch,
+                episodes,
+                episode: (!over).then_some(episode),
+            };
+            return Ok(None);
+        }
+        Ok(Some(batch))
     }
 
     /// The AntGather spec of the deployed agent (T_Tea from the config).
@@ -699,16 +830,30 @@ pub(crate) fn action_of_code(code: &[f32; CODE]) -> [f32; CODE] {
     code.map(|c| c.clamp(-5.0, 5.0) / 1.5)
 }
 
-/// One AntGather episode: the teacher proposes a code every `t_teacher` steps (or, when
-/// nothing is trained, a uniformly random code in [−5, 5]^K), with `relative` it is added
-/// to φ(s) of that step, the result goes through `code_map` if one is set, and the student
-/// samples its actions on `g = z − φ(s)`.
-/// With `imitate` (the scripted subgoal's reach, m) and `train`, each decision also records
+/// A new AntGather episode in `slot` (its next training seed), observed.
+fn begin_episode(slot: &mut Slot) -> EpisodeRun {
+    let seed = slot.next_seed();
+    slot.env.reset(seed);
+    let mut full = [0.0f32; OBS_GATHER];
+    slot.env.observe(&mut full);
+    EpisodeRun {
+        full,
+        total: 0.0,
+        died: false,
+    }
+}
+
+/// One teacher decision of an AntGather episode and the student's steps under it (until
+/// the episode ends): the teacher proposes a code (or, when nothing is trained, a
+/// uniformly random code in [−5, 5]^K), with `relative` it is added to φ(s) of that step,
+/// the result goes through `code_map` if one is set, and the student samples its actions
+/// on `g = z − φ(s)` for `t_teacher` steps.
+/// With `imitate` (the scripted subgoal's reach, m) and `train`, the decision also records
 /// the scripted subgoal's code as a teacher imitation input (relative to φ(s) with
 /// `relative`).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn run_episode(
+fn decide(
     student: &AntStudentModel,
     teacher: &AntTeacher,
     t_teacher: usize,
@@ -718,96 +863,87 @@ fn run_episode(
     slot: &mut Slot,
     inv_temp: f32,
     imitate: Option<f32>,
+    episode: &mut EpisodeRun,
     batch: &mut EpisodeSamples<AntStudentInput, AntTeacherInput>,
 ) -> Result<(), TrainError> {
     let imitate = imitate.filter(|_| train);
-    let seed = slot.next_seed();
-    slot.env.reset(seed);
-    let mut full = [0.0f32; OBS_GATHER];
+    let full = &mut episode.full;
     let mut t_acts = TeacherActs::ZERO;
     let mut s_acts = StudentActs::ZERO;
-    let mut total = 0.0f32;
-    let mut died = false;
-    slot.env.observe(&mut full);
-    while !slot.env.done() {
-        let (raw, z) = if train {
-            teacher.forward(Obs::Dense(&full), &mut t_acts)?;
-            let raw = teacher.sample_action(&t_acts, &mut slot.rng);
-            (raw, code_from_action(&raw))
-        } else {
-            let z: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
-            (z, z)
-        };
-        let map = code_map.filter(|_| train);
-        let obs = ant_part(&full);
-        // φ(s) of the decision, kept when `place_code` computes it.
-        let mut phi_now = None;
-        let z = place_code(z, relative, map, || {
-            let now = student.phi.embed(Obs::Dense(&obs))?;
-            phi_now = Some(now);
-            Ok::<_, hgr_core::Error>(now)
-        })?;
-        let teacher_obs = full;
-        if let Some(reach) = imitate {
-            let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
-            // Relative codes: `place_code` computed φ(s), and the target is the offset.
-            if let Some(now) = phi_now.filter(|_| relative) {
-                for (c, n) in code.iter_mut().zip(now) {
-                    *c -= n;
-                }
+    let (raw, z) = if train {
+        teacher.forward(Obs::Dense(full), &mut t_acts)?;
+        let raw = teacher.sample_action(&t_acts, &mut slot.rng);
+        (raw, code_from_action(&raw))
+    } else {
+        let z: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
+        (z, z)
+    };
+    let map = code_map.filter(|_| train);
+    let obs = ant_part(full);
+    // φ(s) of the decision, kept when `place_code` computes it.
+    let mut phi_now = None;
+    let z = place_code(z, relative, map, || {
+        let now = student.phi.embed(Obs::Dense(&obs))?;
+        phi_now = Some(now);
+        Ok::<_, hgr_core::Error>(now)
+    })?;
+    let teacher_obs = *full;
+    if let Some(reach) = imitate {
+        let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
+        // Relative codes: `place_code` computed φ(s), and the target is the offset.
+        if let Some(now) = phi_now.filter(|_| relative) {
+            for (c, n) in code.iter_mut().zip(now) {
+                *c -= n;
             }
-            batch.teacher_imitation.push(AntTeacherInput {
-                obs: teacher_obs,
-                action: action_of_code(&code),
-            });
         }
-        let mut macro_reward = 0.0f32;
-        for _ in 0..t_teacher {
-            if slot.env.done() {
-                break;
-            }
-            let obs = ant_part(&full);
-            let now = student.phi.embed(Obs::Dense(&obs))?;
-            let g: [f32; CODE] = core::array::from_fn(|k| z[k] - now[k]);
-            student.student.forward(Obs::Dense(&obs), &g, &mut s_acts)?;
-            let logits = s_acts.logits.map(|l| l * inv_temp);
-            let (bins, logp) = sample_bins(&logits, &mut slot.rng)?;
-            let tr = slot
-                .env
-                .step(&crate::env::ant::action_of(&bins))
-                .map_err(|e| TrainError::Game(e.to_string()))?;
-            slot.env.observe(&mut full);
-            macro_reward += tr.reward;
-            died |= tr.died;
-            batch.student.push(Sample {
-                input: AntStudentInput {
-                    obs,
-                    goal: AntGoal::Code(z),
-                    action: bins,
-                },
-                logp,
-                value: s_acts.value,
-                reward: tr.reward,
-                done: tr.done,
-            });
-        }
-        total += macro_reward;
-        if train {
-            batch.teacher.push(Sample {
-                input: AntTeacherInput {
-                    obs: teacher_obs,
-                    action: raw,
-                },
-                logp: loss::gaussian_log_prob(&t_acts.mean, &teacher.log_std, &raw),
-                value: t_acts.value,
-                reward: macro_reward,
-                done: slot.env.done(),
-            });
-        }
+        batch.teacher_imitation.push(AntTeacherInput {
+            obs: teacher_obs,
+            action: action_of_code(&code),
+        });
     }
-    batch.episodes += 1;
-    batch.deaths += u64::from(died);
-    batch.reward += f64::from(total);
+    let mut macro_reward = 0.0f32;
+    for _ in 0..t_teacher {
+        if slot.env.done() {
+            break;
+        }
+        let obs = ant_part(full);
+        let now = student.phi.embed(Obs::Dense(&obs))?;
+        let g: [f32; CODE] = core::array::from_fn(|k| z[k] - now[k]);
+        student.student.forward(Obs::Dense(&obs), &g, &mut s_acts)?;
+        let logits = s_acts.logits.map(|l| l * inv_temp);
+        let (bins, logp) = sample_bins(&logits, &mut slot.rng)?;
+        let tr = slot
+            .env
+            .step(&crate::env::ant::action_of(&bins))
+            .map_err(|e| TrainError::Game(e.to_string()))?;
+        slot.env.observe(full);
+        macro_reward += tr.reward;
+        episode.died |= tr.died;
+        batch.student.push(Sample {
+            input: AntStudentInput {
+                obs,
+                goal: AntGoal::Code(z),
+                action: bins,
+            },
+            logp,
+            value: s_acts.value,
+            reward: tr.reward,
+            done: tr.done,
+        });
+    }
+    episode.total += macro_reward;
+    if train {
+        batch.teacher.push(Sample {
+            input: AntTeacherInput {
+                obs: teacher_obs,
+                action: raw,
+            },
+            logp: loss::gaussian_log_prob(&t_acts.mean, &teacher.log_std, &raw),
+            value: t_acts.value,
+            reward: macro_reward,
+            done: slot.env.done(),
+        });
+    }
     Ok(())
 }
 

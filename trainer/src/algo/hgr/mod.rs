@@ -776,6 +776,37 @@ pub trait HgrEnv: Sized + 'static {
         inv_temp: f32,
         slot: &mut Self::Slot,
     ) -> Result<EpisodeSamples<StudentInputOf<Self>, TeacherInputOf<Self>>, TrainError>;
+    /// Whether the rollouts run a slot's iteration in pieces ([`HgrEnv::play_games_part`],
+    /// [`HgrEnv::run_episodes_part`]) and deal the pieces of all slots to the threads as
+    /// they free up: for an environment whose slot's iteration is one long episode (the
+    /// ant), so no thread waits on another's last episode.
+    const PIECES: bool = false;
+    /// The next piece of [`HgrEnv::play_games`] in `slot`, and its samples after the
+    /// last; pieces in turn give what `play_games` gives. By default the whole.
+    #[allow(clippy::type_complexity)]
+    #[inline(always)]
+    fn play_games_part(
+        cfg: &HgrConfig<Self::Config>,
+        nets: Nets<'_, Self>,
+        slot: &mut Self::Slot,
+    ) -> Result<Option<GameSamples<MonitorInputOf<Self>, StudentInputOf<Self>>>, TrainError> {
+        Self::play_games(cfg, nets, slot).map(Some)
+    }
+    /// The next piece of [`HgrEnv::run_episodes`] in `slot`, and its samples after the
+    /// last; pieces in turn give what `run_episodes` gives. By default the whole.
+    #[allow(clippy::type_complexity)]
+    #[inline(always)]
+    fn run_episodes_part(
+        cfg: &HgrConfig<Self::Config>,
+        nets: Nets<'_, Self>,
+        code_map: Option<&CodeMap>,
+        train: bool,
+        inv_temp: f32,
+        slot: &mut Self::Slot,
+    ) -> Result<Option<EpisodeSamples<StudentInputOf<Self>, TeacherInputOf<Self>>>, TrainError>
+    {
+        Self::run_episodes(cfg, nets, code_map, train, inv_temp, slot).map(Some)
+    }
     /// The deployed agent's spec for the runtime.
     fn spec(cfg: &HgrConfig<Self::Config>) -> Result<hgr_runtime::Spec, hgr_runtime::Error>;
     /// The deployed agent's weight blob.
@@ -1107,10 +1138,13 @@ impl<E: HgrEnv> HgrTrainer<E> {
             teacher: &*self.teacher,
         };
         let rollout = std::time::Instant::now();
-        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> =
-            step_slots::<E, _>(cfg, &mut self.slots, &[], |slot| {
-                E::play_games(cfg, nets, slot)
-            });
+        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> = step_slots::<E, _>(
+            cfg,
+            &mut self.slots,
+            &[],
+            |slot| E::play_games(cfg, nets, slot),
+            |slot| E::play_games_part(cfg, nets, slot),
+        );
         ROLLOUT_NANOS.fetch_add(
             rollout.elapsed().as_nanos() as u64,
             std::sync::atomic::Ordering::Relaxed,
@@ -1231,6 +1265,7 @@ impl<E: HgrEnv> HgrTrainer<E> {
             &mut self.slots,
             code_map.map_or(&[], |m| &m.1),
             |slot| E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
+            |slot| E::run_episodes_part(cfg, nets, code_map, train, inv_temp, slot),
         );
         ROLLOUT_NANOS.fetch_add(
             rollout.elapsed().as_nanos() as u64,
@@ -1316,14 +1351,17 @@ impl<E: HgrEnv> HgrTrainer<E> {
 
 /// `step` on every slot, in parallel groups of `E::ENV_GROUP` compiled for the widest
 /// vectors this CPU has; each group's results in slot order (a group stops at its first
-/// error). In a training run split over MPI ranks (feature `mpi`), the slots are dealt
-/// out over the ranks one by one and every rank gets every slot's results and state
-/// afterwards (`algo::ranks`): the same results, in slot order.
+/// error). With [`HgrEnv::PIECES`] the slots run `part` in pieces instead
+/// ([`interleave_slots`]), with the same results. In a training run split over MPI ranks
+/// (feature `mpi`), the slots are dealt out over the ranks one by one and every rank gets
+/// every slot's results and state afterwards (`algo::ranks`): the same results, in slot
+/// order.
 fn step_slots<E: HgrEnv, R: Wire + Send>(
     cfg: &HgrConfig<E::Config>,
     slots: &mut [E::Slot],
     tallies: &[std::sync::Arc<std::sync::atomic::AtomicU64>],
     step: impl Fn(&mut E::Slot) -> Result<R, TrainError> + Sync,
+    part: impl Fn(&mut E::Slot) -> Result<Option<R>, TrainError> + Sync,
 ) -> Vec<Result<Vec<R>, TrainError>> {
     let group = |slots: &mut [E::Slot]| -> Result<Vec<R>, TrainError> {
         slots
@@ -1359,7 +1397,81 @@ fn step_slots<E: HgrEnv, R: Wire + Send>(
     }
     #[cfg(not(feature = "mpi"))]
     let _ = (cfg, tallies);
+    if E::PIECES {
+        return interleave_slots(slots, part);
+    }
     slots.par_chunks_mut(E::ENV_GROUP).map(group).collect()
+}
+
+/// `part` on every slot until each has given its result, compiled for the widest vectors
+/// this CPU has: the pool's threads take the next waiting slot from a queue, run one piece
+/// and put the slot back at the queue's end, so the threads stay busy until the last
+/// pieces, not the last whole slots. A slot's pieces run in their order, one at a time, so
+/// its result is the same whatever the thread count; the results come in slot order, one
+/// group a slot (a slot stops at its first error).
+fn interleave_slots<S: Send, R: Send>(
+    slots: &mut [S],
+    part: impl Fn(&mut S) -> Result<Option<R>, TrainError> + Sync,
+) -> Vec<Result<Vec<R>, TrainError>> {
+    use std::collections::VecDeque;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::{Mutex, PoisonError};
+    let n = slots.len();
+    let queue: Mutex<VecDeque<(usize, &mut S)>> =
+        Mutex::new(slots.iter_mut().enumerate().collect());
+    let results: Mutex<Vec<Option<Result<R, TrainError>>>> =
+        Mutex::new((0..n).map(|_| None).collect());
+    let open = AtomicUsize::new(n);
+    let work = || {
+        loop {
+            let next = queue
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .pop_front();
+            let Some((i, slot)) = next else {
+                // Every waiting slot is being run by another thread: its piece may bring
+                // it back.
+                if open.load(Ordering::Acquire) == 0 {
+                    return;
+                }
+                std::thread::yield_now();
+                continue;
+            };
+            let result = crate::engine::simd::widest(
+                #[inline(always)]
+                || part(slot),
+            );
+            let done = match result {
+                Ok(None) => {
+                    queue
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .push_back((i, slot));
+                    continue;
+                }
+                Ok(Some(r)) => Ok(r),
+                Err(e) => Err(e),
+            };
+            results.lock().unwrap_or_else(PoisonError::into_inner)[i] = Some(done);
+            open.fetch_sub(1, Ordering::Release);
+        }
+    };
+    rayon::scope(|s| {
+        for _ in 1..rayon::current_num_threads() {
+            s.spawn(|_| work());
+        }
+        work();
+    });
+    results
+        .into_inner()
+        .unwrap_or_else(PoisonError::into_inner)
+        .into_iter()
+        .map(|r| match r {
+            Some(r) => r.map(|r| vec![r]),
+            // The threads stop only once every slot has its result.
+            None => Err(TrainError::Game("a slot's rollout did not finish".into())),
+        })
+        .collect()
 }
 
 /// Wall-clock nanoseconds this process has spent in HGR's rollouts (the slots' games and
@@ -1638,5 +1750,77 @@ impl<E: HgrEnv> crate::run::Algorithm for HgrTrainer<E> {
             ],
             [&self.monitor_opt, &self.student_opt, &self.teacher_opt],
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A slot of `pieces` pieces that records which of them ran, in what order.
+    #[derive(Debug)]
+    struct Counter {
+        pieces: usize,
+        ran: Vec<usize>,
+        fail_at: Option<usize>,
+    }
+
+    fn part(c: &mut Counter) -> Result<Option<Vec<usize>>, TrainError> {
+        let k = c.ran.len();
+        if c.fail_at == Some(k) {
+            return Err(TrainError::Game(format!("piece {k} failed")));
+        }
+        c.ran.push(k);
+        Ok((c.ran.len() == c.pieces).then(|| c.ran.clone()))
+    }
+
+    fn counters() -> Vec<Counter> {
+        [1usize, 7, 3, 20, 2, 5, 1, 9]
+            .iter()
+            .map(|&pieces| Counter {
+                pieces,
+                ran: Vec::new(),
+                fail_at: None,
+            })
+            .collect()
+    }
+
+    fn on(threads: usize, slots: &mut [Counter]) -> Vec<Result<Vec<Vec<usize>>, TrainError>> {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| interleave_slots(slots, part))
+    }
+
+    #[test]
+    fn interleaved_slots_run_every_piece_in_order_and_answer_in_slot_order() {
+        for threads in [1, 2, 3, 8] {
+            let mut slots = counters();
+            let results = on(threads, &mut slots);
+            assert_eq!(results.len(), slots.len());
+            for (slot, result) in slots.iter().zip(results) {
+                let want: Vec<usize> = (0..slot.pieces).collect();
+                assert_eq!(result.unwrap(), vec![want.clone()], "{threads} threads");
+                assert_eq!(slot.ran, want);
+            }
+        }
+    }
+
+    #[test]
+    fn an_interleaved_slots_error_stops_that_slot_only() {
+        let mut slots = counters();
+        slots[3].fail_at = Some(4);
+        let results = on(2, &mut slots);
+        for (i, (slot, result)) in slots.iter().zip(results).enumerate() {
+            if i == 3 {
+                let err = result.unwrap_err().to_string();
+                assert!(err.contains("piece 4 failed"), "{err}");
+                assert_eq!(slot.ran, vec![0, 1, 2, 3]);
+            } else {
+                assert_eq!(result.unwrap().len(), 1);
+                assert_eq!(slot.ran.len(), slot.pieces);
+            }
+        }
     }
 }
