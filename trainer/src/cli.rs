@@ -478,6 +478,9 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
     let d = t
         .diagnostics(2 * episodes, episodes, args.seed_offset)
         .map_err(|e| anyhow!("{}: {e}", args.dir.display()))?;
+    let sensed = t
+        .sensed_oracle(episodes, args.seed_offset, d.target_distance)
+        .map_err(|e| anyhow!("{}: {e}", args.dir.display()))?;
     println!(
         "{}: AntGather, step {} of the run, {episodes} unseen episodes (seeds from {}), the \
          student greedy\n",
@@ -491,6 +494,7 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
         ("the trained teacher (greedy)", deployed),
         ("uniformly random codes", d.random),
         ("scripted subgoals (nearest clear apple)", d.oracle),
+        ("scripted subgoals, sensed objects only", sensed),
     ] {
         println!(
             "| {name} | {:.3} | {:.3} | {:.3} | {:.1} % |",

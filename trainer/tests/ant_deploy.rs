@@ -261,6 +261,7 @@ fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes()
         "| the trained teacher (greedy) |",
         "| uniformly random codes |",
         "| scripted subgoals (nearest clear apple) |",
+        "| scripted subgoals, sensed objects only |",
         "reach rate (monitor targets after 50 moves",
         "lie farther than 0.25 m from their start",
     ] {

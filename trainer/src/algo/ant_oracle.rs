@@ -18,6 +18,10 @@
 //!   the kind the student trained on). Its code is φ of the current observation with the
 //!   torso's x-y (in `qpos` and in the torso position) moved there. This is what a subgoal
 //!   teacher could get out of this student.
+//! - **Sensed-oracle reward** (`trainer diagnose` only): the same rule on what the teacher's
+//!   sensors see (objects less than 6 m away in the half-plane ahead), and straight ahead
+//!   when no apple is in sight. This is what a subgoal teacher with the teacher's own
+//!   observation could get out of this student by that rule.
 //!
 //! With the deployed agent's own reward between the two task rewards, a low oracle reward
 //! says the student cannot be steered (pretraining is the weak part); an oracle reward well
@@ -27,7 +31,7 @@ use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
 use crate::env::ant::deploy::{Outcome, Summary, count_caught};
-use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object};
+use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object, SENSOR_RANGE};
 use crate::env::ant::{Ant, AntModel, EPSILON, OBS_QPOS, OBS_TORSO_POS, action_of, distance};
 use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntObs, AntStudentModel, CODE};
 
@@ -162,6 +166,27 @@ pub fn diagnose(
     })
 }
 
+/// Task episodes with [`sensed_oracle_subgoal`]'s codes at most `step_limit` away (use
+/// [`AntDiagnostics::target_distance`], as the oracle does), on the seeds of
+/// [`diagnose`]'s task episodes: the sensed-oracle reward of the module doc.
+pub fn sensed_oracle(
+    student: &AntStudentModel,
+    model: &AntModel,
+    s: AntDiagSettings,
+    step_limit: f64,
+) -> Result<Summary, String> {
+    let seed = |i: u64| s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT;
+    let goals = Goals::SensedOracle {
+        step_limit: step_limit.max(f64::from(EPSILON)),
+    };
+    Summary::of(
+        (0..s.episodes)
+            .into_par_iter()
+            .map(|i| episode(student, model, s.t_teacher, goals, seed(i)))
+            .collect(),
+    )
+}
+
 /// One reach target's outcome.
 struct Reach {
     /// The student reached it.
@@ -250,6 +275,8 @@ enum Goals {
     Random,
     /// The scripted subgoal at most `step_limit` away.
     Oracle { step_limit: f64 },
+    /// The scripted subgoal among the objects the teacher's sensors see.
+    SensedOracle { step_limit: f64 },
 }
 
 /// The scripted subgoal's position from torso `(x, y)`: toward the nearest apple whose path
@@ -257,25 +284,60 @@ enum Goals {
 /// own position when no apple is left.
 #[must_use]
 pub fn oracle_subgoal(x: f64, y: f64, objects: &[Object], step_limit: f64) -> [f64; 2] {
+    toward_apple(x, y, objects, step_limit, |_| true).unwrap_or([x, y])
+}
+
+/// [`oracle_subgoal`] among the objects the teacher's sensors see from torso `(x, y)` with
+/// heading `heading` (less than [`SENSOR_RANGE`] away, at an angle in [−π/2, π/2) from
+/// the heading, as [`crate::env::ant::gather::sensors`] reads them); `step_limit` straight
+/// ahead when no apple is in sight.
+#[must_use]
+pub fn sensed_oracle_subgoal(
+    x: f64,
+    y: f64,
+    heading: f64,
+    objects: &[Object],
+    step_limit: f64,
+) -> [f64; 2] {
+    use std::f64::consts::PI;
+    let seen = |o: &Object| {
+        let (dx, dy) = (o.x - x, o.y - y);
+        let theta = (dy.atan2(dx) - heading + PI).rem_euclid(2.0 * PI) - PI;
+        dx.hypot(dy) < SENSOR_RANGE && (-PI / 2.0..PI / 2.0).contains(&theta)
+    };
+    toward_apple(x, y, objects, step_limit, seen).unwrap_or([
+        x + step_limit * heading.cos(),
+        y + step_limit * heading.sin(),
+    ])
+}
+
+/// The point at most `step_limit` from `(x, y)` toward the nearest of the `seen` apples
+/// whose path keeps a catch range from every `seen` bomb (else the nearest `seen` apple);
+/// none when no apple is seen.
+fn toward_apple(
+    x: f64,
+    y: f64,
+    objects: &[Object],
+    step_limit: f64,
+    seen: impl Fn(&Object) -> bool,
+) -> Option<[f64; 2]> {
     let clear = |a: &Object| {
         objects
             .iter()
-            .filter(|o| o.kind == Kind::Bomb)
+            .filter(|o| o.kind == Kind::Bomb && seen(o))
             .all(|b| segment_distance([x, y], [a.x, a.y], [b.x, b.y]) >= CATCH_RANGE)
     };
     let dist = |o: &Object| (o.x - x).hypot(o.y - y);
     let nearest = |only_clear: bool| {
         objects
             .iter()
-            .filter(|o| o.kind == Kind::Apple && (!only_clear || clear(o)))
+            .filter(|o| o.kind == Kind::Apple && seen(o) && (!only_clear || clear(o)))
             .min_by(|a, b| dist(a).total_cmp(&dist(b)))
     };
-    let Some(apple) = nearest(true).or_else(|| nearest(false)) else {
-        return [x, y];
-    };
+    let apple = nearest(true).or_else(|| nearest(false))?;
     let d = dist(apple);
     let k = if d > step_limit { step_limit / d } else { 1.0 };
-    [x + k * (apple.x - x), y + k * (apple.y - y)]
+    Some([x + k * (apple.x - x), y + k * (apple.y - y)])
 }
 
 /// The scripted subgoal's code in `env` with the ant observing `obs`: φ of `obs` with the
@@ -288,7 +350,32 @@ pub fn oracle_code(
     step_limit: f64,
 ) -> Result<[f32; CODE], hgr_core::Error> {
     let [x, y, _] = env.ant().torso_pos();
-    let [gx, gy] = oracle_subgoal(x, y, env.objects(), step_limit);
+    code_at(
+        student,
+        obs,
+        oracle_subgoal(x, y, env.objects(), step_limit),
+    )
+}
+
+/// [`oracle_code`] of [`sensed_oracle_subgoal`]'s point.
+pub fn sensed_oracle_code(
+    student: &AntStudentModel,
+    env: &AntGather,
+    obs: &AntObs,
+    step_limit: f64,
+) -> Result<[f32; CODE], hgr_core::Error> {
+    let [x, y, _] = env.ant().torso_pos();
+    let heading = env.ant().heading();
+    let goal = sensed_oracle_subgoal(x, y, heading, env.objects(), step_limit);
+    code_at(student, obs, goal)
+}
+
+/// φ of `obs` with the torso's x-y moved to `[gx, gy]`.
+fn code_at(
+    student: &AntStudentModel,
+    obs: &AntObs,
+    [gx, gy]: [f64; 2],
+) -> Result<[f32; CODE], hgr_core::Error> {
     let mut target = *obs;
     for at in [OBS_QPOS, OBS_TORSO_POS] {
         target[at] = gx as f32;
@@ -335,6 +422,10 @@ fn episode(
                 Goals::Oracle { step_limit } => {
                     oracle_code(student, &env, &obs, step_limit).map_err(|e| e.to_string())?
                 }
+                Goals::SensedOracle { step_limit } => {
+                    sensed_oracle_code(student, &env, &obs, step_limit)
+                        .map_err(|e| e.to_string())?
+                }
             };
         }
         let bins = student
@@ -373,6 +464,48 @@ mod tests {
         assert_eq!(oracle_subgoal(0.0, 0.0, &blocked, 10.0), [2.0, 0.0]);
         // No apple left: stay.
         assert_eq!(oracle_subgoal(3.0, -1.0, &blocked[1..], 1.0), [3.0, -1.0]);
+    }
+
+    #[test]
+    fn the_sensed_oracle_heads_only_for_apples_in_sight() {
+        use crate::env::ant::gather::sensors;
+        // Heading +x: the apple behind (−2, 0) and the far one (7, 0) are out of sight.
+        let objects = [
+            at(-2.0, 0.0, Kind::Apple),
+            at(7.0, 0.0, Kind::Apple),
+            at(3.0, 3.0, Kind::Apple),
+        ];
+        assert_eq!(oracle_subgoal(0.0, 0.0, &objects, 10.0), [-2.0, 0.0]);
+        assert_eq!(
+            sensed_oracle_subgoal(0.0, 0.0, 0.0, &objects, 10.0),
+            [3.0, 3.0]
+        );
+        // What it heads for is what the teacher's sensors read.
+        let (apples, _) = sensors(0.0, 0.0, 0.0, &objects[2..]);
+        assert!(apples.iter().any(|&a| a > 0.0));
+        let (behind, _) = sensors(0.0, 0.0, 0.0, &objects[..2]);
+        assert!(behind.iter().all(|&a| a == 0.0));
+        // No apple in sight: straight ahead along the heading, `step_limit` far.
+        let [x, y] =
+            sensed_oracle_subgoal(1.0, 1.0, std::f64::consts::FRAC_PI_2, &objects[..1], 0.5);
+        assert!(
+            (x - 1.0).abs() < 1e-12 && (y - 1.5).abs() < 1e-12,
+            "{x} {y}"
+        );
+        // A bomb out of sight does not block a path; one in sight does.
+        let behind_bomb = [
+            at(2.0, 0.0, Kind::Apple),
+            at(1.0, 0.0, Kind::Bomb),
+            at(0.0, 4.0, Kind::Apple),
+        ];
+        // Heading +y: the bomb on the path to (2, 0) is at −90°, in sight; (0, 4) is clear.
+        assert_eq!(
+            sensed_oracle_subgoal(0.0, 0.0, std::f64::consts::FRAC_PI_2, &behind_bomb, 10.0),
+            [0.0, 4.0]
+        );
+        // Heading −x, turned 180°: only (2, 0) and its bomb are behind; nothing in sight.
+        let [x, y] = sensed_oracle_subgoal(0.0, 0.0, std::f64::consts::PI, &behind_bomb[..2], 1.0);
+        assert!((x + 1.0).abs() < 1e-12 && y.abs() < 1e-12, "{x} {y}");
     }
 
     #[test]

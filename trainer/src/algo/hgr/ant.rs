@@ -695,6 +695,31 @@ impl HgrTrainer<Gather> {
         )
     }
 
+    /// The student's task episodes on the scripted subgoals among what the teacher's sensors
+    /// see ([`crate::algo::ant_oracle::sensed_oracle`]), at most `step_limit` m away, on the
+    /// seeds of [`HgrTrainer::diagnostics`]'s episodes.
+    pub fn sensed_oracle(
+        &self,
+        episodes: u64,
+        seed_offset: u64,
+        step_limit: f64,
+    ) -> Result<crate::env::ant::deploy::Summary, String> {
+        let cfg = self.config();
+        crate::algo::ant_oracle::sensed_oracle(
+            self.student(),
+            self.model(),
+            crate::algo::ant_oracle::AntDiagSettings {
+                t_monitor: cfg.game.t_monitor,
+                t_student: cfg.game.t_student,
+                t_teacher: cfg.t_teacher,
+                targets: 0,
+                episodes,
+                seed_offset,
+            },
+            step_limit,
+        )
+    }
+
     /// The deployed agent's evaluation (`blob`, this trainer's export), with its means.
     pub fn evaluate_summary(
         &self,
