@@ -19,9 +19,9 @@
 //!   torso's x-y (in `qpos` and in the torso position) moved there. This is what a subgoal
 //!   teacher could get out of this student.
 //! - **Sensed-oracle reward** (`trainer diagnose` only): the same rule on what the teacher's
-//!   sensors see (objects less than 6 m away in the half-plane ahead), and straight ahead
-//!   when no apple is in sight. This is what a subgoal teacher with the teacher's own
-//!   observation could get out of this student by that rule.
+//!   sensors see (objects less than 6 m away in the half-plane ahead, `gather::sighting`),
+//!   and straight ahead when no apple is in sight. This is what a subgoal teacher with the
+//!   teacher's own observation could get out of this student by that rule.
 //!
 //! With the deployed agent's own reward between the two task rewards, a low oracle reward
 //! says the student cannot be steered (pretraining is the weak part); an oracle reward well
@@ -31,7 +31,7 @@ use hgr_core::rng::Pcg32;
 use rayon::prelude::*;
 
 use crate::env::ant::deploy::{Outcome, Summary, count_caught};
-use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object, SENSOR_RANGE};
+use crate::env::ant::gather::{AntGather, CATCH_RANGE, Kind, OBS_GATHER, Object, sighting};
 use crate::env::ant::{Ant, AntModel, EPSILON, OBS_QPOS, OBS_TORSO_POS, action_of, distance};
 use crate::nets::ant::{self as nets, AntGoal, AntMonitor, AntObs, AntStudentModel, CODE};
 
@@ -94,7 +94,7 @@ pub fn diagnose(
     model: &AntModel,
     s: AntDiagSettings,
 ) -> Result<AntDiagnostics, String> {
-    let seed = |i: u64| s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT;
+    let seed = |i: u64| eval_seed(s, i);
     // The monitor's targets first, then the student's turns toward each: with the target's
     // own goal, and with the next live target's goal (a decoy: what the student reaches of
     // a target it was not told about).
@@ -141,14 +141,7 @@ pub fn diagnose(
         dist / targets as f64
     };
     let step_limit = target_distance.max(f64::from(EPSILON));
-    let summary = |goals: Goals| -> Result<Summary, String> {
-        Summary::of(
-            (0..s.episodes)
-                .into_par_iter()
-                .map(|i| episode(student, model, s.t_teacher, goals, seed(i)))
-                .collect(),
-        )
-    };
+    let summary = |goals: Goals| task_episodes(student, model, s, goals);
     Ok(AntDiagnostics {
         reach_rate: frac(reached, targets),
         target_distance,
@@ -175,14 +168,30 @@ pub fn sensed_oracle(
     s: AntDiagSettings,
     step_limit: f64,
 ) -> Result<Summary, String> {
-    let seed = |i: u64| s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT;
     let goals = Goals::SensedOracle {
         step_limit: step_limit.max(f64::from(EPSILON)),
     };
+    task_episodes(student, model, s, goals)
+}
+
+/// Seed `i` of the diagnostics' episodes (the top bit cleared, as for every evaluation
+/// seed).
+fn eval_seed(s: AntDiagSettings, i: u64) -> u64 {
+    s.seed_offset.wrapping_add(i) & !hgr_core::maze::TRAINING_SEED_BIT
+}
+
+/// `s.episodes` greedy task episodes with codes from `goals`, in parallel, summed in seed
+/// order.
+fn task_episodes(
+    student: &AntStudentModel,
+    model: &AntModel,
+    s: AntDiagSettings,
+    goals: Goals,
+) -> Result<Summary, String> {
     Summary::of(
         (0..s.episodes)
             .into_par_iter()
-            .map(|i| episode(student, model, s.t_teacher, goals, seed(i)))
+            .map(|i| episode(student, model, s.t_teacher, goals, eval_seed(s, i)))
             .collect(),
     )
 }
@@ -288,9 +297,8 @@ pub fn oracle_subgoal(x: f64, y: f64, objects: &[Object], step_limit: f64) -> [f
 }
 
 /// [`oracle_subgoal`] among the objects the teacher's sensors see from torso `(x, y)` with
-/// heading `heading` (less than [`SENSOR_RANGE`] away, at an angle in [−π/2, π/2) from
-/// the heading, as [`crate::env::ant::gather::sensors`] reads them); `step_limit` straight
-/// ahead when no apple is in sight.
+/// heading `heading` ([`sighting`], as [`crate::env::ant::gather::sensors`] reads them);
+/// `step_limit` straight ahead when no apple is in sight.
 #[must_use]
 pub fn sensed_oracle_subgoal(
     x: f64,
@@ -299,12 +307,7 @@ pub fn sensed_oracle_subgoal(
     objects: &[Object],
     step_limit: f64,
 ) -> [f64; 2] {
-    use std::f64::consts::PI;
-    let seen = |o: &Object| {
-        let (dx, dy) = (o.x - x, o.y - y);
-        let theta = (dy.atan2(dx) - heading + PI).rem_euclid(2.0 * PI) - PI;
-        dx.hypot(dy) < SENSOR_RANGE && (-PI / 2.0..PI / 2.0).contains(&theta)
-    };
+    let seen = |o: &Object| sighting(x, y, heading, o).is_some();
     toward_apple(x, y, objects, step_limit, seen).unwrap_or([
         x + step_limit * heading.cos(),
         y + step_limit * heading.sin(),
@@ -355,19 +358,6 @@ pub fn oracle_code(
         obs,
         oracle_subgoal(x, y, env.objects(), step_limit),
     )
-}
-
-/// [`oracle_code`] of [`sensed_oracle_subgoal`]'s point.
-pub fn sensed_oracle_code(
-    student: &AntStudentModel,
-    env: &AntGather,
-    obs: &AntObs,
-    step_limit: f64,
-) -> Result<[f32; CODE], hgr_core::Error> {
-    let [x, y, _] = env.ant().torso_pos();
-    let heading = env.ant().heading();
-    let goal = sensed_oracle_subgoal(x, y, heading, env.objects(), step_limit);
-    code_at(student, obs, goal)
 }
 
 /// φ of `obs` with the torso's x-y moved to `[gx, gy]`.
@@ -423,8 +413,10 @@ fn episode(
                     oracle_code(student, &env, &obs, step_limit).map_err(|e| e.to_string())?
                 }
                 Goals::SensedOracle { step_limit } => {
-                    sensed_oracle_code(student, &env, &obs, step_limit)
-                        .map_err(|e| e.to_string())?
+                    let [x, y, _] = env.ant().torso_pos();
+                    let goal =
+                        sensed_oracle_subgoal(x, y, env.ant().heading(), env.objects(), step_limit);
+                    code_at(student, &obs, goal).map_err(|e| e.to_string())?
                 }
             };
         }

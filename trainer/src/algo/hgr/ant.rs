@@ -91,8 +91,8 @@ pub struct Slot {
     rng: Pcg32,
     seeds: Pcg32,
     book: RoundBook,
-    /// The iteration's work between its pieces ([`Gather::play_games_part`],
-    /// [`Gather::run_episodes_part`]); idle between iterations.
+    /// The iteration's work between its pieces ([`HgrEnv::play_games`],
+    /// [`HgrEnv::run_episodes`]); idle between iterations.
     pending: Pending,
 }
 
@@ -110,11 +110,9 @@ enum Pending {
         /// The game under way.
         game: Option<GameProgress<AntState>>,
     },
-    /// Fine-tuning: the episodes so far.
+    /// Fine-tuning: the episodes so far (`batch.episodes` counts the finished ones).
     Episodes {
         batch: EpisodeSamples<AntStudentInput, AntTeacherInput>,
-        /// Episodes finished.
-        episodes: usize,
         /// The episode under way.
         episode: Option<EpisodeRun>,
     },
@@ -284,23 +282,10 @@ impl HgrEnv for Gather {
 
     const PIECES: bool = true;
 
-    #[inline(always)]
-    fn play_games(
-        cfg: &HgrConfig<GatherConfig>,
-        nets: Nets<'_, Gather>,
-        slot: &mut Slot,
-    ) -> Result<GameSamples<AntMonitorInput, AntStudentInput>, TrainError> {
-        loop {
-            if let Some(samples) = Self::play_games_part(cfg, nets, slot)? {
-                return Ok(samples);
-            }
-        }
-    }
-
     /// One round of the slot's games: a round is at most T_M + T_S steps, where a slot's
     /// iteration (`games_per_iteration` games of K rounds) runs for hundreds.
     #[inline(always)]
-    fn play_games_part(
+    fn play_games(
         cfg: &HgrConfig<GatherConfig>,
         nets: Nets<'_, Gather>,
         slot: &mut Slot,
@@ -354,6 +339,8 @@ impl HgrEnv for Gather {
         Ok(Some(game_samples(&record)))
     }
 
+    /// One teacher decision (T_Tea steps) of the slot's episodes, of which there are 20
+    /// an episode.
     #[inline(always)]
     fn run_episodes(
         cfg: &HgrConfig<GatherConfig>,
@@ -362,34 +349,10 @@ impl HgrEnv for Gather {
         train: bool,
         inv_temp: f32,
         slot: &mut Slot,
-    ) -> Result<EpisodeSamples<AntStudentInput, AntTeacherInput>, TrainError> {
-        loop {
-            if let Some(batch) =
-                Self::run_episodes_part(cfg, nets, code_map, train, inv_temp, slot)?
-            {
-                return Ok(batch);
-            }
-        }
-    }
-
-    /// One teacher decision (T_Tea steps) of the slot's episodes, of which there are 20
-    /// an episode.
-    #[inline(always)]
-    fn run_episodes_part(
-        cfg: &HgrConfig<GatherConfig>,
-        nets: Nets<'_, Gather>,
-        code_map: Option<&CodeMap>,
-        train: bool,
-        inv_temp: f32,
-        slot: &mut Slot,
     ) -> Result<Option<EpisodeSamples<AntStudentInput, AntTeacherInput>>, TrainError> {
-        let (mut batch, mut episodes, episode) = match std::mem::take(&mut slot.pending) {
-            Pending::Episodes {
-                batch,
-                episodes,
-                episode,
-            } => (batch, episodes, episode),
-            _ => (EpisodeSamples::default(), 0, None),
+        let (mut batch, episode) = match std::mem::take(&mut slot.pending) {
+            Pending::Episodes { batch, episode } => (batch, episode),
+            _ => (EpisodeSamples::default(), None),
         };
         let mut episode = match episode {
             Some(run) => run,
@@ -415,12 +378,10 @@ impl HgrEnv for Gather {
             batch.episodes += 1;
             batch.deaths += u64::from(episode.died);
             batch.reward += f64::from(episode.total);
-            episodes += 1;
         }
-        if episodes < cfg.episodes_per_iteration {
+        if batch.episodes < cfg.episodes_per_iteration as u64 {
             slot.pending = Pending::Episodes {
                 batch,
-                episodes,
                 episode: (!over).then_some(episode),
             };
             return Ok(None);

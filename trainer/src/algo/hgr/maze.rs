@@ -202,7 +202,8 @@ impl HgrEnv for Maze {
         cfg: &HgrConfig<maze::Config>,
         nets: Nets<'_, Maze>,
         slot: &mut Slot,
-    ) -> Result<GameSamples<MonitorInput, StudentInput>, TrainError> {
+    ) -> Result<Option<GameSamples<MonitorInput, StudentInput>>, TrainError> {
+        // A MazeBase iteration is short games: one piece.
         let form = cfg.encoder;
         let mut record = GameRecord::default();
         let mut players = NetPlayers {
@@ -268,7 +269,7 @@ impl HgrEnv for Maze {
                 })
                 .collect();
         }
-        Ok(out)
+        Ok(Some(out))
     }
 
     #[inline(always)]
@@ -279,7 +280,8 @@ impl HgrEnv for Maze {
         train: bool,
         inv_temp: f32,
         slot: &mut Slot,
-    ) -> Result<EpisodeSamples<StudentInput, TeacherInput>, TrainError> {
+    ) -> Result<Option<EpisodeSamples<StudentInput, TeacherInput>>, TrainError> {
+        // One piece, as for the games.
         let mut batch = EpisodeSamples::default();
         for _ in 0..cfg.episodes_per_iteration {
             let state = slot.runner.fresh_state();
@@ -297,7 +299,7 @@ impl HgrEnv for Maze {
                 &mut batch,
             )?;
         }
-        Ok(batch)
+        Ok(Some(batch))
     }
 
     fn spec(cfg: &HgrConfig<maze::Config>) -> Result<hgr_runtime::Spec, hgr_runtime::Error> {

@@ -757,16 +757,19 @@ pub trait HgrEnv: Sized + 'static {
         shared: &Self::Shared,
         i: usize,
     ) -> Result<Self::Slot, String>;
-    /// One pretraining iteration's games in one slot, as samples.
+    /// The next piece of one pretraining iteration's games in one slot, and the games'
+    /// samples after the last piece (`None` before it). An environment that does not cut
+    /// its iteration ([`HgrEnv::PIECES`] off) gives the whole at once.
     #[allow(clippy::type_complexity)]
     fn play_games(
         cfg: &HgrConfig<Self::Config>,
         nets: Nets<'_, Self>,
         slot: &mut Self::Slot,
-    ) -> Result<GameSamples<MonitorInputOf<Self>, StudentInputOf<Self>>, TrainError>;
-    /// One fine-tuning iteration's task episodes in one slot, as samples: the teacher's
-    /// codes (through `code_map`), or uniformly random codes in [−5, 5]^K when `train` is
-    /// off; the student samples from `softmax(logits · inv_temp)`.
+    ) -> Result<Option<GameSamples<MonitorInputOf<Self>, StudentInputOf<Self>>>, TrainError>;
+    /// The next piece of one fine-tuning iteration's task episodes in one slot, and their
+    /// samples after the last piece, as [`HgrEnv::play_games`]: the teacher's codes
+    /// (through `code_map`), or uniformly random codes in [−5, 5]^K when `train` is off;
+    /// the student samples from `softmax(logits · inv_temp)`.
     #[allow(clippy::type_complexity)]
     fn run_episodes(
         cfg: &HgrConfig<Self::Config>,
@@ -775,38 +778,12 @@ pub trait HgrEnv: Sized + 'static {
         train: bool,
         inv_temp: f32,
         slot: &mut Self::Slot,
-    ) -> Result<EpisodeSamples<StudentInputOf<Self>, TeacherInputOf<Self>>, TrainError>;
-    /// Whether the rollouts run a slot's iteration in pieces ([`HgrEnv::play_games_part`],
-    /// [`HgrEnv::run_episodes_part`]) and deal the pieces of all slots to the threads as
-    /// they free up: for an environment whose slot's iteration is one long episode (the
-    /// ant), so no thread waits on another's last episode.
+    ) -> Result<Option<EpisodeSamples<StudentInputOf<Self>, TeacherInputOf<Self>>>, TrainError>;
+    /// Whether [`HgrEnv::play_games`] and [`HgrEnv::run_episodes`] cut a slot's iteration
+    /// into pieces, which the rollouts deal to the threads as they free up: for an
+    /// environment whose slot's iteration is one long episode (the ant), so no thread waits
+    /// on another's last episode.
     const PIECES: bool = false;
-    /// The next piece of [`HgrEnv::play_games`] in `slot`, and its samples after the
-    /// last; pieces in turn give what `play_games` gives. By default the whole.
-    #[allow(clippy::type_complexity)]
-    #[inline(always)]
-    fn play_games_part(
-        cfg: &HgrConfig<Self::Config>,
-        nets: Nets<'_, Self>,
-        slot: &mut Self::Slot,
-    ) -> Result<Option<GameSamples<MonitorInputOf<Self>, StudentInputOf<Self>>>, TrainError> {
-        Self::play_games(cfg, nets, slot).map(Some)
-    }
-    /// The next piece of [`HgrEnv::run_episodes`] in `slot`, and its samples after the
-    /// last; pieces in turn give what `run_episodes` gives. By default the whole.
-    #[allow(clippy::type_complexity)]
-    #[inline(always)]
-    fn run_episodes_part(
-        cfg: &HgrConfig<Self::Config>,
-        nets: Nets<'_, Self>,
-        code_map: Option<&CodeMap>,
-        train: bool,
-        inv_temp: f32,
-        slot: &mut Self::Slot,
-    ) -> Result<Option<EpisodeSamples<StudentInputOf<Self>, TeacherInputOf<Self>>>, TrainError>
-    {
-        Self::run_episodes(cfg, nets, code_map, train, inv_temp, slot).map(Some)
-    }
     /// The deployed agent's spec for the runtime.
     fn spec(cfg: &HgrConfig<Self::Config>) -> Result<hgr_runtime::Spec, hgr_runtime::Error>;
     /// The deployed agent's weight blob.
@@ -1138,13 +1115,10 @@ impl<E: HgrEnv> HgrTrainer<E> {
             teacher: &*self.teacher,
         };
         let rollout = std::time::Instant::now();
-        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> = step_slots::<E, _>(
-            cfg,
-            &mut self.slots,
-            &[],
-            |slot| E::play_games(cfg, nets, slot),
-            |slot| E::play_games_part(cfg, nets, slot),
-        );
+        let batches: Vec<Result<Vec<GameSamples<_, _>>, TrainError>> =
+            step_slots::<E, _>(cfg, &mut self.slots, &[], |slot| {
+                E::play_games(cfg, nets, slot)
+            });
         ROLLOUT_NANOS.fetch_add(
             rollout.elapsed().as_nanos() as u64,
             std::sync::atomic::Ordering::Relaxed,
@@ -1265,7 +1239,6 @@ impl<E: HgrEnv> HgrTrainer<E> {
             &mut self.slots,
             code_map.map_or(&[], |m| &m.1),
             |slot| E::run_episodes(cfg, nets, code_map, train, inv_temp, slot),
-            |slot| E::run_episodes_part(cfg, nets, code_map, train, inv_temp, slot),
         );
         ROLLOUT_NANOS.fetch_add(
             rollout.elapsed().as_nanos() as u64,
@@ -1349,30 +1322,32 @@ impl<E: HgrEnv> HgrTrainer<E> {
     }
 }
 
-/// `step` on every slot, in parallel groups of `E::ENV_GROUP` compiled for the widest
-/// vectors this CPU has; each group's results in slot order (a group stops at its first
-/// error). With [`HgrEnv::PIECES`] the slots run `part` in pieces instead
-/// ([`interleave_slots`]), with the same results. In a training run split over MPI ranks
-/// (feature `mpi`), the slots are dealt out over the ranks one by one and every rank gets
-/// every slot's results and state afterwards (`algo::ranks`): the same results, in slot
-/// order.
+/// `part` on every slot until it gives the slot's result, in parallel groups of
+/// `E::ENV_GROUP` compiled for the widest vectors this CPU has; each group's results in
+/// slot order (a group stops at its first error). With [`HgrEnv::PIECES`] the slots' pieces
+/// are interleaved instead ([`interleave_slots`]), with the same results. In a training run
+/// split over MPI ranks (feature `mpi`), the slots are dealt out over the ranks one by one
+/// and every rank gets every slot's results and state afterwards (`algo::ranks`): the same
+/// results, in slot order.
 fn step_slots<E: HgrEnv, R: Wire + Send>(
     cfg: &HgrConfig<E::Config>,
     slots: &mut [E::Slot],
     tallies: &[std::sync::Arc<std::sync::atomic::AtomicU64>],
-    step: impl Fn(&mut E::Slot) -> Result<R, TrainError> + Sync,
     part: impl Fn(&mut E::Slot) -> Result<Option<R>, TrainError> + Sync,
 ) -> Vec<Result<Vec<R>, TrainError>> {
+    // A slot's pieces in turn, to its result.
+    let whole = |slot: &mut E::Slot| -> Result<R, TrainError> {
+        crate::engine::simd::widest(
+            #[inline(always)]
+            || loop {
+                if let Some(r) = part(slot)? {
+                    return Ok(r);
+                }
+            },
+        )
+    };
     let group = |slots: &mut [E::Slot]| -> Result<Vec<R>, TrainError> {
-        slots
-            .iter_mut()
-            .map(|slot| {
-                crate::engine::simd::widest(
-                    #[inline(always)]
-                    || step(slot),
-                )
-            })
-            .collect()
+        slots.iter_mut().map(whole).collect()
     };
     // On MPI ranks each slot is dealt out on its own: the results are joined in slot order
     // either way, and single slots balance the ranks best.
@@ -1381,12 +1356,7 @@ fn step_slots<E: HgrEnv, R: Wire + Send>(
         slots,
         1,
         tallies,
-        |one| {
-            crate::engine::simd::widest(
-                #[inline(always)]
-                || step(&mut one[0]),
-            )
-        },
+        |one| whole(&mut one[0]),
         |slot| postcard::to_stdvec(&E::slot_file(slot)).ok(),
         |slot, bytes, i| {
             let saved: E::SlotFile = postcard::from_bytes(bytes).map_err(|e| e.to_string())?;

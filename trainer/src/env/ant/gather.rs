@@ -146,16 +146,9 @@ pub fn sensors(
     let mut nearest = [[f64::INFINITY; N_SENSOR_BINS]; 2];
     let bin_width = PI / N_SENSOR_BINS as f64;
     for o in objects {
-        let (dx, dy) = (o.x - x, o.y - y);
-        let d = (dx * dx + dy * dy).sqrt();
-        if d >= SENSOR_RANGE {
+        let Some((d, theta)) = sighting(x, y, heading, o) else {
             continue;
-        }
-        // The angle from the heading, wrapped into [−π, π).
-        let theta = (dy.atan2(dx) - heading + PI).rem_euclid(2.0 * PI) - PI;
-        if !(-PI / 2.0..PI / 2.0).contains(&theta) {
-            continue;
-        }
+        };
         let bin = (((theta + PI / 2.0) / bin_width).floor() as usize).min(N_SENSOR_BINS - 1);
         let (k, readings) = match o.kind {
             Kind::Apple => (0, &mut apples),
@@ -167,6 +160,21 @@ pub fn sensors(
         }
     }
     (apples, bombs)
+}
+
+/// Where the sensors see `o` from `(x, y)` with heading `heading`: its distance and its
+/// angle from the heading in [−π/2, π/2), when it is less than [`SENSOR_RANGE`] away in the
+/// half-plane ahead; none otherwise.
+#[must_use]
+pub fn sighting(x: f64, y: f64, heading: f64, o: &Object) -> Option<(f64, f64)> {
+    let (dx, dy) = (o.x - x, o.y - y);
+    let d = (dx * dx + dy * dy).sqrt();
+    if d >= SENSOR_RANGE {
+        return None;
+    }
+    // The angle from the heading, wrapped into [−π, π).
+    let theta = (dy.atan2(dx) - heading + PI).rem_euclid(2.0 * PI) - PI;
+    (-PI / 2.0..PI / 2.0).contains(&theta).then_some((d, theta))
 }
 
 impl AntGather {
