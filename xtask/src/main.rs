@@ -509,6 +509,13 @@ fn criterion_summary(args: &[String], summary: &mut BTreeMap<String, f64>) -> Re
     }
     // The trainer's benchmarks link MuJoCo.
     setup_mujoco()?;
+    // The AntGather training benchmark writes its paired ratio here (it is not a criterion
+    // measurement); only this run's goes into the summary.
+    let paired = target_dir().join("tmp").join(ANT_PAIRED_FILE);
+    if paired.exists() {
+        std::fs::remove_file(&paired)
+            .with_context(|| format!("could not clear {}", paired.display()))?;
+    }
     let mut cargo_args = vec!["bench"];
     if args.is_empty() {
         cargo_args.push("--workspace");
@@ -542,8 +549,23 @@ fn criterion_summary(args: &[String], summary: &mut BTreeMap<String, f64>) -> Re
         let ratio = train / (2.0 * raw);
         summary.insert("trainer.ant_train_over_physics".to_string(), ratio);
     }
+    // The same ratio with each training sample timed between stretches of bare MuJoCo on
+    // the same two threads (the median over pairs), which the host's swings move less.
+    if paired.exists() {
+        let text = std::fs::read_to_string(&paired)
+            .with_context(|| format!("could not read {}", paired.display()))?;
+        let ratio: f64 = text
+            .trim()
+            .parse()
+            .with_context(|| format!("no ratio in {}: {text:?}", paired.display()))?;
+        summary.insert("trainer.ant_train_over_physics_paired".to_string(), ratio);
+    }
     Ok(())
 }
+
+/// The file under `target/tmp` where `trainer/benches/trainer.rs` leaves the paired
+/// AntGather ratio.
+const ANT_PAIRED_FILE: &str = "ant_train_over_physics_paired";
 
 /// Walks criterion's output for `new/benchmark.json` files. The benchmark id `group/name`
 /// becomes the key `group.name`; the value is the median time per iteration in nanoseconds,
