@@ -195,18 +195,23 @@ fn ant_train(c: &mut Criterion) {
     let mut group = c.benchmark_group("trainer");
     group.sample_size(10);
     group.throughput(Throughput::Elements(NOMINAL));
+    // One pretraining and one fine-tuning iteration: their environment steps and time.
+    let mut iteration_pair = || {
+        let before = pretrain.global_step() + finetune.global_step();
+        let start = Instant::now();
+        pool.install(|| {
+            pretrain.iterate().expect("finite training");
+            finetune.iterate().expect("finite training");
+        });
+        let elapsed = start.elapsed();
+        let steps = (pretrain.global_step() + finetune.global_step() - before).max(1);
+        (steps, elapsed)
+    };
     group.bench_function("ant_train_sps", |b| {
         b.iter_custom(|iters| {
             let mut total = Duration::ZERO;
             for _ in 0..iters {
-                let before = pretrain.global_step() + finetune.global_step();
-                let start = Instant::now();
-                pool.install(|| {
-                    pretrain.iterate().expect("finite training");
-                    finetune.iterate().expect("finite training");
-                });
-                let elapsed = start.elapsed();
-                let steps = (pretrain.global_step() + finetune.global_step() - before).max(1);
+                let (steps, elapsed) = iteration_pair();
                 total += elapsed.mul_f64(NOMINAL as f64 / steps as f64);
             }
             total
@@ -230,14 +235,8 @@ fn ant_train(c: &mut Criterion) {
     let mut ratios = Vec::with_capacity(PAIRS);
     for _ in 0..PAIRS {
         let before_rate = physics();
-        let before = pretrain.global_step() + finetune.global_step();
-        let start = Instant::now();
-        pool.install(|| {
-            pretrain.iterate().expect("finite training");
-            finetune.iterate().expect("finite training");
-        });
-        let steps = pretrain.global_step() + finetune.global_step() - before;
-        let train_rate = steps as f64 / start.elapsed().as_secs_f64();
+        let (steps, elapsed) = iteration_pair();
+        let train_rate = steps as f64 / elapsed.as_secs_f64();
         let after_rate = physics();
         ratios.push(train_rate / (0.5 * (before_rate + after_rate)));
     }
