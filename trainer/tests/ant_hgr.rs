@@ -681,3 +681,51 @@ fn teacher_imitation_is_refused_on_mazebase_and_with_bad_values() {
         "{err}"
     );
 }
+
+#[test]
+fn teacher_shaping_trains_the_teacher_on_its_sensors_and_reports_the_task_reward() {
+    // Fine-tuning from the first iteration: the first rollout is the same bits with and
+    // without the shaping (it only enters the teacher's update), so the reported epoch
+    // reward is the same, while the teacher's update, and the teacher after it, differ.
+    let run = |shaping: f32| {
+        let mut cfg = small(6);
+        cfg.pretrain = false;
+        cfg.teacher_shaping = shaping;
+        let mut t = AntHgrTrainer::new(cfg).unwrap();
+        let s = t.iterate().unwrap();
+        (s.episode_reward, s.teacher.value, t.teacher().log_std)
+    };
+    let (plain_reward, plain_value, plain_std) = run(0.0);
+    let (shaped_reward, shaped_value, shaped_std) = run(2.0);
+    assert!(plain_reward.is_finite());
+    assert_eq!(plain_reward.to_bits(), shaped_reward.to_bits());
+    assert_ne!(plain_value.to_bits(), shaped_value.to_bits());
+    assert_ne!(plain_std, shaped_std);
+}
+
+#[test]
+fn teacher_shaping_is_refused_on_mazebase_and_when_negative_or_nan() {
+    for bad in [-1.0, f32::NAN, f32::INFINITY] {
+        let s = HgrSettings {
+            teacher_shaping: bad,
+            ..HgrSettings::ant()
+        };
+        let err = s.to_config(GatherConfig, 1, 1000).validate().unwrap_err();
+        assert!(err.contains("teacher_shaping"), "{err}");
+    }
+    let ok = HgrSettings {
+        teacher_shaping: 1.0,
+        ..HgrSettings::ant()
+    };
+    assert!(ok.to_config(GatherConfig, 1, 1000).validate().is_ok());
+    let maze = HgrSettings {
+        teacher_shaping: 1.0,
+        ..HgrSettings::default()
+    };
+    let cfg = maze.to_config(hgr_core::maze::Config::new(7, 7, 3).unwrap(), 1, 1000);
+    let err = cfg.validate().unwrap_err();
+    assert!(
+        err.contains("teacher_shaping") && err.contains("MazeBase"),
+        "{err}"
+    );
+}

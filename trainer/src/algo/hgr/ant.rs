@@ -47,7 +47,7 @@ use crate::engine::loss;
 use crate::engine::ppo::TrainError;
 use crate::env::GameEnv;
 pub use crate::env::ant::GatherConfig;
-use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_GATHER};
+use crate::env::ant::gather::{AntGather, EPISODE_STEPS, OBS_APPLES, OBS_BOMBS, OBS_GATHER};
 use crate::env::ant::{AntGame, AntModel, AntState, BIN_TORQUES, N_BINS, N_HEADS, OBS_ANT};
 use crate::nets::ant::{
     self as nets, AntGoal, AntMonitor, AntMonitorInput, AntObs, AntStudentInput, AntStudentModel,
@@ -369,6 +369,7 @@ impl HgrEnv for Gather {
                 slot,
                 inv_temp,
                 (cfg.teacher_imitation.coef > 0.0).then_some(cfg.teacher_imitation.reach),
+                (cfg.teacher_shaping > 0.0).then_some((cfg.teacher_shaping, cfg.teacher_ppo.gamma)),
                 &mut episode,
                 &mut batch,
             )?;
@@ -816,6 +817,22 @@ pub(crate) fn action_of_code(code: &[f32; CODE]) -> [f32; CODE] {
     code.map(|c| c.clamp(-5.0, 5.0) / 1.5)
 }
 
+/// The potential of `[hgr] teacher_shaping`: the apple sensor bins' sum minus the bomb
+/// bins' in an AntGather observation (each bin 1 − d/6 m for its nearest object, 0 empty).
+pub(crate) fn sensor_potential(full: &[f32; OBS_GATHER]) -> f32 {
+    let apples: f32 = full[OBS_APPLES..OBS_BOMBS].iter().sum();
+    let bombs: f32 = full[OBS_BOMBS..OBS_GATHER].iter().sum();
+    apples - bombs
+}
+
+/// A teacher decision's reward `r` shaped by the potential: `r + c·(γ·Φ(s') − Φ(s))`, with
+/// Φ(s') = 0 when the episode ended (`after` none), so that the shaping sums to −c·Φ(s₀)
+/// over an episode whatever the teacher did (discounted: potential-based shaping keeps the
+/// optimal policies).
+pub(crate) fn shaped_reward(r: f32, coef: f32, gamma: f32, before: f32, after: Option<f32>) -> f32 {
+    r + coef * (gamma * after.unwrap_or(0.0) - before)
+}
+
 /// A new AntGather episode in `slot` (its next training seed), observed.
 fn begin_episode(slot: &mut Slot) -> EpisodeRun {
     let seed = slot.next_seed();
@@ -836,7 +853,9 @@ fn begin_episode(slot: &mut Slot) -> EpisodeRun {
 /// on `g = z − φ(s)` for `t_teacher` steps.
 /// With `imitate` (the scripted subgoal's reach, m) and `train`, the decision also records
 /// the scripted subgoal's code as a teacher imitation input (relative to φ(s) with
-/// `relative`).
+/// `relative`). With `shaping` (`[hgr] teacher_shaping` and the teacher's γ) the teacher's
+/// sample is rewarded `r + c·(γ·Φ(s') − Φ(s))` ([`sensor_potential`]); the episode's total
+/// stays the task reward.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn decide(
@@ -849,6 +868,7 @@ fn decide(
     slot: &mut Slot,
     inv_temp: f32,
     imitate: Option<f32>,
+    shaping: Option<(f32, f32)>,
     episode: &mut EpisodeRun,
     batch: &mut EpisodeSamples<AntStudentInput, AntTeacherInput>,
 ) -> Result<(), TrainError> {
@@ -919,6 +939,16 @@ fn decide(
     }
     episode.total += macro_reward;
     if train {
+        let shaped = match shaping {
+            Some((coef, gamma)) => shaped_reward(
+                macro_reward,
+                coef,
+                gamma,
+                sensor_potential(&teacher_obs),
+                (!slot.env.done()).then(|| sensor_potential(full)),
+            ),
+            None => macro_reward,
+        };
         batch.teacher.push(Sample {
             input: AntTeacherInput {
                 obs: teacher_obs,
@@ -926,7 +956,7 @@ fn decide(
             },
             logp: loss::gaussian_log_prob(&t_acts.mean, &teacher.log_std, &raw),
             value: t_acts.value,
-            reward: macro_reward,
+            reward: shaped,
             done: slot.env.done(),
         });
     }
@@ -936,6 +966,52 @@ fn decide(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sensor_potential_is_apples_seen_minus_bombs_seen() {
+        use crate::env::ant::gather::{Kind, Object};
+        let mut env = AntGather::new(crate::env::ant::load_model().unwrap(), 3).unwrap();
+        env.reset(3);
+        let [x, y, _] = env.ant().torso_pos();
+        let h = env.ant().heading();
+        let at = |d: f64, a: f64, kind| Object {
+            x: x + d * (h + a).cos(),
+            y: y + d * (h + a).sin(),
+            kind,
+        };
+        let mut full = [0.0f32; OBS_GATHER];
+        let mut potential = |objects: Vec<Object>| {
+            env.set_objects(objects);
+            env.observe(&mut full);
+            sensor_potential(&full)
+        };
+        assert_eq!(potential(vec![]), 0.0);
+        // An apple 3 m ahead reads 1 − 3/6; a bomb 1.5 m off to the left reads 0.75.
+        let apple = potential(vec![at(3.0, 0.0, Kind::Apple)]);
+        assert!((apple - 0.5).abs() < 1e-6, "{apple}");
+        let both = potential(vec![at(3.0, 0.0, Kind::Apple), at(1.5, 1.0, Kind::Bomb)]);
+        assert!((both - (0.5 - 0.75)).abs() < 1e-6, "{both}");
+        // Behind the torso, out of sight: nothing.
+        assert_eq!(
+            potential(vec![at(2.0, std::f64::consts::PI, Kind::Apple)]),
+            0.0
+        );
+    }
+
+    #[test]
+    fn the_shaping_rewards_approach_and_sums_to_the_start_potential() {
+        // Coming nearer an apple pays; at γ = 1 the shaping over an episode telescopes
+        // to −c·Φ(s₀), whatever the path.
+        assert!((shaped_reward(0.0, 2.0, 1.0, 0.25, Some(0.5)) - 0.5).abs() < 1e-6);
+        assert!((shaped_reward(1.0, 2.0, 1.0, 0.5, Some(0.25)) - 0.5).abs() < 1e-6);
+        let phis = [0.3f32, 0.7, -0.2, 0.9];
+        let total: f32 = (0..phis.len())
+            .map(|k| shaped_reward(0.0, 1.5, 1.0, phis[k], phis.get(k + 1).copied()))
+            .sum();
+        assert!((total + 1.5 * phis[0]).abs() < 1e-6, "{total}");
+        // Off (coef 0), the task reward passes through.
+        assert_eq!(shaped_reward(-10.0, 0.0, 0.99, 0.4, None), -10.0);
+    }
 
     #[test]
     fn action_of_code_inverts_the_teachers_code_map_on_its_range() {

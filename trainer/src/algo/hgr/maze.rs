@@ -102,6 +102,7 @@ impl HgrConfig<maze::Config> {
             encoder: EncoderForm::TargetOnly,
             relative_codes: false,
             teacher_imitation: super::TeacherImitation::default(),
+            teacher_shaping: 0.0,
         }
     }
 
@@ -147,6 +148,13 @@ impl HgrEnv for Maze {
                 "teacher_imitation.coef {}: the scripted subgoals are AntGather's; MazeBase \
                  has none (leave it 0)",
                 cfg.teacher_imitation.coef
+            ));
+        }
+        if cfg.teacher_shaping != 0.0 {
+            return Err(format!(
+                "teacher_shaping {}: the shaping reads AntGather's sensors; MazeBase has none \
+                 (leave it 0)",
+                cfg.teacher_shaping
             ));
         }
         maze::Config::with_task(cfg.env.width(), cfg.env.height(), cfg.env.task())

@@ -326,6 +326,11 @@ pub struct HgrConfig<C = core_maze::Config> {
     /// The teacher's imitation of scripted subgoals in fine-tuning (AntGather only; off by
     /// default).
     pub teacher_imitation: TeacherImitation,
+    /// Weight c of the teacher's reward shaping from its own sensors in fine-tuning
+    /// (AntGather only; default 0: off, the paper's teacher): each decision's reward gains
+    /// c·(γ_T·Φ(s') − Φ(s)), Φ the apple sensor bins' sum minus the bomb bins' (Φ = 0 once
+    /// the episode is over). The reported rewards stay the task's.
+    pub teacher_shaping: f32,
 }
 
 impl<C> HgrConfig<C> {
@@ -420,6 +425,12 @@ impl<C> HgrConfig<C> {
         self.teacher_imitation
             .validate()
             .map_err(|e| format!("teacher_imitation.{e}"))?;
+        if !(self.teacher_shaping >= 0.0 && self.teacher_shaping.is_finite()) {
+            return Err(format!(
+                "teacher_shaping must be finite and at least 0, got {}",
+                self.teacher_shaping
+            ));
+        }
         Ok(())
     }
 }

@@ -77,6 +77,9 @@ pub struct HgrSettings {
     /// The teacher's imitation of scripted subgoals in fine-tuning (AntGather only; default
     /// coef 0: off, the paper's teacher). See docs/config.md.
     pub teacher_imitation: TeacherImitation,
+    /// Weight of the teacher's reward shaping from its sensors in fine-tuning (AntGather
+    /// only; default 0: off, the paper's teacher). See docs/config.md.
+    pub teacher_shaping: f32,
 }
 
 /// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
@@ -184,6 +187,7 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             encoder,
             relative_codes,
             teacher_imitation,
+            teacher_shaping,
         } = *c;
         HgrSettings {
             num_envs,
@@ -209,6 +213,7 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             encoder: encoder.into(),
             relative_codes,
             teacher_imitation,
+            teacher_shaping,
         }
     }
 }
@@ -265,6 +270,7 @@ impl HgrSettings {
             encoder: EncoderFile::Difference,
             relative_codes: false,
             teacher_imitation: TeacherImitation::default(),
+            teacher_shaping: 0.0,
         }
     }
 
@@ -294,6 +300,7 @@ impl HgrSettings {
             encoder,
             relative_codes,
             teacher_imitation,
+            teacher_shaping,
         } = *self;
         HgrConfig {
             env,
@@ -323,6 +330,7 @@ impl HgrSettings {
             encoder: encoder.into(),
             relative_codes,
             teacher_imitation,
+            teacher_shaping,
         }
     }
 }
