@@ -636,6 +636,12 @@ fn teacher_imitation_pulls_the_teacher_toward_the_scripted_subgoals() {
     assert!(once[0] > 0.0 && once[1] == 0.0, "{once:?}");
 }
 
+/// The error `settings` get on a 7×7 Task 3 maze (they must be refused there).
+fn maze_error(settings: HgrSettings) -> String {
+    let cfg = settings.to_config(hgr_core::maze::Config::new(7, 7, 3).unwrap(), 1, 1000);
+    cfg.validate().unwrap_err()
+}
+
 #[test]
 fn teacher_imitation_is_refused_on_mazebase_and_with_bad_values() {
     use hgr_trainer::algo::hgr::TeacherImitation;
@@ -670,12 +676,10 @@ fn teacher_imitation_is_refused_on_mazebase_and_with_bad_values() {
         },
         "teacher_imitation.reach",
     );
-    let maze = HgrSettings {
+    let err = maze_error(HgrSettings {
         teacher_imitation: TeacherImitation { coef: 0.5, ..d },
         ..HgrSettings::default()
-    };
-    let cfg = maze.to_config(hgr_core::maze::Config::new(7, 7, 3).unwrap(), 1, 1000);
-    let err = cfg.validate().unwrap_err();
+    });
     assert!(
         err.contains("teacher_imitation.coef") && err.contains("MazeBase"),
         "{err}"
@@ -718,12 +722,10 @@ fn teacher_shaping_is_refused_on_mazebase_and_when_negative_or_nan() {
         ..HgrSettings::ant()
     };
     assert!(ok.to_config(GatherConfig, 1, 1000).validate().is_ok());
-    let maze = HgrSettings {
+    let err = maze_error(HgrSettings {
         teacher_shaping: 1.0,
         ..HgrSettings::default()
-    };
-    let cfg = maze.to_config(hgr_core::maze::Config::new(7, 7, 3).unwrap(), 1, 1000);
-    let err = cfg.validate().unwrap_err();
+    });
     assert!(
         err.contains("teacher_shaping") && err.contains("MazeBase"),
         "{err}"
