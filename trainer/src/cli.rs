@@ -529,6 +529,21 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
         100.0 * d.decoy_far_reach_rate,
         d.decoy_far_progress
     );
+    // The teacher's noise in code units: code = clip(0.3·a, −1, 1)·5 scales a's std by 1.5
+    // (before the clip); the root-mean-square norm of the noise over the K codes.
+    let noise = 1.5
+        * t.teacher()
+            .log_std
+            .iter()
+            .map(|&l| (2.0 * f64::from(l)).exp())
+            .sum::<f64>()
+            .sqrt();
+    println!(
+        "code scale (the norm of the student's goal z − φ(s)): the monitor's targets {:.2}, the \
+         scripted subgoals {:.2}, the teacher's exploration noise {noise:.2} (root mean square, \
+         from its log-std through the code map)",
+        d.target_goal_norm, d.oracle_goal_norm
+    );
     Ok(())
 }
 

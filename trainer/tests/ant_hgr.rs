@@ -342,6 +342,11 @@ fn the_reach_rate_splits_into_targets_within_epsilon_and_the_farther_ones() {
         d.far_progress.is_finite() && d.far_progress.abs() < 2.0,
         "{d:?}"
     );
+    // Targets that moved, and subgoals that move the torso, give goals away from 0 under a
+    // fresh φ (whose first layer reads the torso's x-y).
+    for norm in [d.target_goal_norm, d.oracle_goal_norm] {
+        assert!(norm.is_finite() && norm > 0.0, "{d:?}");
+    }
 }
 
 /// A tensor-by-tensor comparison of a batched gradient with the per-sample sum.

@@ -18,6 +18,10 @@
 //!   the kind the student trained on). Its code is φ of the current observation with the
 //!   torso's x-y (in `qpos` and in the torso position) moved there. This is what a subgoal
 //!   teacher could get out of this student.
+//! - **Code scale**: the mean Euclidean norm of the student's goal `g = φ(s*) − φ(s)` over
+//!   the reach targets (the goals the game trained it on), and of `z − φ(s)` at the scripted
+//!   subgoals' decisions (goals that gather). A teacher's exploration noise far above these
+//!   asks the student for goals it never trained on.
 //! - **Sensed-oracle reward** (`trainer diagnose` only): the same rule on what the teacher's
 //!   sensors see (objects less than 6 m away in the half-plane ahead, `gather::sighting`),
 //!   and straight ahead when no apple is in sight. This is what a subgoal teacher with the
@@ -61,6 +65,11 @@ pub struct AntDiagnostics {
     pub decoy_far_reach_rate: f64,
     /// `far_progress` under that other target's goal (m).
     pub decoy_far_progress: f64,
+    /// Mean Euclidean norm of the reach targets' goals `g = φ(s*) − φ(s)` from the fresh
+    /// ant (code units; 0 when there are no live targets).
+    pub target_goal_norm: f64,
+    /// Mean Euclidean norm of `z − φ(s)` at the scripted subgoals' decisions (code units).
+    pub oracle_goal_norm: f64,
     /// Task episodes with uniformly random codes (`diag/random_code_reward` is the mean
     /// reward).
     pub random: Summary,
@@ -121,9 +130,19 @@ pub fn diagnose(
     let (mut targets, mut reached, mut dist) = (0u64, 0u64, 0.0f64);
     let (mut far, mut far_reached, mut progress) = (0u64, 0u64, 0.0f64);
     let (mut decoy_reached, mut decoy_progress) = (0u64, 0.0f64);
+    let mut goal_norm = 0.0f64;
     for t in turns {
-        let (Reach { ok, far: d, left }, decoy) = t?;
+        let (
+            Reach {
+                ok,
+                far: d,
+                left,
+                goal_norm: g,
+            },
+            decoy,
+        ) = t?;
         targets += 1;
+        goal_norm += f64::from(g);
         reached += u64::from(ok);
         dist += f64::from(d);
         if d > EPSILON {
@@ -142,6 +161,7 @@ pub fn diagnose(
     };
     let step_limit = target_distance.max(f64::from(EPSILON));
     let summary = |goals: Goals| task_episodes(student, model, s, goals);
+    let (oracle, oracle_goal_norm) = summary(Goals::Oracle { step_limit })?;
     Ok(AntDiagnostics {
         reach_rate: frac(reached, targets),
         target_distance,
@@ -154,8 +174,14 @@ pub fn diagnose(
         } else {
             decoy_progress / far as f64
         },
-        random: summary(Goals::Random)?,
-        oracle: summary(Goals::Oracle { step_limit })?,
+        target_goal_norm: if targets == 0 {
+            0.0
+        } else {
+            goal_norm / targets as f64
+        },
+        oracle_goal_norm,
+        random: summary(Goals::Random)?.0,
+        oracle,
     })
 }
 
@@ -171,7 +197,7 @@ pub fn sensed_oracle(
     let goals = Goals::SensedOracle {
         step_limit: step_limit.max(f64::from(EPSILON)),
     };
-    task_episodes(student, model, s, goals)
+    Ok(task_episodes(student, model, s, goals)?.0)
 }
 
 /// Seed `i` of the diagnostics' episodes (the top bit cleared, as for every evaluation
@@ -181,19 +207,50 @@ fn eval_seed(s: AntDiagSettings, i: u64) -> u64 {
 }
 
 /// `s.episodes` greedy task episodes with codes from `goals`, in parallel, summed in seed
-/// order.
+/// order: their summary and the mean norm of the student's goal `z − φ(s)` at a decision.
 fn task_episodes(
     student: &AntStudentModel,
     model: &AntModel,
     s: AntDiagSettings,
     goals: Goals,
-) -> Result<Summary, String> {
-    Summary::of(
-        (0..s.episodes)
-            .into_par_iter()
-            .map(|i| episode(student, model, s.t_teacher, goals, eval_seed(s, i)))
-            .collect(),
-    )
+) -> Result<(Summary, f64), String> {
+    let played: Vec<Result<(Outcome, GoalNorms), String>> = (0..s.episodes)
+        .into_par_iter()
+        .map(|i| episode(student, model, s.t_teacher, goals, eval_seed(s, i)))
+        .collect();
+    let mut norms = GoalNorms::default();
+    let mut outcomes = Vec::with_capacity(played.len());
+    for p in played {
+        outcomes.push(p.map(|(o, n)| {
+            norms.sum += n.sum;
+            norms.decisions += n.decisions;
+            o
+        }));
+    }
+    let mean = if norms.decisions == 0 {
+        0.0
+    } else {
+        norms.sum / norms.decisions as f64
+    };
+    Ok((Summary::of(outcomes)?, mean))
+}
+
+/// The student's goal norms `‖z − φ(s)‖` over an episode's decisions.
+#[derive(Debug, Clone, Copy, Default)]
+struct GoalNorms {
+    /// Their sum.
+    sum: f64,
+    /// How many decisions.
+    decisions: u64,
+}
+
+/// The Euclidean norm of `a − b`.
+fn norm_of_difference(a: &[f32; CODE], b: &[f32; CODE]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f32>()
+        .sqrt()
 }
 
 /// One reach target's outcome.
@@ -204,6 +261,8 @@ struct Reach {
     far: f32,
     /// Its x-y distance from the torso when the student's turn ended (m).
     left: f32,
+    /// The norm of the student's goal `φ(goal) − φ(s)` at the start.
+    goal_norm: f32,
 }
 
 /// The monitor's target on seed `seed` (its observation after T_M sampled moves from the
@@ -251,12 +310,23 @@ fn student_turn(
     let mut obs = [0.0f32; crate::env::ant::OBS_ANT];
     ant.observe(&mut obs);
     let far = distance(&obs, target);
+    let goal_norm = norm_of_difference(
+        &student
+            .phi
+            .embed(Obs::Dense(goal))
+            .map_err(|e| e.to_string())?,
+        &student
+            .phi
+            .embed(Obs::Dense(&obs))
+            .map_err(|e| e.to_string())?,
+    );
     let goal = AntGoal::Target(*goal);
     let mut acts = StudentActs::ZERO;
     let end = |ok: bool, obs: &AntObs| Reach {
         ok,
         far,
         left: distance(obs, target),
+        goal_norm,
     };
     if distance(&obs, target) <= EPSILON {
         return Ok(end(true, &obs));
@@ -386,14 +456,15 @@ fn segment_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     (a[0] + t * dx - p[0]).hypot(a[1] + t * dy - p[1])
 }
 
-/// One greedy task episode on seed `seed` with codes from `goals`.
+/// One greedy task episode on seed `seed` with codes from `goals`, and the norms of the
+/// student's goals `z − φ(s)` at its decisions.
 fn episode(
     student: &AntStudentModel,
     model: &AntModel,
     t_teacher: usize,
     goals: Goals,
     seed: u64,
-) -> Result<Outcome, String> {
+) -> Result<(Outcome, GoalNorms), String> {
     let mut env =
         AntGather::new(std::sync::Arc::clone(model), seed).map_err(|e| format!("{e:#}"))?;
     let mut rng = Pcg32::for_stream(seed, CODE_STREAM);
@@ -402,6 +473,7 @@ fn episode(
     let mut acts = StudentActs::ZERO;
     let mut z = [0.0f32; CODE];
     let mut out = Outcome::default();
+    let mut norms = GoalNorms::default();
     let mut step = 0usize;
     while !env.done() {
         env.observe(&mut full);
@@ -419,6 +491,12 @@ fn episode(
                     code_at(student, &obs, goal).map_err(|e| e.to_string())?
                 }
             };
+            let here = student
+                .phi
+                .embed(Obs::Dense(&obs))
+                .map_err(|e| e.to_string())?;
+            norms.sum += f64::from(norm_of_difference(&z, &here));
+            norms.decisions += 1;
         }
         let bins = student
             .greedy_bins(&obs, &AntGoal::Code(z), &mut acts)
@@ -430,7 +508,7 @@ fn episode(
         step += 1;
     }
     count_caught(&env, &mut out, None);
-    Ok(out)
+    Ok((out, norms))
 }
 
 #[cfg(test)]

@@ -115,10 +115,11 @@ pub(crate) fn place_code<E>(
 )]
 #[serde(default, deny_unknown_fields)]
 pub struct StudentFinetune {
-    /// Entropy bonus of the student's fine-tuning updates (default 0.001, a tenth of
-    /// pretraining's; the paper gives one only to the monitor, β).
+    /// Entropy bonus of the student's fine-tuning updates (MazeBase 0.001, a tenth of
+    /// pretraining's; AntGather 0.01, as in pretraining; the paper gives one only to the
+    /// monitor, β).
     pub ent_coef: f32,
-    /// Normalise the student's advantages per minibatch (default off).
+    /// Normalise the student's advantages per minibatch (MazeBase off, AntGather on).
     pub norm_adv: bool,
     /// Discount γ of the student's task return in fine-tuning (default 0.99, as in
     /// pretraining).
@@ -133,7 +134,7 @@ pub struct StudentFinetune {
     /// Start fine-tuning with the student's value head at zero (default off; pretraining
     /// trained it on the game's return, not the task's).
     pub fresh_value: bool,
-    /// Restart the student's RMSProp when fine-tuning begins (default on; see
+    /// Restart the student's RMSProp when fine-tuning begins (MazeBase on, AntGather off; see
     /// [`HgrTrainer::load_student`]). Off only works on a run's own pretraining:
     /// `--student-from` takes weights, not the optimiser.
     pub restart_optimizer: bool,
@@ -280,9 +281,10 @@ pub struct HgrConfig<C = core_maze::Config> {
     pub finetune_student: bool,
     /// How fine-tuning trains the student (when `finetune_student` is on).
     pub student_finetune: StudentFinetune,
-    /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M = 5).
+    /// Steps between teacher decisions, T_Tea (paper: T_Tea = T_M; MazeBase 5, AntGather 50).
     pub t_teacher: usize,
-    /// Teacher decisions per episode (8; the episode's step limit is T_Tea × this).
+    /// Teacher decisions per episode (MazeBase 8, AntGather 20; the episode's step limit is
+    /// T_Tea × this).
     pub teacher_decisions: usize,
     /// Initial log-std of the teacher's Gaussian over raw actions, every component (default
     /// −3 on MazeBase, 0 on AntGather). A raw action a becomes the code clip(0.3·a, −1, 1)·5,

@@ -40,14 +40,14 @@ pub struct HgrSettings {
     /// discount, λ, temperature, rate, epochs, and the switch between the stages); its
     /// other PPO settings are `student_ppo`'s.
     pub student_finetune: StudentFinetune,
-    /// Steps between teacher decisions, T_Tea (paper: 5).
+    /// Steps between teacher decisions, T_Tea (the paper's: MazeBase 5, AntGather 50 = T_M).
     pub t_teacher: usize,
-    /// Teacher decisions per episode (8).
+    /// Teacher decisions per episode (MazeBase 8, AntGather 20; the episode is T_Tea × this).
     pub teacher_decisions: usize,
     /// Initial log-std of the teacher's Gaussian over raw actions (see `HgrConfig`).
     pub teacher_log_std: f32,
-    /// Episodes per environment per fine-tuning iteration (4; fewer leave too few task
-    /// successes per update while fine-tuning starts).
+    /// Episodes per environment per fine-tuning iteration (MazeBase 4: fewer leave too few
+    /// task successes per update while fine-tuning starts; AntGather 1 of 1000 steps).
     pub episodes_per_iteration: usize,
     /// Evaluate after the first epoch, every this many epochs and after the last.
     pub eval_every: u64,
@@ -65,7 +65,7 @@ pub struct HgrSettings {
     /// `student_finetune`).
     #[serde(deserialize_with = "student_ppo_section")]
     pub student_ppo: PpoConfig,
-    /// PPO of the teacher (no entropy bonus).
+    /// PPO of the teacher (MazeBase without entropy bonus, AntGather with 0.01).
     #[serde(deserialize_with = "teacher_ppo_section")]
     pub teacher_ppo: PpoConfig,
     /// The target encoder of the student: `target_only` (the paper's MazeBase choice,
@@ -83,8 +83,8 @@ pub struct HgrSettings {
 }
 
 /// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
-/// a partial section from [`PpoConfig::default`], and the networks' defaults differ (the
-/// teacher has no entropy bonus). Binary formats (the checkpoint's copy of the config)
+/// a partial section from [`PpoConfig::default`], and the networks' defaults differ (on MazeBase
+/// the teacher has no entropy bonus). Binary formats (the checkpoint's copy of the config)
 /// hold every key and read as they are.
 fn ppo_section_over<'de, D: serde::Deserializer<'de>>(
     d: D,
