@@ -151,7 +151,9 @@ def seeds():
         "bad-BadMagic-hgrc": tiny_with({"magic": b"HGRC"}),
         "bad-UnsupportedVersion-2": tiny_with({"version": varint(2)}),
         "bad-Malformed-env-tag-7": tiny_with({"env": b"\x07\x02\x03"}),
-        "bad-Malformed-encoder-tag-4": tiny_with({"encoder": b"\x04"}),
+        "bad-Malformed-encoder-tag-6": tiny_with({"encoder": b"\x06"}),
+        # X-y subgoals (encoder tag 5) need AntGather's 125-value student observation.
+        "bad-InvalidHeader-xy-goals-tiny": tiny_with({"encoder": b"\x05"}),
         "bad-Malformed-varint-6-bytes": tiny_with({"hidden": b"\x82\x80\x80\x80\x80\x00"}),
         "bad-Malformed-varint-fifth-byte-10": tiny_with({"hidden": b"\x82\x80\x80\x80\x10"}),
         "bad-Malformed-33-bin-values": tiny_with({"bin_values": varint(33) + f32s([0.0] * 33)}),

@@ -23,5 +23,6 @@ pub mod maze;
 pub mod nn;
 pub mod policy;
 pub mod rng;
+pub mod subgoal;
 
 pub use error::Error;

@@ -6,7 +6,9 @@
 //! [`EncoderForm::TargetOnly`] and `g_t = z − φ(s_t)`, recomputed every step, for
 //! [`EncoderForm::Difference`] (`z` plays the role of `φ(s*)`). With relative codes
 //! ([`crate::Spec::relative_codes`]) the teacher's code is an offset: `z = φ(s_d) + code`
-//! at each decision step `d`.
+//! at each decision step `d`. With x-y subgoals ([`crate::Spec::xy_goals`], AntGather) the
+//! code moves the torso instead: `z = φ(xy_subgoal(s_d, code))`
+//! ([`hgr_core::subgoal::xy_subgoal`]).
 use hgr_core::heads::HeadLayout;
 use hgr_core::policy::{EncoderForm, Obs, StudentActs};
 
@@ -307,6 +309,18 @@ impl<const K: usize, const A: usize> Control<K, A> {
             }
             Input::Sparse { student, .. } => Obs::Sparse(student),
         };
+        if teacher_acted && self.spec.xy_goals() {
+            // The code's first two values move the torso; φ encodes the moved observation
+            // (`Spec::validate` holds the student's observation at the ant's 125 values).
+            let Input::Dense(x) = input else {
+                return Err(Error::DenseOnly);
+            };
+            let mut target = [0.0f32; hgr_core::subgoal::ANT_OBS];
+            hgr_core::subgoal::xy_subgoal(x.get(..n_student).unwrap_or(x), &self.z, &mut target)?;
+            let mut moved = [0.0f32; OBS];
+            copy_padded(&mut moved, &target);
+            self.z = agent.phi.embed(Obs::Dense(&moved))?;
+        }
         let relative = teacher_acted && self.spec.relative_codes();
         let difference = self.spec.encoder() == EncoderForm::Difference;
         let now = if relative || difference {

@@ -34,11 +34,14 @@ fn header(spec: &Spec) -> Result<HeaderV1, Error> {
             teacher_obs,
         },
     };
-    let encoder = match (spec.encoder(), spec.relative_codes()) {
-        (EncoderForm::TargetOnly, false) => EncoderV1::TargetOnly,
-        (EncoderForm::Difference, false) => EncoderV1::Difference,
-        (EncoderForm::TargetOnly, true) => EncoderV1::TargetOnlyRelative,
-        (EncoderForm::Difference, true) => EncoderV1::DifferenceRelative,
+    // `Spec::validate` refuses relative x-y subgoals, so the pair never has both.
+    let encoder = match (spec.encoder(), spec.relative_codes(), spec.xy_goals()) {
+        (EncoderForm::TargetOnly, _, true) => EncoderV1::TargetOnlyXy,
+        (EncoderForm::Difference, _, true) => EncoderV1::DifferenceXy,
+        (EncoderForm::TargetOnly, false, false) => EncoderV1::TargetOnly,
+        (EncoderForm::Difference, false, false) => EncoderV1::Difference,
+        (EncoderForm::TargetOnly, true, false) => EncoderV1::TargetOnlyRelative,
+        (EncoderForm::Difference, true, false) => EncoderV1::DifferenceRelative,
     };
     let wire = |n: usize| {
         u32::try_from(n).map_err(|_| Error::InvalidHeader {

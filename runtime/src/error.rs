@@ -175,6 +175,9 @@ pub enum Error {
         /// Entries in the mask.
         found: usize,
     },
+    /// A sparse observation for an agent whose teacher gives x-y subgoals, which move
+    /// values of a dense observation.
+    DenseOnly,
     /// The inference core rejected an input (for example a NaN observation).
     Core(hgr_core::Error),
     /// Writing a trace to its sink failed.
@@ -300,6 +303,10 @@ impl fmt::Display for Error {
                 f,
                 "action mask of {found} entries for an agent of {heads} head(s) of {bins} \
                  actions; a mask needs one head and one entry per action"
+            ),
+            Error::DenseOnly => write!(
+                f,
+                "this agent's teacher gives x-y subgoals, which need a dense observation"
             ),
             Error::Core(e) => write!(f, "inference failed: {e}"),
             Error::Write => write!(f, "writing the trace failed"),

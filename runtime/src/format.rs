@@ -143,6 +143,10 @@ pub(crate) enum EncoderV1 {
     TargetOnlyRelative,
     /// [`EncoderV1::Difference`] with relative codes: `z = φ(s_d) + code` at each decision.
     DifferenceRelative,
+    /// [`EncoderV1::TargetOnly`] with x-y subgoals: `z = φ(xy_subgoal(s_d, code))`.
+    TargetOnlyXy,
+    /// [`EncoderV1::Difference`] with x-y subgoals: `z = φ(xy_subgoal(s_d, code))`.
+    DifferenceXy,
 }
 
 /// One layer's shape as the header records it.

@@ -128,6 +128,8 @@ impl<'a> Reader<'a> {
             1 => EncoderV1::Difference,
             2 => EncoderV1::TargetOnlyRelative,
             3 => EncoderV1::DifferenceRelative,
+            4 => EncoderV1::TargetOnlyXy,
+            5 => EncoderV1::DifferenceXy,
             _ => return Err(malformed),
         };
         let hidden = self.varint("hidden", None)?;
@@ -194,11 +196,13 @@ fn spec_from_header(header: &HeaderV1) -> Result<Spec, Error> {
             teacher_obs,
         },
     };
-    let (encoder, relative) = match header.encoder {
-        EncoderV1::TargetOnly => (EncoderForm::TargetOnly, false),
-        EncoderV1::Difference => (EncoderForm::Difference, false),
-        EncoderV1::TargetOnlyRelative => (EncoderForm::TargetOnly, true),
-        EncoderV1::DifferenceRelative => (EncoderForm::Difference, true),
+    let (encoder, relative, xy) = match header.encoder {
+        EncoderV1::TargetOnly => (EncoderForm::TargetOnly, false, false),
+        EncoderV1::Difference => (EncoderForm::Difference, false, false),
+        EncoderV1::TargetOnlyRelative => (EncoderForm::TargetOnly, true, false),
+        EncoderV1::DifferenceRelative => (EncoderForm::Difference, true, false),
+        EncoderV1::TargetOnlyXy => (EncoderForm::TargetOnly, false, true),
+        EncoderV1::DifferenceXy => (EncoderForm::Difference, false, true),
     };
     let size = |v: u32| {
         usize::try_from(v).map_err(|_| Error::InvalidHeader {
@@ -215,7 +219,7 @@ fn spec_from_header(header: &HeaderV1) -> Result<Spec, Error> {
         size(header.bins)?,
         &header.bin_values,
     )
-    .map(|spec| spec.with_relative_codes(relative))
+    .and_then(|spec| spec.with_relative_codes(relative).with_xy_goals(xy))
 }
 
 /// Checks a blob completely without touching any agent (see the module docs for the order).

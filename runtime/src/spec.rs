@@ -60,6 +60,7 @@ pub struct Spec {
     bin_values: [f32; MAX_BIN_VALUES],
     n_bin_values: usize,
     relative_codes: bool,
+    xy_goals: bool,
 }
 
 impl Spec {
@@ -83,6 +84,7 @@ impl Spec {
         bin_values: [0.0; MAX_BIN_VALUES],
         n_bin_values: 0,
         relative_codes: false,
+        xy_goals: false,
     };
 
     /// A spec from its parts, validated. `bin_values` is empty for discrete environments and
@@ -118,6 +120,7 @@ impl Spec {
             bin_values: values,
             n_bin_values: bin_values.len(),
             relative_codes: false,
+            xy_goals: false,
         };
         spec.validate()?;
         Ok(spec)
@@ -199,6 +202,19 @@ impl Spec {
         if self.hidden == 0 || self.k == 0 {
             return bad("hidden size and K must be positive");
         }
+        if self.xy_goals {
+            let ant = matches!(self.env, Env::AntGather { student_obs, .. }
+                if student_obs as usize == hgr_core::subgoal::ANT_OBS);
+            if !ant {
+                return bad("x-y subgoals need AntGather's 125-value student observation");
+            }
+            if self.relative_codes {
+                return bad("x-y subgoals are absolute codes, not relative ones");
+            }
+            if self.k < 2 {
+                return bad("x-y subgoals need K of at least 2");
+            }
+        }
         if self.t_teacher == 0 {
             return bad("T_Tea must be positive");
         }
@@ -243,6 +259,22 @@ impl Spec {
     #[must_use]
     pub const fn relative_codes(&self) -> bool {
         self.relative_codes
+    }
+
+    /// This spec with the teacher's codes read as x-y subgoals (`true`; AntGather's
+    /// 125-value student observation only, absolute codes only): at each decision the
+    /// target is `φ` of the observation with the torso moved by the code's first two values
+    /// ([`hgr_core::subgoal::xy_subgoal`]). Validated again: an impossible pair is an error.
+    pub fn with_xy_goals(mut self, xy: bool) -> Result<Spec, Error> {
+        self.xy_goals = xy;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Whether the teacher's codes are x-y subgoals ([`Spec::with_xy_goals`]).
+    #[must_use]
+    pub const fn xy_goals(&self) -> bool {
+        self.xy_goals
     }
 
     /// The target-encoder form.

@@ -226,8 +226,8 @@ fn relative_codes_add_phi_at_each_teacher_decision() {
         .greedy_code(Obs::Dense(&[0.0, 1.0, 0.0]))
         .unwrap()[0];
     assert_eq!(c.code(), &[code + phi(&[0.0, 1.0, 0.0])]);
-    // Tag 4 is no encoder.
-    blob[8] = 4;
+    // Tag 6 is no encoder.
+    blob[8] = 6;
     fix_crc(&mut blob);
     assert_eq!(load_tiny(&blob), Err(Error::Malformed { what: "header" }));
 }
@@ -374,4 +374,44 @@ fn every_error_displays_one_line() {
         let text = e.to_string();
         assert!(!text.is_empty() && !text.contains('\n'), "{text:?}");
     }
+}
+
+/// Encoder tags 4 and 5 (x-y subgoals) name AntGather's 125-value student observation and
+/// absolute codes: the tiny agent (2 student values, K 1) is refused with them, tag 6 does
+/// not exist, and the paper's AntGather spec takes them and round-trips through a blob.
+#[test]
+fn xy_subgoal_tags_need_the_ants_observation() {
+    for tag in [4u8, 5] {
+        let mut blob = TINY_BYTES.to_vec();
+        blob[8] = tag;
+        fix_crc(&mut blob);
+        let mut agent = Tiny::ZERO;
+        assert!(
+            matches!(agent.load(&blob), Err(Error::InvalidHeader { what }) if what.contains("x-y subgoals")),
+            "tag {tag}: {:?}",
+            agent.load(&blob)
+        );
+    }
+    let mut blob = TINY_BYTES.to_vec();
+    blob[8] = 6;
+    fix_crc(&mut blob);
+    let mut agent = Tiny::ZERO;
+    assert!(matches!(agent.load(&blob), Err(Error::Malformed { .. })));
+    let ant = Spec::ant_gather().unwrap();
+    let xy = ant.with_xy_goals(true).unwrap();
+    assert!(xy.xy_goals() && !ant.xy_goals());
+    assert!(matches!(
+        ant.with_relative_codes(true).with_xy_goals(true),
+        Err(Error::InvalidHeader { .. })
+    ));
+    assert!(matches!(
+        Spec::maze_base(7, 7, Some(3)).unwrap().with_xy_goals(true),
+        Err(Error::InvalidHeader { .. })
+    ));
+    let mut agent = hgr_runtime::AntGatherAgent::boxed();
+    agent.init_random(&xy, 3).unwrap();
+    let bytes = agent.to_vec().unwrap();
+    let mut back = hgr_runtime::AntGatherAgent::boxed();
+    assert_eq!(*back.load(&bytes).unwrap(), xy);
+    assert_eq!(back.to_vec().unwrap(), bytes);
 }

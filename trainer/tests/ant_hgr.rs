@@ -9,12 +9,15 @@ use hgr_trainer::algo::game::{
 };
 use hgr_trainer::algo::hgr::ant::{AntHgrConfig, AntHgrTrainer, GatherConfig, Stage};
 use hgr_trainer::algo::hgr::settings::HgrSettings;
+use hgr_trainer::algo::hgr::{TeacherGoals, TeacherInputs};
 use hgr_trainer::engine::grad::Tensors;
 use hgr_trainer::engine::loss::{self, LossStats, Target};
 use hgr_trainer::engine::ppo::{PpoConfig, PpoModel};
 use hgr_trainer::env::GameEnv;
 use hgr_trainer::env::ant::gather::{AntGather, OBS_GATHER};
-use hgr_trainer::env::ant::{Ant, AntGame, OBS_ANT, action_of, distance, load_model};
+use hgr_trainer::env::ant::{
+    Ant, AntGame, OBS_ANT, OBS_QVEL, OBS_TORSO_ROT, action_of, distance, load_model,
+};
 use hgr_trainer::nets::ant::{AntGoal, AntStudentInput, AntStudentModel, CODE, action_layout};
 
 use crate::util::{check_all, randomise};
@@ -129,18 +132,89 @@ fn exported_ant_blob_in_the_runtime_gives_the_trainers_greedy_actions() {
     cfg.relative_codes = true;
     let relative = same_greedy_actions_in_the_runtime(cfg);
     assert_ne!(absolute, relative, "relative codes changed no teacher code");
+    // X-y subgoals (z = φ of the observation with the torso moved): the blob says so, and
+    // the runtime moves the torso and encodes it as the trainer does, bit for bit.
+    let mut cfg = small(9);
+    cfg.teacher_goals = TeacherGoals::Xy;
+    let xy = same_greedy_actions_in_the_runtime(cfg);
+    assert_ne!(absolute, xy, "x-y subgoals changed no teacher code");
+    // A teacher that does not see the ant's velocities and contact forces: the runtime,
+    // which feeds it the whole observation, gives the same bits.
+    let mut cfg = small(9);
+    cfg.teacher_goals = TeacherGoals::Xy;
+    cfg.teacher_inputs = TeacherInputs::PoseAndSensors;
+    let pose = same_greedy_actions_in_the_runtime(cfg);
+    assert_ne!(xy, pose, "hiding inputs changed no teacher code");
+}
+
+#[test]
+fn a_pose_and_sensors_teacher_ignores_velocities_and_contact_forces() {
+    let mut cfg = small(9);
+    cfg.teacher_inputs = TeacherInputs::PoseAndSensors;
+    let trained = two_iterations(cfg.clone(), 2);
+    let fresh = AntHgrTrainer::new(cfg).unwrap();
+    // Their first-layer weights start and stay at 0; the others train.
+    let hidden = trained.teacher().l1.as_slice().len() / OBS_GATHER;
+    let column = |t: &AntHgrTrainer, j: usize| {
+        t.teacher().l1.as_slice()[j * hidden..(j + 1) * hidden].to_vec()
+    };
+    for j in 0..OBS_GATHER {
+        let unseen = (OBS_QVEL..OBS_TORSO_ROT).contains(&j);
+        assert_eq!(
+            column(&trained, j).iter().all(|&w| w == 0.0),
+            unseen,
+            "input {j}"
+        );
+        // The pose's values are never all zero, so their columns always get a gradient.
+        if j < OBS_QVEL {
+            assert_ne!(
+                column(&trained, j),
+                column(&fresh, j),
+                "input {j} did not train"
+            );
+        }
+    }
+    // So its code does not move when they do.
+    let env = AntGather::new(load_model().unwrap(), 5).unwrap();
+    let mut obs = [0.0f32; OBS_GATHER];
+    env.observe(&mut obs);
+    let code = trained.teacher().greedy_code(Obs::Dense(&obs)).unwrap();
+    let mut shaken = obs;
+    for (k, v) in shaken[OBS_QVEL..OBS_TORSO_ROT].iter_mut().enumerate() {
+        *v += 3.0 + k as f32;
+    }
+    assert_eq!(
+        trained.teacher().greedy_code(Obs::Dense(&shaken)).unwrap(),
+        code
+    );
+    // The whole observation's teacher does move.
+    let all = two_iterations(small(9), 2);
+    assert_ne!(
+        all.teacher().greedy_code(Obs::Dense(&shaken)).unwrap(),
+        all.teacher().greedy_code(Obs::Dense(&obs)).unwrap()
+    );
+    let err = maze_error(HgrSettings {
+        teacher_inputs: TeacherInputs::PoseAndSensors,
+        ..HgrSettings::default()
+    });
+    assert!(
+        err.contains("teacher_inputs") && err.contains("MazeBase"),
+        "{err}"
+    );
 }
 
 /// Runs the runtime's controller on `cfg`'s trained agent beside the trainer's greedy rule
 /// for 300 steps, asserting the same bins and codes each step; returns the codes.
 fn same_greedy_actions_in_the_runtime(cfg: AntHgrConfig) -> Vec<u32> {
     let relative = cfg.relative_codes;
+    let xy = cfg.teacher_goals == TeacherGoals::Xy;
     let trainer = two_iterations(cfg, 2);
     let blob = trainer.export_blob().unwrap();
     let mut agent = hgr_runtime::AntGatherAgent::boxed();
     let spec = *agent.load(&blob).unwrap();
     assert_eq!(spec, trainer.spec().unwrap());
     assert_eq!(spec.relative_codes(), relative);
+    assert_eq!(spec.xy_goals(), xy);
     assert_eq!(spec.t_teacher(), 50);
     assert_eq!(spec.bin_values(), &[-150.0, -75.0, 0.0, 75.0, 150.0]);
     let mut controller = hgr_runtime::Controller::new(&*agent).unwrap();
@@ -174,6 +248,14 @@ fn same_greedy_actions_in_the_runtime(cfg: AntHgrConfig) -> Vec<u32> {
         );
         if d.teacher_acted {
             codes.extend(z.iter().map(|v| v.to_bits()));
+        }
+        if d.teacher_acted && xy {
+            // The subgoal moves the torso by the teacher's first two mapped values.
+            let code = trainer.teacher().greedy_code(Obs::Dense(&obs)).unwrap();
+            let mut target = [0.0f32; OBS_ANT];
+            hgr_core::subgoal::xy_subgoal(&obs[..OBS_ANT], &code, &mut target).unwrap();
+            let want = trainer.student().phi.embed(Obs::Dense(&target)).unwrap();
+            assert_eq!(z, want, "step {step}: z is not φ of the x-y subgoal");
         }
         distinct.insert(ours);
         env.step(&action_of(&ours)).unwrap();
@@ -733,6 +815,48 @@ fn teacher_shaping_is_refused_on_mazebase_and_when_negative_or_nan() {
     });
     assert!(
         err.contains("teacher_shaping") && err.contains("MazeBase"),
+        "{err}"
+    );
+}
+
+#[test]
+fn xy_teacher_goals_are_refused_on_mazebase_and_beside_relative_codes_or_imitation() {
+    use hgr_trainer::algo::hgr::TeacherImitation;
+    let xy = HgrSettings {
+        teacher_goals: TeacherGoals::Xy,
+        ..HgrSettings::ant()
+    };
+    assert!(xy.to_config(GatherConfig, 1, 1000).validate().is_ok());
+    let refused = |s: HgrSettings, needle: &str| {
+        let err = s.to_config(GatherConfig, 1, 1000).validate().unwrap_err();
+        assert!(
+            err.contains("teacher_goals") && err.contains(needle),
+            "{needle:?} not in {err:?}"
+        );
+    };
+    refused(
+        HgrSettings {
+            relative_codes: true,
+            ..xy.clone()
+        },
+        "relative_codes",
+    );
+    refused(
+        HgrSettings {
+            teacher_imitation: TeacherImitation {
+                coef: 1.0,
+                ..TeacherImitation::default()
+            },
+            ..xy.clone()
+        },
+        "teacher_imitation.coef",
+    );
+    let err = maze_error(HgrSettings {
+        teacher_goals: TeacherGoals::Xy,
+        ..HgrSettings::default()
+    });
+    assert!(
+        err.contains("teacher_goals") && err.contains("MazeBase"),
         "{err}"
     );
 }

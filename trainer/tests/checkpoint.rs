@@ -158,7 +158,7 @@ fn hgr_checkpoint_of_another_run_or_algorithm_is_refused() {
 fn config_layout_is_pinned_to_the_format_version() {
     let bytes = postcard::to_allocvec(&hgr_trainer::config::RunConfig::default()).unwrap();
     let crc = hgr_runtime::crc32::crc32(&bytes);
-    let pinned: (u16, u32) = (12, 0xc9a0_7b09);
+    let pinned: (u16, u32) = (13, 0xc0de_636f);
     assert_eq!(
         (run::CHECKPOINT_VERSION, crc),
         pinned,

@@ -460,8 +460,9 @@ fn varints(spec: &Spec) -> Vec<(usize, usize, &'static str, Option<usize>)> {
             push(&mut at, teacher_obs, "teacher_obs", None);
         }
     }
-    let encoder =
-        u32::from(spec.encoder() == EncoderForm::Difference) + 2 * u32::from(spec.relative_codes());
+    let encoder = u32::from(spec.encoder() == EncoderForm::Difference)
+        + 2 * u32::from(spec.relative_codes())
+        + 4 * u32::from(spec.xy_goals());
     push(&mut at, encoder, "encoder", None);
     let size = |n: usize| u32::try_from(n).unwrap();
     push(&mut at, size(spec.hidden()), "hidden", None);

@@ -224,8 +224,8 @@ pub const CHECKPOINT_MAGIC: [u8; 8] = *b"HGR-CKPT";
 /// score, and a flat one the maze's record instead of the `[env]` section; 8, one config
 /// shape: an SNN4HRL checkpoint (either environment's) records `[snn4hrl]` with the ant's
 /// `cell_size`; 9, `[hgr.game]`'s `progress_reward`; 10, `hgr.relative_codes`; 11,
-/// `[hgr.teacher_imitation]`; 12, `hgr.teacher_shaping`.
-pub const CHECKPOINT_VERSION: u16 = 12;
+/// `[hgr.teacher_imitation]`; 12, `hgr.teacher_shaping`; 13, `hgr.teacher_goals`.
+pub const CHECKPOINT_VERSION: u16 = 13;
 
 /// Wraps an algorithm's serialised checkpoint in the envelope (module doc).
 pub fn seal(algo: &str, payload: &[u8]) -> Vec<u8> {

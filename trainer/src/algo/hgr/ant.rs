@@ -41,7 +41,7 @@ pub use crate::algo::hgr::Stage;
 use crate::algo::hgr::settings::HgrSettings;
 use crate::algo::hgr::{
     CodeMap, EpisodeSamples, GameSamples, HgrConfig, HgrEnv, HgrStats, HgrTrainer, MonitorSample,
-    Nets, Sample, TRAINING_SEED_BIT, TaskDiagnostics, place_code,
+    Nets, Sample, TRAINING_SEED_BIT, TaskDiagnostics, TeacherGoals, TeacherInputs, place_code,
 };
 use crate::engine::loss;
 use crate::engine::ppo::TrainError;
@@ -250,6 +250,22 @@ impl HgrEnv for Gather {
                 cfg.teacher_decisions, cfg.t_teacher, cfg.teacher_decisions
             ));
         }
+        if cfg.teacher_goals == TeacherGoals::Xy {
+            if cfg.relative_codes {
+                return Err(
+                    "teacher_goals \"xy\" with relative_codes: x-y subgoals are \
+                            absolute (set one of them)"
+                        .into(),
+                );
+            }
+            if cfg.teacher_imitation.coef > 0.0 {
+                return Err(format!(
+                    "teacher_goals \"xy\" with teacher_imitation.coef {}: the imitation \
+                     targets are codes, not x-y subgoals (set one of them)",
+                    cfg.teacher_imitation.coef
+                ));
+            }
+        }
         cfg.game
             .validate_up_to(EPISODE_STEPS as usize)
             .map_err(|e| format!("game.{e}"))
@@ -260,12 +276,18 @@ impl HgrEnv for Gather {
     }
 
     fn init(
-        _: &HgrConfig<GatherConfig>,
+        cfg: &HgrConfig<GatherConfig>,
         init: &mut Pcg32,
     ) -> (Box<AntMonitor>, AntStudentModel, Box<AntTeacher>) {
         let monitor = nets::new_monitor(init);
         let student = AntStudentModel::new(init);
-        let teacher = nets::new_teacher(init);
+        let mut teacher = nets::new_teacher(init);
+        if cfg.teacher_inputs == TeacherInputs::PoseAndSensors {
+            // Their inputs are zeroed in every sample, so these weights get no gradient
+            // and stay 0: the deployed teacher on the whole observation gives the same bits.
+            let hidden = nets::HIDDEN;
+            teacher.l1.as_mut_slice()[UNSEEN.start * hidden..UNSEEN.end * hidden].fill(0.0);
+        }
         (monitor, student, teacher)
     }
 
@@ -364,8 +386,12 @@ impl HgrEnv for Gather {
                 nets.teacher,
                 cfg.t_teacher,
                 train,
-                cfg.relative_codes,
-                code_map,
+                Goals {
+                    relative: cfg.relative_codes,
+                    xy: cfg.teacher_goals == TeacherGoals::Xy,
+                    map: code_map,
+                },
+                cfg.teacher_inputs,
                 slot,
                 inv_temp,
                 (cfg.teacher_imitation.coef > 0.0).then_some(cfg.teacher_imitation.reach),
@@ -406,7 +432,10 @@ impl HgrEnv for Gather {
             N_BINS,
             &values,
         )
-        .map(|spec| spec.with_relative_codes(cfg.relative_codes))
+        .and_then(|spec| {
+            spec.with_relative_codes(cfg.relative_codes)
+                .with_xy_goals(cfg.teacher_goals == TeacherGoals::Xy)
+        })
     }
 
     fn export_blob(t: &HgrTrainer<Gather>) -> Result<Vec<u8>, hgr_runtime::Error> {
@@ -576,8 +605,12 @@ impl HgrTrainer<Gather> {
             student: self.student(),
             teacher: self.teacher(),
             t_teacher: self.config().t_teacher,
-            relative: self.config().relative_codes,
-            code_map: self.code_map(),
+            goals: Goals {
+                relative: self.config().relative_codes,
+                xy: self.config().teacher_goals == TeacherGoals::Xy,
+                map: self.code_map(),
+            },
+            inputs: self.config().teacher_inputs,
         }
     }
 
@@ -699,8 +732,58 @@ struct GreedyParts<'a> {
     student: &'a AntStudentModel,
     teacher: &'a AntTeacher,
     t_teacher: usize,
+    goals: Goals<'a>,
+    inputs: TeacherInputs,
+}
+
+/// The observation values `hgr.teacher_inputs = "pose_and_sensors"` hides from the teacher:
+/// the ant's joint velocities (`qvel`) and clipped contact forces.
+const UNSEEN: core::ops::Range<usize> = crate::env::ant::OBS_QVEL..crate::env::ant::OBS_TORSO_ROT;
+
+/// The teacher's view of `full` under `inputs` ([`UNSEEN`] zeroed for `pose_and_sensors`).
+fn teacher_view(full: &GatherObs, inputs: TeacherInputs) -> GatherObs {
+    let mut view = *full;
+    if inputs == TeacherInputs::PoseAndSensors {
+        view[UNSEEN].fill(0.0);
+    }
+    view
+}
+
+/// How a teacher's code becomes the code `z` the student acts on.
+#[derive(Clone, Copy)]
+struct Goals<'a> {
+    /// `hgr.relative_codes`: the code is an offset from φ(s) at the decision.
     relative: bool,
-    code_map: Option<&'a CodeMap>,
+    /// `hgr.teacher_goals = "xy"`: the code is an x-y subgoal that φ encodes.
+    xy: bool,
+    /// HRAC's projection, if any.
+    map: Option<&'a CodeMap>,
+}
+
+impl Goals<'_> {
+    /// `z` for `code` proposed at the student's observation `obs`: φ of the x-y subgoal
+    /// with `xy`, then [`place_code`]; and φ(obs) when that computed it.
+    fn place(
+        &self,
+        student: &AntStudentModel,
+        obs: &AntObs,
+        code: [f32; CODE],
+    ) -> Result<([f32; CODE], Option<[f32; CODE]>), hgr_core::Error> {
+        let code = if self.xy {
+            let mut target = [0.0f32; OBS_ANT];
+            hgr_core::subgoal::xy_subgoal(obs, &code, &mut target)?;
+            student.phi.embed(Obs::Dense(&target))?
+        } else {
+            code
+        };
+        let mut now = None;
+        let z = place_code(code, self.relative, self.map, || {
+            let n = student.phi.embed(Obs::Dense(obs))?;
+            now = Some(n);
+            Ok::<_, hgr_core::Error>(n)
+        })?;
+        Ok((z, now))
+    }
 }
 
 /// The trainer's greedy action ([`AntHgrTrainer::greedy_action`]).
@@ -712,10 +795,9 @@ fn greedy_bins(
 ) -> Result<Bins, hgr_core::Error> {
     let s = ant_part(obs);
     if step.is_multiple_of(p.t_teacher) {
-        let code = p.teacher.greedy_code(Obs::Dense(obs))?;
-        *z = place_code(code, p.relative, p.code_map, || {
-            p.student.phi.embed(Obs::Dense(&s))
-        })?;
+        let view = teacher_view(obs, p.inputs);
+        let code = p.teacher.greedy_code(Obs::Dense(&view))?;
+        *z = p.goals.place(p.student, &s, code)?.0;
     }
     let mut acts = StudentActs::ZERO;
     p.student.greedy_bins(&s, &AntGoal::Code(*z), &mut acts)
@@ -848,9 +930,9 @@ fn begin_episode(slot: &mut Slot) -> EpisodeRun {
 
 /// One teacher decision of an AntGather episode and the student's steps under it (until
 /// the episode ends): the teacher proposes a code (or, when nothing is trained, a
-/// uniformly random code in [−5, 5]^K), with `relative` it is added to φ(s) of that step,
-/// the result goes through `code_map` if one is set, and the student samples its actions
-/// on `g = z − φ(s)` for `t_teacher` steps.
+/// uniformly random code in [−5, 5]^K), `goals` turns it into `z` ([`Goals::place`]; a
+/// code map only while training), and the student samples its actions on `g = z − φ(s)`
+/// for `t_teacher` steps.
 /// With `imitate` (the scripted subgoal's reach, m) and `train`, the decision also records
 /// the scripted subgoal's code as a teacher imitation input (relative to φ(s) with
 /// `relative`). With `shaping` (`[hgr] teacher_shaping` and the teacher's γ) the teacher's
@@ -863,8 +945,8 @@ fn decide(
     teacher: &AntTeacher,
     t_teacher: usize,
     train: bool,
-    relative: bool,
-    code_map: Option<&CodeMap>,
+    goals: Goals<'_>,
+    inputs: TeacherInputs,
     slot: &mut Slot,
     inv_temp: f32,
     imitate: Option<f32>,
@@ -876,24 +958,23 @@ fn decide(
     let full = &mut episode.full;
     let mut t_acts = TeacherActs::ZERO;
     let mut s_acts = StudentActs::ZERO;
+    let teacher_obs = teacher_view(full, inputs);
     let (raw, z) = if train {
-        teacher.forward(Obs::Dense(full), &mut t_acts)?;
+        teacher.forward(Obs::Dense(&teacher_obs), &mut t_acts)?;
         let raw = teacher.sample_action(&t_acts, &mut slot.rng);
         (raw, code_from_action(&raw))
     } else {
         let z: [f32; CODE] = core::array::from_fn(|_| slot.rng.next_f32() * 10.0 - 5.0);
         (z, z)
     };
-    let map = code_map.filter(|_| train);
+    let goals = Goals {
+        map: goals.map.filter(|_| train),
+        ..goals
+    };
     let obs = ant_part(full);
     // φ(s) of the decision, kept when `place_code` computes it.
-    let mut phi_now = None;
-    let z = place_code(z, relative, map, || {
-        let now = student.phi.embed(Obs::Dense(&obs))?;
-        phi_now = Some(now);
-        Ok::<_, hgr_core::Error>(now)
-    })?;
-    let teacher_obs = *full;
+    let (z, phi_now) = goals.place(student, &obs, z)?;
+    let relative = goals.relative;
     if let Some(reach) = imitate {
         let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
         // Relative codes: `place_code` computed φ(s), and the target is the offset.

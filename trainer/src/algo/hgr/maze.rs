@@ -103,6 +103,8 @@ impl HgrConfig<maze::Config> {
             relative_codes: false,
             teacher_imitation: super::TeacherImitation::default(),
             teacher_shaping: 0.0,
+            teacher_goals: super::TeacherGoals::Codes,
+            teacher_inputs: super::TeacherInputs::All,
         }
     }
 
@@ -149,6 +151,20 @@ impl HgrEnv for Maze {
                  has none (leave it 0)",
                 cfg.teacher_imitation.coef
             ));
+        }
+        if cfg.teacher_inputs != super::TeacherInputs::All {
+            return Err(
+                "teacher_inputs \"pose_and_sensors\": it drops the ant's velocities and \
+                 contact forces; MazeBase has none (leave it \"all\")"
+                    .into(),
+            );
+        }
+        if cfg.teacher_goals != super::TeacherGoals::Codes {
+            return Err(
+                "teacher_goals \"xy\": x-y subgoals move the ant's torso; MazeBase has none \
+                 (leave it \"codes\")"
+                    .into(),
+            );
         }
         if cfg.teacher_shaping != 0.0 {
             return Err(format!(

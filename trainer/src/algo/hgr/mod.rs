@@ -191,6 +191,52 @@ impl StudentFinetune {
     }
 }
 
+/// What the teacher's code means, `hgr.teacher_goals`.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum TeacherGoals {
+    /// The code is the target's code itself, `g_t = π_T(s_t)` (eq. 11).
+    #[default]
+    Codes,
+    /// The code's first two values are an x-y subgoal in the torso's frame, at most 0.5 m
+    /// forward or back and left or right; φ encodes the observation with the torso moved
+    /// there (`hgr_core::subgoal::xy_subgoal`; AntGather only, not the paper's).
+    Xy,
+}
+
+/// What the teacher sees, `hgr.teacher_inputs`.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum TeacherInputs {
+    /// The whole task observation (the paper's).
+    #[default]
+    All,
+    /// AntGather only, not the paper's: the observation without the ant's joint velocities
+    /// and contact forces (zeroed, and their first-layer weights held at 0, so that the
+    /// deployed teacher on the whole observation computes the same bits).
+    PoseAndSensors,
+}
+
 /// The teacher's imitation of scripted subgoals in fine-tuning, `[hgr.teacher_imitation]`
 /// (AntGather only; not in the paper, off by default). At each teacher decision the
 /// scripted subgoal of `trainer diagnose` (toward the nearest apple clear of bombs, at most
@@ -333,6 +379,12 @@ pub struct HgrConfig<C = core_maze::Config> {
     /// c·(γ_T·Φ(s') − Φ(s)), Φ the apple sensor bins' sum minus the bomb bins' (Φ = 0 once
     /// the episode is over). The reported rewards stay the task's.
     pub teacher_shaping: f32,
+    /// What the teacher's code means (default [`TeacherGoals::Codes`], the paper's); with
+    /// [`TeacherGoals::Xy`] (AntGather only) an x-y subgoal that φ encodes. The blob
+    /// records it and the runtime deploys it.
+    pub teacher_goals: TeacherGoals,
+    /// What the teacher sees (default [`TeacherInputs::All`], the paper's).
+    pub teacher_inputs: TeacherInputs,
 }
 
 impl<C> HgrConfig<C> {

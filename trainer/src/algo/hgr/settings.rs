@@ -8,7 +8,7 @@ use hgr_core::policy::EncoderForm;
 use serde::{Deserialize, Serialize};
 
 use crate::algo::game::GameConfig;
-use crate::algo::hgr::{HgrConfig, StudentFinetune, TeacherImitation};
+use crate::algo::hgr::{HgrConfig, StudentFinetune, TeacherGoals, TeacherImitation, TeacherInputs};
 use crate::engine::ppo::PpoConfig;
 
 /// HGR settings (`[hgr]`): [`HgrConfig`] without the environment, the seed and the step
@@ -80,6 +80,14 @@ pub struct HgrSettings {
     /// Weight of the teacher's reward shaping from its sensors in fine-tuning (AntGather
     /// only; default 0: off, the paper's teacher). See docs/config.md.
     pub teacher_shaping: f32,
+    /// What the teacher's code means: `codes` (default, the paper's: the target's code
+    /// itself) or `xy` (AntGather only: an x-y subgoal in the torso's frame that φ
+    /// encodes). See docs/config.md.
+    pub teacher_goals: TeacherGoals,
+    /// What the teacher sees: `all` (default, the paper's: the whole task observation) or
+    /// `pose_and_sensors` (AntGather only: without the ant's joint velocities and contact
+    /// forces). See docs/config.md.
+    pub teacher_inputs: TeacherInputs,
 }
 
 /// A `[hgr.*_ppo]` section read over that network's own defaults: serde alone would fill
@@ -188,6 +196,8 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             relative_codes,
             teacher_imitation,
             teacher_shaping,
+            teacher_goals,
+            teacher_inputs,
         } = *c;
         HgrSettings {
             num_envs,
@@ -214,6 +224,8 @@ impl<C> From<&HgrConfig<C>> for HgrSettings {
             relative_codes,
             teacher_imitation,
             teacher_shaping,
+            teacher_goals,
+            teacher_inputs,
         }
     }
 }
@@ -271,6 +283,8 @@ impl HgrSettings {
             relative_codes: false,
             teacher_imitation: TeacherImitation::default(),
             teacher_shaping: 0.0,
+            teacher_goals: TeacherGoals::Codes,
+            teacher_inputs: TeacherInputs::All,
         }
     }
 
@@ -301,6 +315,8 @@ impl HgrSettings {
             relative_codes,
             teacher_imitation,
             teacher_shaping,
+            teacher_goals,
+            teacher_inputs,
         } = *self;
         HgrConfig {
             env,
@@ -331,6 +347,8 @@ impl HgrSettings {
             relative_codes,
             teacher_imitation,
             teacher_shaping,
+            teacher_goals,
+            teacher_inputs,
         }
     }
 }
