@@ -544,6 +544,21 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
          from its log-std through the code map)",
         d.target_goal_norm, d.oracle_goal_norm
     );
+    if hgr.teacher_goals == hgr_trainer::algo::hgr::TeacherGoals::Xy {
+        // Its first two codes, each /5 · XY_REACH m: the std of the x-y move on each axis.
+        let metres =
+            |l: f32| 1.5 * f64::from(l).exp() / 5.0 * f64::from(hgr_core::subgoal::XY_REACH);
+        let log_std = t.teacher().log_std;
+        println!(
+            "the teacher's codes are x-y subgoals: its noise moves them by {:.2} m forward and \
+             {:.2} m sideways (std before the clip at {} m); only those two of its {} codes \
+             count",
+            metres(log_std[0]),
+            metres(log_std[1]),
+            hgr_core::subgoal::XY_REACH,
+            log_std.len()
+        );
+    }
     Ok(())
 }
 
