@@ -4,7 +4,8 @@ eval.txt) of the teacher over frozen 10 M students at 4.8 M steps of fine-tuning
 for the last setting), one dot a seed and a bar at the mean: PPO alone, the teacher's γ
 0.9, its initial log-std −1, a teacher blind to the ant's velocities and contact forces,
 x-y subgoals, both (prototype builds), and both as `hgr.teacher_goals = "xy"` with
-`hgr.teacher_inputs = "pose_and_sensors"` on main. Usage: python3 goals-deployed.py (no
+`hgr.teacher_inputs = "pose_and_sensors"` on main; then x-y subgoals at 12 M (the
+prototype, seeds 1–2) and main's pair at 12 M (seed 2). Usage: python3 goals-deployed.py (no
 arguments)."""
 import os
 import re
@@ -18,9 +19,10 @@ SETTINGS = [
     ("y-xym-t03", "x-y, blind"),
     ("z-xy-pose-t03", "x-y, blind (main)"),
     ("x-xy-t03-12m", "x-y, 12 M"),
+    ("z-xy-pose-t03-12m", "main, 12 M"),
 ]
 SEEDS = [(1, "#1f77b4"), (2, "#2a9d3a"), (3, "#f08c00")]
-W, H, L, T, PW, PH = 860, 360, 60, 20, 780, 270
+W, H, L, T, PW, PH = 960, 360, 60, 20, 880, 270
 Y_MIN, Y_MAX = -1.0, 1.0
 
 
