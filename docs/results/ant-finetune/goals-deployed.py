@@ -5,7 +5,7 @@ for the last setting), one dot a seed and a bar at the mean: PPO alone, the teac
 0.9, its initial log-std −1, a teacher blind to the ant's velocities and contact forces,
 x-y subgoals, both (prototype builds), and both as `hgr.teacher_goals = "xy"` with
 `hgr.teacher_inputs = "pose_and_sensors"` on main; then x-y subgoals at 12 M (the
-prototype, seeds 1–2) and main's pair at 12 M (seed 2). Usage: python3 goals-deployed.py (no
+prototype, seeds 1–2) and main's pair at 12 M. Usage: python3 goals-deployed.py (no
 arguments)."""
 import os
 import re
