@@ -42,6 +42,15 @@ pub const OBS_TORSO_ROT: usize = OBS_CFRC + N_CFRC;
 /// Start of the torso's position (MuJoCo's `xpos`) in the observation.
 pub const OBS_TORSO_POS: usize = OBS_TORSO_ROT + 9;
 
+// `hgr_core::subgoal` (no_std, shared with the runtime) names this layout by its own
+// constants: they must be these.
+const _: () = assert!(
+    hgr_core::subgoal::ANT_OBS == OBS_ANT
+        && hgr_core::subgoal::ANT_QPOS_X == OBS_QPOS
+        && hgr_core::subgoal::ANT_TORSO_ROT == OBS_TORSO_ROT
+        && hgr_core::subgoal::ANT_TORSO_POS == OBS_TORSO_POS
+);
+
 /// Action heads, one per motor.
 pub const N_HEADS: usize = 8;
 /// Bins per action head.
