@@ -11,6 +11,8 @@ use crate::Error;
 /// Most move of an x-y subgoal along each axis of the torso's frame (m): about the
 /// monitor's reach after T_M = 50 moves.
 pub const XY_REACH: f32 = 0.5;
+/// Values of the teacher's code an x-y subgoal reads (forward, left): the rest do nothing.
+pub const XY_CODES: usize = 2;
 /// Values of the ant's observation (qpos, qvel, clipped contact forces, torso rotation
 /// matrix, torso position): what [`xy_subgoal`] reads and writes.
 pub const ANT_OBS: usize = 125;

@@ -203,6 +203,35 @@ fn a_pose_and_sensors_teacher_ignores_velocities_and_contact_forces() {
     );
 }
 
+#[test]
+fn an_xy_teacher_trains_only_the_two_code_values_its_subgoal_reads() {
+    use hgr_core::subgoal::XY_CODES;
+    // The mean head's weights into code value `k`, and its log-std.
+    let head = |t: &AntHgrTrainer, k: usize| {
+        let w = t.teacher().mean.as_slice();
+        let mut row: Vec<f32> = w.iter().skip(k).step_by(CODE).copied().collect();
+        row.push(t.teacher().log_std[k]);
+        row
+    };
+    let mut cfg = small(9);
+    cfg.teacher_goals = TeacherGoals::Xy;
+    let fresh = AntHgrTrainer::new(cfg.clone()).unwrap();
+    let trained = two_iterations(cfg, 2);
+    for k in 0..CODE {
+        assert_eq!(
+            head(&trained, k) == head(&fresh, k),
+            k >= XY_CODES,
+            "code value {k}"
+        );
+    }
+    // With codes the student reads whole, every value trains.
+    let fresh = AntHgrTrainer::new(small(9)).unwrap();
+    let trained = two_iterations(small(9), 2);
+    for k in 0..CODE {
+        assert_ne!(head(&trained, k), head(&fresh, k), "code value {k}");
+    }
+}
+
 /// Runs the runtime's controller on `cfg`'s trained agent beside the trainer's greedy rule
 /// for 300 steps, asserting the same bins and codes each step; returns the codes.
 fn same_greedy_actions_in_the_runtime(cfg: AntHgrConfig) -> Vec<u32> {

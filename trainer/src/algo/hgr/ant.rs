@@ -975,6 +975,12 @@ fn decide(
     // φ(s) of the decision, kept when `place_code` computes it.
     let (z, phi_now) = goals.place(student, &obs, z)?;
     let relative = goals.relative;
+    // The code values the policy counts: the two an x-y subgoal reads, or all.
+    let dims = if goals.xy {
+        hgr_core::subgoal::XY_CODES
+    } else {
+        CODE
+    };
     if let Some(reach) = imitate {
         let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
         // Relative codes: `place_code` computed φ(s), and the target is the offset.
@@ -986,6 +992,7 @@ fn decide(
         batch.teacher_imitation.push(AntTeacherInput {
             obs: teacher_obs,
             action: action_of_code(&code),
+            dims: dims as u8,
         });
     }
     let mut macro_reward = 0.0f32;
@@ -1034,8 +1041,13 @@ fn decide(
             input: AntTeacherInput {
                 obs: teacher_obs,
                 action: raw,
+                dims: dims as u8,
             },
-            logp: loss::gaussian_log_prob(&t_acts.mean, &teacher.log_std, &raw),
+            logp: loss::gaussian_log_prob(
+                &t_acts.mean[..dims],
+                &teacher.log_std[..dims],
+                &raw[..dims],
+            ),
             value: t_acts.value,
             reward: shaped,
             done: slot.env.done(),

@@ -210,7 +210,8 @@ pub enum TeacherGoals {
     Codes,
     /// The code's first two values are an x-y subgoal in the torso's frame, at most 0.5 m
     /// forward or back and left or right; φ encodes the observation with the torso moved
-    /// there (`hgr_core::subgoal::xy_subgoal`; AntGather only, not the paper's).
+    /// there (`hgr_core::subgoal::xy_subgoal`; AntGather only, not the paper's). The
+    /// teacher's PPO counts only those two values (log-probability, entropy, gradients).
     Xy,
 }
 
