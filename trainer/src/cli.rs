@@ -529,22 +529,33 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
         100.0 * d.decoy_far_reach_rate,
         d.decoy_far_progress
     );
+    let xy = hgr.teacher_goals == hgr_trainer::algo::hgr::TeacherGoals::Xy;
     // The teacher's noise in code units: code = clip(0.3·a, −1, 1)·5 scales a's std by 1.5
-    // (before the clip); the root-mean-square norm of the noise over the K codes.
-    let noise = 1.5
-        * t.teacher()
+    // (before the clip); the root-mean-square norm of the noise over the K codes. An x-y
+    // teacher's draws are not codes (φ encodes the subgoal they place), so its noise is
+    // given in metres below instead.
+    let noise = (!xy).then(|| {
+        1.5 * t
+            .teacher()
             .log_std
             .iter()
             .map(|&l| (2.0 * f64::from(l)).exp())
             .sum::<f64>()
-            .sqrt();
+            .sqrt()
+    });
+    let noise = match noise {
+        Some(n) => format!(
+            ", the teacher's exploration noise {n:.2} (root mean square, from its log-std \
+             through the code map)"
+        ),
+        None => String::new(),
+    };
     println!(
         "code scale (the norm of the student's goal z − φ(s)): the monitor's targets {:.2}, the \
-         scripted subgoals {:.2}, the teacher's exploration noise {noise:.2} (root mean square, \
-         from its log-std through the code map)",
+         scripted subgoals {:.2}{noise}",
         d.target_goal_norm, d.oracle_goal_norm
     );
-    if hgr.teacher_goals == hgr_trainer::algo::hgr::TeacherGoals::Xy {
+    if xy {
         // Its first two codes, each /5 · XY_REACH m: the std of the x-y move on each axis.
         let metres =
             |l: f32| 1.5 * f64::from(l).exp() / 5.0 * f64::from(hgr_core::subgoal::XY_REACH);

@@ -264,9 +264,11 @@ fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes()
         "| scripted subgoals, sensed objects only |",
         "reach rate (monitor targets after 50 moves",
         "lie farther than 0.25 m from their start",
+        "the teacher's exploration noise",
     ] {
         assert!(text.contains(needle), "{needle}: {text}");
     }
+    assert!(!text.contains("x-y subgoals"), "{text}");
     // The figures do not depend on the thread count.
     let one = crate::util::trainer(
         tmp.path(),
@@ -283,4 +285,43 @@ fn diagnose_on_an_ant_run_prints_the_student_against_random_and_scripted_codes()
         assert!(!out.status.success(), "{args:?}");
         assert!(crate::util::stderr(&out).contains(needle), "{args:?}");
     }
+}
+
+#[test]
+fn diagnose_gives_an_xy_teacher_its_noise_in_metres_and_not_in_code_units() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("xy.toml");
+    std::fs::write(
+        &config,
+        "[env]\nname = \"ant\"\n[hgr]\nteacher_goals = \"xy\"\n\
+         teacher_inputs = \"pose_and_sensors\"\nfinetune_student = false\n",
+    )
+    .unwrap();
+    let run = tmp.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let out = crate::util::trainer(
+        tmp.path(),
+        &[
+            "train",
+            "--config",
+            config.to_str().unwrap(),
+            "--steps",
+            "3000",
+            "--threads",
+            "1",
+            "--out",
+            run_s,
+        ],
+    );
+    assert!(out.status.success(), "{}", crate::util::stderr(&out));
+    let out = crate::util::trainer(tmp.path(), &["diagnose", run_s, "--episodes", "2"]);
+    assert!(out.status.success(), "{}", crate::util::stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    // The code-scale line keeps the goals' norms; the x-y teacher's draws are not codes.
+    assert!(text.contains("the scripted subgoals"), "{text}");
+    assert!(!text.contains("exploration noise"), "{text}");
+    assert!(
+        text.contains("the teacher's codes are x-y subgoals: its noise moves them by 0.15 m"),
+        "{text}"
+    );
 }
