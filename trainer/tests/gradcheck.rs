@@ -163,6 +163,7 @@ fn categorical_gradient_case(inv_temp: f32) {
         vf: 0.5,
         ent: 0.05,
         inv_temp,
+        gaussian_dims: usize::MAX,
     };
     let logits = [0.3f32, -0.7, 1.1, 0.0, 0.4, -0.2];
     let actions = [2u8, 0];
@@ -237,6 +238,7 @@ fn gaussian_loss_gradient_matches_finite_differences() {
         vf: 0.5,
         ent: 0.01,
         inv_temp: 1.0,
+        gaussian_dims: usize::MAX,
     };
     let mean = [0.2f32, -0.5, 1.0];
     let log_std = [0.0f32, -0.3, 0.4];
@@ -605,6 +607,7 @@ fn student_model_sample_grad_matches_finite_differences_for_every_goal_form() {
         vf: 0.0,
         ent: 0.0,
         inv_temp: 1.0,
+        gaussian_dims: usize::MAX,
     };
     // Imitation only: L = −log π(a | s, g).
     let target_w = Target {

@@ -25,6 +25,10 @@ pub struct LossCoefs {
     /// `1 / τ` of a categorical policy's softmax temperature τ: the policy is
     /// `softmax(logits / τ)` (1: the plain softmax; the Gaussian ignores it).
     pub inv_temp: f32,
+    /// How many leading components of a Gaussian action the policy counts (its
+    /// log-probability, entropy and gradients); the rest are drawn but move nothing.
+    /// `usize::MAX`: all of them (categorical policies ignore it).
+    pub gaussian_dims: usize,
 }
 
 /// What a sample is trained toward, fixed when the batch is collected.

@@ -102,6 +102,7 @@ impl PpoConfig {
             vf: self.vf_coef,
             ent: self.ent_coef,
             inv_temp: 1.0 / self.temperature,
+            gaussian_dims: usize::MAX,
         }
     }
 
@@ -388,6 +389,26 @@ pub fn update_with<M: PpoModel>(
     rng: &mut Pcg32,
     update: u64,
 ) -> Result<UpdateStats, TrainError> {
+    let coefs = cfg.coefs();
+    update_with_coefs(
+        buffers, model, opt, inputs, targets, cfg, &coefs, rng, update,
+    )
+}
+
+/// [`update_with`] with the loss coefficients `coefs` in place of `cfg.coefs()` (a
+/// policy that counts fewer components than it draws sets [`LossCoefs::gaussian_dims`]).
+#[allow(clippy::too_many_arguments)]
+pub fn update_with_coefs<M: PpoModel>(
+    buffers: &mut UpdateBuffers<M>,
+    model: &mut M,
+    opt: &mut RmsProp,
+    inputs: &[M::Input],
+    targets: &[Target],
+    cfg: &PpoConfig,
+    coefs: &LossCoefs,
+    rng: &mut Pcg32,
+    update: u64,
+) -> Result<UpdateStats, TrainError> {
     assert_eq!(inputs.len(), targets.len(), "one target per input");
     let n = inputs.len();
     let mut out = UpdateStats::default();
@@ -410,7 +431,6 @@ pub fn update_with<M: PpoModel>(
             return Err(TrainError::NonFinite { update, quantity });
         }
     }
-    let coefs = cfg.coefs();
     let mb_size = n.div_ceil(cfg.minibatches);
     // At most this many chunks a minibatch (no minibatch is longer than `mb_size`).
     let n_chunks = 2 * chunk_pairs(mb_size);
@@ -439,7 +459,7 @@ pub fn update_with<M: PpoModel>(
                 .par_iter_mut()
                 .zip(mb.par_chunks(chunk).zip(mb_targets.par_chunks(chunk)))
                 .map(|((grad, scratch), (idx, tg))| {
-                    chunk_grad(model_ref, inputs, idx, tg, &coefs, scale, grad, scratch)
+                    chunk_grad(model_ref, inputs, idx, tg, coefs, scale, grad, scratch)
                 })
                 .collect();
             let used = mb.len().div_ceil(chunk);

@@ -211,7 +211,7 @@ impl crate::engine::wire::Wire for AntGoal {
 
 crate::wire_struct!(AntMonitorInput { obs, time, action });
 crate::wire_struct!(AntStudentInput { obs, goal, action });
-crate::wire_struct!(AntTeacherInput { obs, action, dims });
+crate::wire_struct!(AntTeacherInput { obs, action });
 crate::wire_struct!(AntManagerInput { obs, time, skill });
 crate::wire_struct!(AntSkillInput { obs, skill, action });
 
@@ -405,10 +405,6 @@ pub struct AntTeacherInput {
     pub obs: GatherObs,
     /// Raw action `a` (the code is `clip(0.3·a, −1, 1)·5`).
     pub action: [f32; CODE],
-    /// How many leading values of `action` the policy counts (log-probability, entropy and
-    /// gradients): [`CODE`], or [`hgr_core::subgoal::XY_CODES`] for x-y subgoals
-    /// (`hgr.teacher_goals = "xy"`), whose goal reads no others.
-    pub dims: u8,
 }
 
 impl PpoModel for AntTeacher {
@@ -433,8 +429,9 @@ impl PpoModel for AntTeacher {
         self.forward(obs, &mut acts)?;
         let mut d_mean = [0.0f32; CODE];
         let mut d_log_std = [0.0f32; CODE];
-        // The values past `dims` are not the policy's: no log-probability, no gradient.
-        let k = usize::from(input.dims).clamp(1, CODE);
+        // The values past `gaussian_dims` are not the policy's: no log-probability, no
+        // gradient (an x-y teacher counts two: `HgrEnv::teacher_coefs`).
+        let k = coefs.gaussian_dims.clamp(1, CODE);
         let d_value = loss::gaussian(
             &acts.mean[..k],
             &self.log_std[..k],

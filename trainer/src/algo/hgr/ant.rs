@@ -578,6 +578,16 @@ impl HgrEnv for Gather {
     fn teacher_log_std(teacher: &mut AntTeacher) -> &mut [f32] {
         &mut teacher.log_std
     }
+
+    /// An x-y teacher's PPO counts the two code values its subgoal reads
+    /// ([`hgr_core::subgoal::XY_CODES`]); the others are drawn but move nothing.
+    fn teacher_coefs(cfg: &HgrConfig<GatherConfig>) -> loss::LossCoefs {
+        let mut coefs = cfg.teacher_ppo.coefs();
+        if cfg.teacher_goals == TeacherGoals::Xy {
+            coefs.gaussian_dims = hgr_core::subgoal::XY_CODES;
+        }
+        coefs
+    }
 }
 
 impl HgrTrainer<Gather> {
@@ -992,7 +1002,6 @@ fn decide(
         batch.teacher_imitation.push(AntTeacherInput {
             obs: teacher_obs,
             action: action_of_code(&code),
-            dims: dims as u8,
         });
     }
     let mut macro_reward = 0.0f32;
@@ -1041,7 +1050,6 @@ fn decide(
             input: AntTeacherInput {
                 obs: teacher_obs,
                 action: raw,
-                dims: dims as u8,
             },
             logp: loss::gaussian_log_prob(
                 &t_acts.mean[..dims],

@@ -46,7 +46,7 @@ use serde::de::DeserializeOwned;
 
 use crate::algo::game::GameConfig;
 use crate::engine::grad::{Tensors, load_tensors, tensors_of};
-use crate::engine::loss::Target;
+use crate::engine::loss::{LossCoefs, Target};
 use crate::engine::optim::RmsProp;
 use crate::engine::ppo::{self, PpoConfig, PpoModel, TrainError, UpdateStats};
 use crate::run::metrics::Row;
@@ -903,6 +903,11 @@ pub trait HgrEnv: Sized + 'static {
     fn value_head(student: &mut Self::Student) -> &mut [f32];
     /// The teacher's log-std (set from `teacher_log_std`).
     fn teacher_log_std(teacher: &mut Self::Teacher) -> &mut [f32];
+    /// The loss coefficients of the teacher's PPO: `teacher_ppo`'s, unless the
+    /// environment's teacher counts fewer code values than it draws.
+    fn teacher_coefs(cfg: &HgrConfig<Self::Config>) -> LossCoefs {
+        cfg.teacher_ppo.coefs()
+    }
 }
 
 /// Writes [`HgrEnv`]'s `trainer_*` items inside an `impl HgrEnv for …` block: plain
@@ -1340,13 +1345,14 @@ impl<E: HgrEnv> HgrTrainer<E> {
         let (mut student_stats, mut teacher_stats) =
             (UpdateStats::default(), UpdateStats::default());
         if train {
-            teacher_stats = ppo::update_with(
+            teacher_stats = ppo::update_with_coefs(
                 &mut self.teacher_buffers,
                 &mut *self.teacher,
                 &mut self.teacher_opt,
                 &t_inputs,
                 &t_targets,
                 &self.cfg.teacher_ppo,
+                &E::teacher_coefs(&self.cfg),
                 &mut self.rng,
                 self.iteration,
             )?;
