@@ -534,21 +534,20 @@ fn diagnose_ant(args: &DiagnoseArgs, dir: &RunDir, cfg: &RunConfig) -> Result<()
     // (before the clip); the root-mean-square norm of the noise over the K codes. An x-y
     // teacher's draws are not codes (φ encodes the subgoal they place), so its noise is
     // given in metres below instead.
-    let noise = (!xy).then(|| {
-        1.5 * t
-            .teacher()
-            .log_std
-            .iter()
-            .map(|&l| (2.0 * f64::from(l)).exp())
-            .sum::<f64>()
-            .sqrt()
-    });
-    let noise = match noise {
-        Some(n) => format!(
+    let noise = if xy {
+        String::new()
+    } else {
+        let n = 1.5
+            * t.teacher()
+                .log_std
+                .iter()
+                .map(|&l| (2.0 * f64::from(l)).exp())
+                .sum::<f64>()
+                .sqrt();
+        format!(
             ", the teacher's exploration noise {n:.2} (root mean square, from its log-std \
              through the code map)"
-        ),
-        None => String::new(),
+        )
     };
     println!(
         "code scale (the norm of the student's goal z − φ(s)): the monitor's targets {:.2}, the \

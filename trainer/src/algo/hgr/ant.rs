@@ -583,9 +583,7 @@ impl HgrEnv for Gather {
     /// ([`hgr_core::subgoal::XY_CODES`]); the others are drawn but move nothing.
     fn teacher_coefs(cfg: &HgrConfig<GatherConfig>) -> loss::LossCoefs {
         let mut coefs = cfg.teacher_ppo.coefs();
-        if cfg.teacher_goals == TeacherGoals::Xy {
-            coefs.gaussian_dims = hgr_core::subgoal::XY_CODES;
-        }
+        coefs.gaussian_dims = counted_codes(cfg.teacher_goals == TeacherGoals::Xy);
         coefs
     }
 }
@@ -757,6 +755,16 @@ fn teacher_view(full: &GatherObs, inputs: TeacherInputs) -> GatherObs {
         view[UNSEEN].fill(0.0);
     }
     view
+}
+
+/// How many leading code values the teacher's policy counts (the rollout's log-probability
+/// and the update's `LossCoefs::gaussian_dims`): the two an x-y subgoal reads, or all.
+fn counted_codes(xy: bool) -> usize {
+    if xy {
+        hgr_core::subgoal::XY_CODES
+    } else {
+        CODE
+    }
 }
 
 /// How a teacher's code becomes the code `z` the student acts on.
@@ -985,12 +993,7 @@ fn decide(
     // φ(s) of the decision, kept when `place_code` computes it.
     let (z, phi_now) = goals.place(student, &obs, z)?;
     let relative = goals.relative;
-    // The code values the policy counts: the two an x-y subgoal reads, or all.
-    let dims = if goals.xy {
-        hgr_core::subgoal::XY_CODES
-    } else {
-        CODE
-    };
+    let dims = counted_codes(goals.xy);
     if let Some(reach) = imitate {
         let mut code = oracle_code(student, &slot.env, &obs, f64::from(reach))?;
         // Relative codes: `place_code` computed φ(s), and the target is the offset.
